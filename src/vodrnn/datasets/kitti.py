@@ -1,0 +1,301 @@
+"""KITTI odometry layout: calibration, timestamps, poses and lazy images.
+
+Layout (as in the KITTI odometry benchmark)::
+
+    ROOT/sequences/NN/image_0/000000.png ...   8-bit grayscale, left camera
+    ROOT/sequences/NN/calib.txt                 lines ``P0: 12 floats`` ... (``Tr:`` optional)
+    ROOT/sequences/NN/times.txt                 seconds, one a line
+    ROOT/poses/NN.txt                           ground truth, 3x4 row-major T_wc a line
+
+Pose files have 12 numbers a line, or 13 with a leading frame index (then
+frames may be missing).  Every parse error names the file and line.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from vodrnn.errors import InputError, located
+from vodrnn.fileio import write_text_atomic
+
+PathLike = str | os.PathLike[str]
+
+#: Tolerance on det(R) - 1 for the 3x3 block of a pose line.
+DET_TOLERANCE = 1e-2
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Camera calibration of one sequence.
+
+    Attributes
+    ----------
+    K : (3, 3) intrinsics of camera 0 [px], ``P0[:, :3]``.
+    projections : dict name -> (3, 4) projection matrices (``P0`` .. ``P3``).
+    Tr : (4, 4) velodyne-to-camera-0 transform, or None when absent.
+    """
+
+    K: NDArray[np.float64]
+    projections: dict[str, NDArray[np.float64]] = field(default_factory=dict)
+    Tr: NDArray[np.float64] | None = None
+
+    @property
+    def fx(self) -> float:
+        return float(self.K[0, 0])
+
+    @property
+    def fy(self) -> float:
+        return float(self.K[1, 1])
+
+    @property
+    def cx(self) -> float:
+        return float(self.K[0, 2])
+
+    @property
+    def cy(self) -> float:
+        return float(self.K[1, 2])
+
+    @classmethod
+    def from_intrinsics(cls, fx: float, fy: float, cx: float, cy: float) -> "Calibration":
+        """A calibration with P0 = [K | 0] (the other cameras left out)."""
+        K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+        return cls(K=K, projections={"P0": np.hstack([K, np.zeros((3, 1))])})
+
+
+#: KITTI odometry calibration of camera 0 per sequence: (fx=fy, cx, cy, width, height).
+KITTI_CAMERAS: dict[str, tuple[float, float, float, int, int]] = {
+    **{f"{s:02d}": (718.856, 607.1928, 185.2157, 1241, 376) for s in (0, 1, 2)},
+    "03": (721.5377, 609.5593, 172.854, 1242, 375),
+    **{f"{s:02d}": (707.0912, 601.8873, 183.1104, 1226, 370) for s in range(4, 11)},
+}
+
+
+def kitti_camera(seq: str) -> tuple[Calibration, tuple[int, int]]:
+    """Nominal camera-0 calibration and image size (width, height) [px] of KITTI sequence ``seq``.
+
+    Sequences 11-21 share the calibration of 04-10 except where KITTI says otherwise;
+    only 00-10 are known here and others raise :class:`InputError`.
+    """
+    if seq not in KITTI_CAMERAS:
+        raise InputError(f"no KITTI calibration known for sequence {seq!r} (known: 00-10)")
+    f, cx, cy, w, h = KITTI_CAMERAS[seq]
+    return Calibration.from_intrinsics(f, f, cx, cy), (w, h)
+
+
+def _parse_floats(path: PathLike, lineno: int, text: str) -> NDArray[np.float64]:
+    try:
+        values = np.array([float(tok) for tok in text.split()], dtype=np.float64)
+    except ValueError as exc:
+        raise located(path, lineno, f"non-numeric value ({exc})") from None
+    if not np.all(np.isfinite(values)):
+        raise located(path, lineno, "non-finite value")
+    return values
+
+
+def _read_lines(path: PathLike) -> list[str]:
+    try:
+        return Path(path).read_text(encoding="utf-8").splitlines()
+    except FileNotFoundError:
+        raise InputError(f"{path}: file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: cannot read ({exc})") from None
+
+
+def read_calib(path: PathLike) -> Calibration:
+    """Read a KITTI ``calib.txt`` (``P0:`` required, ``P1..P3`` and ``Tr:`` optional)."""
+    projections: dict[str, NDArray[np.float64]] = {}
+    Tr = None
+    for lineno, line in enumerate(_read_lines(path), start=1):
+        if not line.strip():
+            continue
+        key, sep, rest = line.partition(":")
+        if not sep:
+            raise located(path, lineno, "expected 'NAME: 12 numbers'")
+        values = _parse_floats(path, lineno, rest)
+        if values.size != 12:
+            raise located(path, lineno, f"{key.strip()} has {values.size} numbers, expected 12")
+        M = values.reshape(3, 4)
+        if key.strip() == "Tr":
+            Tr = np.vstack([M, [0.0, 0.0, 0.0, 1.0]])
+        else:
+            projections[key.strip()] = M
+    if "P0" not in projections:
+        raise InputError(f"{path}: no 'P0:' line")
+    K = projections["P0"][:, :3].copy()
+    if K[0, 0] <= 0 or K[1, 1] <= 0:
+        raise InputError(f"{path}: P0 has a non-positive focal length")
+    return Calibration(K=K, projections=projections, Tr=Tr)
+
+
+def write_calib(path: PathLike, projections: dict[str, NDArray[np.float64]]) -> None:
+    """Write projection matrices (name -> 3x4) in KITTI's ``calib.txt`` form, atomically."""
+    lines = [f"{name}: " + " ".join(f"{v:.12e}" for v in np.asarray(P).reshape(-1))
+             for name, P in projections.items()]
+    write_text_atomic(path, "\n".join(lines) + "\n")
+
+
+def read_times(path: PathLike) -> NDArray[np.float64]:
+    """Read ``times.txt``: one timestamp [s] a line."""
+    out = []
+    for lineno, line in enumerate(_read_lines(path), start=1):
+        if not line.strip():
+            continue
+        values = _parse_floats(path, lineno, line)
+        if values.size != 1:
+            raise located(path, lineno, f"{values.size} numbers, expected 1")
+        out.append(values[0])
+    return np.asarray(out, dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class PoseFile:
+    """Poses read from a KITTI pose file.
+
+    Attributes
+    ----------
+    poses : (N, 4, 4) T_wc [m].
+    frames : (N,) int frame indices (0..N-1 for 12-column files).
+    """
+
+    poses: NDArray[np.float64]
+    frames: NDArray[np.int64]
+
+
+def read_pose_file(path: PathLike) -> PoseFile:
+    """Read a 12- or 13-column KITTI pose file, checking every line."""
+    poses, frames = [], []
+    ncols = None
+    for lineno, line in enumerate(_read_lines(path), start=1):
+        if not line.strip():
+            continue
+        values = _parse_floats(path, lineno, line)
+        if values.size not in (12, 13):
+            raise located(path, lineno, f"{values.size} columns, expected 12 or 13")
+        if ncols is None:
+            ncols = values.size
+        elif values.size != ncols:
+            raise located(path, lineno, f"{values.size} columns, earlier lines have {ncols}")
+        if ncols == 13:
+            if values[0] != int(values[0]) or values[0] < 0:
+                raise located(path, lineno, f"frame index {values[0]!r} is not a non-negative integer")
+            frame = int(values[0])
+            if frames and frame <= frames[-1]:
+                raise located(path, lineno, f"frame index {frame} does not increase")
+            values = values[1:]
+        else:
+            frame = len(frames)
+        T = np.eye(4)
+        T[:3, :] = values.reshape(3, 4)
+        det = np.linalg.det(T[:3, :3])
+        if abs(det - 1.0) > DET_TOLERANCE:
+            raise located(path, lineno, f"rotation block is not a rotation (det = {det:.4f})")
+        poses.append(T)
+        frames.append(frame)
+    if not poses:
+        raise InputError(f"{path}: no poses")
+    return PoseFile(poses=np.asarray(poses), frames=np.asarray(frames, dtype=np.int64))
+
+
+def read_poses(path: PathLike) -> NDArray[np.float64]:
+    """Read a KITTI pose file and return its poses (N, 4, 4) T_wc."""
+    return read_pose_file(path).poses
+
+
+def format_poses(poses: NDArray[np.float64]) -> str:
+    """KITTI text for poses (N, 4, 4): 12 numbers a line, no trailing space."""
+    poses = np.asarray(poses, dtype=np.float64)
+    if poses.ndim != 3 or poses.shape[1:] != (4, 4):
+        raise ValueError(f"expected poses of shape (N, 4, 4), got {poses.shape}")
+    rows = poses[:, :3, :].reshape(len(poses), 12)
+    return "".join(" ".join(f"{v:.9e}" for v in row) + "\n" for row in rows)
+
+
+def write_poses(path: PathLike, poses: NDArray[np.float64]) -> None:
+    """Write poses (N, 4, 4) as a 12-column KITTI pose file, atomically."""
+    write_text_atomic(path, format_poses(poses))
+
+
+def read_image(path: PathLike) -> NDArray[np.uint8]:
+    """Read one image as 8-bit grayscale; a missing or unreadable file is an InputError."""
+    if not os.path.isfile(path):
+        raise InputError(f"{path}: image not found")
+    img = cv2.imread(os.fspath(path), cv2.IMREAD_GRAYSCALE)
+    if img is None:
+        raise InputError(f"{path}: cannot decode image (truncated or not an image)")
+    return img
+
+
+class Sequence:
+    """One KITTI odometry sequence, images read lazily.
+
+    Parameters
+    ----------
+    root : path
+        The dataset root (holding ``sequences/`` and, optionally, ``poses/``).
+    seq : str
+        Sequence name, e.g. ``"06"``.
+    """
+
+    def __init__(self, root: PathLike, seq: str) -> None:
+        self.root = Path(root)
+        self.name = seq
+        self.path = self.root / "sequences" / seq
+        if not self.path.is_dir():
+            raise InputError(f"{self.path}: sequence folder not found")
+        self.calibration = read_calib(self.path / "calib.txt")
+        self.image_dir = self.path / "image_0"
+        if not self.image_dir.is_dir():
+            raise InputError(f"{self.image_dir}: image folder not found")
+        self.image_paths = sorted(self.image_dir.glob("*.png"))
+        if not self.image_paths:
+            raise InputError(f"{self.image_dir}: no .png images")
+        times_path = self.path / "times.txt"
+        self.times = read_times(times_path) if times_path.exists() else None
+        if self.times is not None and len(self.times) != len(self.image_paths):
+            raise InputError(f"{times_path}: {len(self.times)} timestamps for "
+                             f"{len(self.image_paths)} images in {self.image_dir}")
+        pose_path = self.root / "poses" / f"{seq}.txt"
+        self.pose_path = pose_path if pose_path.exists() else None
+        self.poses = read_poses(pose_path) if self.pose_path else None
+        if self.poses is not None and len(self.poses) != len(self.image_paths):
+            raise InputError(f"{pose_path}: {len(self.poses)} poses for "
+                             f"{len(self.image_paths)} images in {self.image_dir}")
+        self._image_size: tuple[int, int] | None = None
+
+    def __len__(self) -> int:
+        return len(self.image_paths)
+
+    def __repr__(self) -> str:
+        return f"Sequence({str(self.root)!r}, {self.name!r}, frames={len(self)})"
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        """(width, height) [px] of the images, read from the first one."""
+        if self._image_size is None:
+            h, w = self.image(0).shape
+            self._image_size = (w, h)
+        return self._image_size
+
+    def image(self, index: int) -> NDArray[np.uint8]:
+        """Grayscale image of frame ``index``."""
+        return read_image(self.image_paths[index])
+
+    def images(self, start: int = 0, stop: int | None = None) -> Iterator[NDArray[np.uint8]]:
+        """Yield the grayscale images of frames ``start`` .. ``stop - 1``, one at a time."""
+        for path in self.image_paths[start:stop]:
+            yield read_image(path)
+
+
+def list_sequences(root: PathLike) -> list[str]:
+    """Names of the sequences under ``root/sequences`` (sorted)."""
+    seq_dir = Path(root) / "sequences"
+    if not seq_dir.is_dir():
+        raise InputError(f"{seq_dir}: not a KITTI odometry root (no sequences/ folder)")
+    return sorted(p.name for p in seq_dir.iterdir() if p.is_dir())

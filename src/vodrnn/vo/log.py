@@ -1,0 +1,148 @@
+"""The VO log: everything the VO measured on one sequence, saved once and reused.
+
+A :class:`VOLog` holds one row per frame pair (k-1, k), k = 1 .. N-1 of the N
+frames the VO ran on, plus a JSON header.  On disk it is one ``.npz`` file
+(numpy's zip of ``.npy`` arrays) whose header is stored as a UTF-8 byte array, so
+that it loads with ``allow_pickle=False`` and is safe to open from strangers.
+
+Per-pair arrays (M = N - 1 rows):
+
+``rotvec`` (M, 3)
+    VO rotation increment xi_vo [rad], rotation of camera k in camera k-1 (DESIGN.md).
+``direction`` (M, 3)
+    Unit translation direction of the camera displacement, in camera k (``-t/|t|``
+    of ``cv2.recoverPose``); zero where unknown.
+``scale`` (M,)
+    Step length [m] given by the scale provider (ground truth in the paper protocol).
+``moments`` (M, 8)
+    Pixel motion (du, dv) = f_k - f_{k-1} of the inlier matches [px]:
+    mean_u, mean_v, var_u, var_v, skew_u, skew_v, rms_u, rms_v (see MOMENT_NAMES).
+``n_keypoints``, ``n_matches``, ``n_inliers`` (M,) int
+    Keypoints in frame k, matches k-1 <-> k, essential-matrix inliers.
+``status`` (M,) int
+    A :class:`FrameStatus` code.
+``time_ms`` (M, len(header["stages"]))
+    Wall time per pipeline stage [ms].
+
+Per-frame array: ``frames`` (N,) int, the dataset frame indices.
+Header keys: ``format`` (= LOG_FORMAT), ``sequence``, ``source``, ``config``,
+``versions``, ``K`` (3x3 nominal intrinsics), ``image_size``, ``start_pose``
+(4x4 T_wc of the first frame used when integrating), ``stages``.
+"""
+
+from __future__ import annotations
+
+import enum
+import json
+import os
+import zipfile
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vodrnn.errors import InputError
+from vodrnn.fileio import atomic_path
+from vodrnn.geometry import integrate
+
+LOG_FORMAT = "vodrnn.volog/1"
+MOMENT_NAMES = ("mean_u", "mean_v", "var_u", "var_v", "skew_u", "skew_v", "rms_u", "rms_v")
+PAIR_ARRAYS = {
+    "rotvec": (3,), "direction": (3,), "scale": (), "moments": (8,),
+    "n_keypoints": (), "n_matches": (), "n_inliers": (), "status": (),
+}
+
+
+class FrameStatus(enum.IntEnum):
+    """Outcome of the VO on one frame pair.
+
+    OK: motion estimated from the essential matrix.
+    TOO_FEW_MATCHES: fewer matches than the five-point solver needs robustly;
+        fallback: the previous increment is repeated (constant-velocity model).
+    DEGENERATE: essential matrix failed or too few inliers (e.g. no motion);
+        fallback as above.
+    FALLBACK: the estimate was rejected by a sanity check (e.g. implausible
+        rotation jump); fallback as above.
+    """
+
+    OK = 0
+    TOO_FEW_MATCHES = 1
+    DEGENERATE = 2
+    FALLBACK = 3
+
+
+@dataclass
+class VOLog:
+    """VO measurements of one sequence (see the module docstring for every field)."""
+
+    header: dict[str, Any]
+    frames: NDArray[np.int64]
+    rotvec: NDArray[np.float64]
+    direction: NDArray[np.float64]
+    scale: NDArray[np.float64]
+    moments: NDArray[np.float64]
+    n_keypoints: NDArray[np.int64]
+    n_matches: NDArray[np.int64]
+    n_inliers: NDArray[np.int64]
+    status: NDArray[np.int64]
+    time_ms: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0)))
+
+    def __post_init__(self) -> None:
+        m = len(self.frames) - 1
+        for name, tail in PAIR_ARRAYS.items():
+            arr = np.asarray(getattr(self, name))
+            if arr.shape != (m, *tail):
+                raise ValueError(f"VOLog.{name} has shape {arr.shape}, expected {(m, *tail)}")
+        if self.time_ms.size == 0:
+            self.time_ms = np.zeros((m, len(self.header.get("stages", []))))
+
+    def __len__(self) -> int:
+        """Number of frame pairs."""
+        return len(self.frames) - 1
+
+    @property
+    def ok(self) -> NDArray[np.bool_]:
+        """(M,) True where the VO estimate is its own (status OK)."""
+        return self.status == FrameStatus.OK
+
+    def trajectory(self, rotvec: NDArray[np.float64] | None = None,
+                   start_pose: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        """Integrate the log into poses (N, 4, 4) T_wc.
+
+        Parameters
+        ----------
+        rotvec : (M, 3), optional
+            Rotation increments to use instead of the VO's (e.g. corrected ones) [rad].
+        start_pose : (4, 4), optional
+            First pose; defaults to ``header["start_pose"]`` (identity if absent).
+        """
+        xi = self.rotvec if rotvec is None else np.asarray(rotvec, dtype=np.float64)
+        start = start_pose if start_pose is not None else self.header.get("start_pose")
+        return integrate(xi, self.direction, self.scale,
+                         None if start is None else np.asarray(start, dtype=np.float64))
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the log to ``path`` (``.npz``) atomically."""
+        arrays = {name: np.asarray(getattr(self, name)) for name in (*PAIR_ARRAYS, "frames", "time_ms")}
+        header = json.dumps({**self.header, "format": LOG_FORMAT}).encode("utf-8")
+        with atomic_path(path) as tmp:
+            np.savez_compressed(tmp, header=np.frombuffer(header, dtype=np.uint8), **arrays)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> "VOLog":
+        """Read a log written by :meth:`save`; anything else is an :class:`InputError`."""
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                header = json.loads(bytes(data["header"]).decode("utf-8"))
+                arrays = {name: data[name] for name in (*PAIR_ARRAYS, "frames", "time_ms")}
+        except FileNotFoundError:
+            raise InputError(f"{path}: VO log not found") from None
+        except (OSError, KeyError, ValueError, zipfile.BadZipFile, UnicodeDecodeError) as exc:
+            raise InputError(f"{path}: not a readable VO log ({exc})") from None
+        if header.get("format") != LOG_FORMAT:
+            raise InputError(f"{path}: VO log format {header.get('format')!r}, expected {LOG_FORMAT!r}")
+        try:
+            return cls(header=header, **arrays)
+        except ValueError as exc:
+            raise InputError(f"{path}: inconsistent VO log ({exc})") from None
