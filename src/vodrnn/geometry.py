@@ -34,7 +34,9 @@ def rotation_angle(R: ArrayLike) -> FloatArray:
     """Angle [rad] of rotation matrices (..., 3, 3), from the trace, clipped to [0, pi].
 
     This is the formula of the KITTI devkit (``acos((trace - 1) / 2)`` with the
-    argument clipped to [-1, 1]), so that segment errors match it exactly.
+    argument clipped to [-1, 1]), so that segment errors match it exactly.  Near zero
+    it is ill-conditioned (an error of 1e-7 in the trace gives 0.03 deg); use the norm
+    of :func:`matrix_to_rotvec` where accuracy for small angles matters.
     """
     R = np.asarray(R, dtype=np.float64)
     c = 0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0)

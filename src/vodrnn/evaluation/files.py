@@ -1,0 +1,91 @@
+"""Evaluate trajectory files and folders: the I/O side of :mod:`vodrnn.evaluation.metrics`."""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from vodrnn.datasets.kitti import read_pose_file, read_poses
+from vodrnn.errors import InputError
+from vodrnn.evaluation.metrics import Alignment, Evaluation, evaluate, mean_metrics
+from vodrnn.fileio import write_text_atomic
+
+PathLike = str | os.PathLike[str]
+
+
+@dataclass(frozen=True)
+class FileEvaluation:
+    """Evaluations of several sequences with the alignment used."""
+
+    alignment: Alignment
+    sequences: dict[str, Evaluation]
+
+    def to_dict(self) -> dict:
+        """``{"alignment": ..., "sequences": {"09": {metrics}}, "mean": {metrics}}``."""
+        per_seq = {name: ev.metrics for name, ev in self.sequences.items()}
+        return {"alignment": self.alignment.value, "sequences": per_seq, "mean": mean_metrics(per_seq)}
+
+
+def pair_files(gt: PathLike, est: PathLike, seqs: list[str] | None = None) -> dict[str, tuple[Path, Path]]:
+    """Match ground-truth and estimate files: two files, or two folders of ``NN.txt``.
+
+    With folders, every ``NN.txt`` of ``est`` is evaluated unless ``seqs`` names a subset.
+    """
+    gt, est = Path(gt), Path(est)
+    for p in (gt, est):
+        if not p.exists():
+            raise InputError(f"{p}: not found")
+    if est.is_file() != gt.is_file():
+        raise InputError(f"{gt} and {est}: give two pose files or two folders of NN.txt files")
+    if est.is_file():
+        return {seqs[0] if seqs else est.stem: (gt, est)}
+    names = seqs or sorted(p.stem for p in est.glob("*.txt"))
+    if not names:
+        raise InputError(f"{est}: no NN.txt pose files")
+    pairs = {}
+    for name in names:
+        g, e = gt / f"{name}.txt", est / f"{name}.txt"
+        for p in (g, e):
+            if not p.is_file():
+                raise InputError(f"{p}: not found")
+        pairs[name] = (g, e)
+    return pairs
+
+
+def evaluate_files(gt: PathLike, est: PathLike, seqs: list[str] | None = None,
+                   alignment: Alignment | str = Alignment.NONE) -> FileEvaluation:
+    """Evaluate pose files (see :func:`pair_files`) against ground truth."""
+    alignment = Alignment(alignment)
+    results = {}
+    for name, (g, e) in pair_files(gt, est, seqs).items():
+        gt_poses = read_poses(g)
+        est_file = read_pose_file(e)
+        if est_file.frames[-1] >= len(gt_poses):
+            raise InputError(f"{e}: frame {est_file.frames[-1]} is beyond the {len(gt_poses)} "
+                             f"ground-truth poses of {g}")
+        if len(est_file.frames) < 2:
+            raise InputError(f"{e}: at least two poses are needed")
+        results[name] = evaluate(gt_poses, est_file.poses, est_file.frames, alignment)
+    return FileEvaluation(alignment=alignment, sequences=results)
+
+
+def write_json(path: PathLike, result: FileEvaluation) -> None:
+    """Write :meth:`FileEvaluation.to_dict` as indented JSON, atomically."""
+    write_text_atomic(path, json.dumps(result.to_dict(), indent=2) + "\n")
+
+
+def write_plots(folder: PathLike, result: FileEvaluation) -> list[Path]:
+    """Per sequence: ``NN_trajectory.png`` (top view) and ``NN_segments.png``; returns the paths."""
+    from vodrnn.evaluation import plots  # matplotlib costs 0.5 s to import: only when plotting
+
+    folder = Path(folder)
+    written = []
+    for name, ev in result.sequences.items():
+        traj, seg = folder / f"{name}_trajectory.png", folder / f"{name}_segments.png"
+        plots.plot_trajectories(traj, ev.gt, {"estimate": ev.est},
+                                title=f"sequence {name} ({result.alignment.value} alignment)")
+        plots.plot_segment_errors(seg, {"estimate": ev.segments}, title=f"sequence {name}")
+        written += [traj, seg]
+    return written

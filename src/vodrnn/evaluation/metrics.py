@@ -1,0 +1,234 @@
+"""Trajectory metrics: KITTI devkit segment errors, ATE, RPE and the paper's RMSEs.
+
+Pure functions on arrays, no I/O.  The semantics follow the KITTI odometry devkit
+and the widely used kitti-odom-eval toolbox, so that figures agree with published
+ones to floating-point precision:
+
+1. Both trajectories are expressed relative to the first *estimated* frame
+   (``T_0^-1 T_k`` for the estimate and for the ground truth at that frame).
+2. An optional alignment of the estimate (:class:`Alignment`).
+3. Segment errors: for every first frame 0, 10, 20, ... and every length 100 ..
+   800 m of ground-truth path, the last frame is the first whose path distance
+   exceeds start + length; the error pose is
+   ``E = (T_est,f^-1 T_est,l)^-1 (T_gt,f^-1 T_gt,l)``; segments whose first or
+   last frame has no estimate are skipped.  ``t_rel`` is the mean of |t_E| / length,
+   ``r_rel`` the mean of angle(E) / length.
+4. ATE: RMSE of the position differences; RPE: mean over consecutive frame pairs
+   of the translation norm and angle of ``(T_gt,k^-1 T_gt,k+1)^-1 (T_est,k^-1 T_est,k+1)``.
+
+General matrix inverses are used (as the devkit does), not the rigid-body shortcut:
+published files are rounded to 9 digits, and small rotation errors computed through
+``acos`` are sensitive to that difference.
+
+The paper's ``rmse_rot_deg`` and ``rmse_trans_m`` are computed on the trajectories
+of step 1 *without* alignment, whatever ``alignment`` is (the paper aligns nothing);
+``rmse_trans_m`` therefore equals ``ate_m`` when ``alignment`` is ``none``.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vodrnn.geometry import matrix_to_rotvec, rotation_angle, umeyama
+
+FloatArray = NDArray[np.float64]
+
+#: Segment lengths of the KITTI devkit [m].
+SEGMENT_LENGTHS = (100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0)
+#: A segment starts every this many frames.
+SEGMENT_STEP = 10
+
+
+class Alignment(str, enum.Enum):
+    """How the estimate is aligned to the ground truth before the metrics.
+
+    NONE: no alignment (after expressing both relative to the first estimated frame).
+    SCALE: one least-squares scale on the positions, ``s = sum(p_est . p_gt) / sum(|p_est|^2)``.
+    SCALE_7DOF: the scale of an Umeyama Sim(3) fit of the positions, applied alone.
+    SE3 ("6dof"): Umeyama SE(3) alignment of the positions, applied to the poses.
+    SIM3 ("7dof"): Umeyama Sim(3) alignment of the positions, applied to the poses.
+    """
+
+    NONE = "none"
+    SCALE = "scale"
+    SCALE_7DOF = "scale_7dof"
+    SE3 = "6dof"
+    SIM3 = "7dof"
+
+
+@dataclass(frozen=True)
+class SegmentErrors:
+    """Devkit segment errors, one entry a segment.
+
+    Attributes
+    ----------
+    first_frame : (S,) int, length_m : (S,) segment length [m],
+    t_err : (S,) translation error per metre [m/m], r_err : (S,) rotation error per metre [rad/m].
+    """
+
+    first_frame: NDArray[np.int64]
+    length_m: FloatArray
+    t_err: FloatArray
+    r_err: FloatArray
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Result of :func:`evaluate` for one sequence.
+
+    Attributes
+    ----------
+    metrics : dict of the figures (keys in :data:`METRIC_KEYS`).
+    frames : (M,) frame indices evaluated.
+    gt, est : (M, 4, 4) ground truth and aligned estimate of those frames, relative to the first.
+    segments : the devkit segment errors.
+    """
+
+    metrics: dict[str, float]
+    frames: NDArray[np.int64]
+    gt: FloatArray
+    est: FloatArray
+    segments: SegmentErrors
+
+
+METRIC_KEYS = ("t_rel_percent", "r_rel_deg_per_100m", "ate_m", "rpe_trans_m", "rpe_rot_deg",
+               "rmse_rot_deg", "rmse_trans_m", "distance_m", "frames")
+
+
+def path_distances(positions: ArrayLike) -> FloatArray:
+    """Cumulative path length [m] along positions (N, 3), starting at 0."""
+    p = np.asarray(positions, dtype=np.float64)
+    steps = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    return np.concatenate([[0.0], np.cumsum(steps)])
+
+
+def _rebase(T: FloatArray, origin: FloatArray) -> FloatArray:
+    return np.linalg.inv(origin) @ T
+
+
+def align(gt: FloatArray, est: FloatArray, alignment: Alignment | str) -> FloatArray:
+    """Align estimated poses (M, 4, 4) to ground-truth poses (M, 4, 4) of the same frames."""
+    alignment = Alignment(alignment)
+    est = est.copy()
+    if alignment is Alignment.NONE:
+        return est
+    p_est, p_gt = est[:, :3, 3], gt[:, :3, 3]
+    if alignment is Alignment.SCALE:
+        est[:, :3, 3] *= np.sum(p_est * p_gt) / np.sum(p_est**2)
+        return est
+    R, t, s = umeyama(p_est, p_gt, with_scale=alignment is not Alignment.SE3)
+    est[:, :3, 3] *= s
+    if alignment is not Alignment.SCALE_7DOF:
+        A = np.eye(4)
+        A[:3, :3], A[:3, 3] = R, t
+        est = A @ est
+    return est
+
+
+def segment_errors(gt_full: FloatArray, est_full: FloatArray, present: NDArray[np.bool_],
+                   lengths: tuple[float, ...] = SEGMENT_LENGTHS,
+                   step: int = SEGMENT_STEP) -> SegmentErrors:
+    """KITTI devkit segment errors.
+
+    Parameters
+    ----------
+    gt_full : (N, 4, 4) ground truth of every frame of the sequence.
+    est_full : (N, 4, 4) estimate, any value where ``present`` is False.
+    present : (N,) bool, frames that have an estimate.
+    """
+    dist = path_distances(gt_full[:, :3, 3])
+    first = np.arange(0, len(gt_full), step)
+    firsts, lens, lasts = [], [], []
+    for length in lengths:
+        # dist is non-decreasing: the first index whose distance exceeds start + length
+        last = np.searchsorted(dist, dist[first] + length, side="right")
+        ok = last < len(dist)
+        ok[ok] &= present[first[ok]] & present[last[ok]]
+        firsts.append(first[ok])
+        lasts.append(last[ok])
+        lens.append(np.full(ok.sum(), length))
+    f, l, L = np.concatenate(firsts), np.concatenate(lasts), np.concatenate(lens)
+    order = np.lexsort((L, f))  # the devkit's order: by first frame, then length
+    f, l, L = f[order], l[order], L[order]
+    d_gt = np.linalg.inv(gt_full[f]) @ gt_full[l]
+    d_est = np.linalg.inv(est_full[f]) @ est_full[l]
+    E = np.linalg.inv(d_est) @ d_gt
+    return SegmentErrors(first_frame=f.astype(np.int64), length_m=L,
+                         t_err=np.linalg.norm(E[:, :3, 3], axis=1) / L,
+                         r_err=rotation_angle(E[:, :3, :3]) / L)
+
+
+def evaluate(gt_poses: ArrayLike, est_poses: ArrayLike, est_frames: ArrayLike | None = None,
+             alignment: Alignment | str = Alignment.NONE) -> Evaluation:
+    """Evaluate an estimated trajectory against the ground truth of its sequence.
+
+    Parameters
+    ----------
+    gt_poses : (N, 4, 4) ground-truth T_wc of every frame [m].
+    est_poses : (M, 4, 4) estimated T_wc [m].
+    est_frames : (M,) increasing frame indices of the estimate; default 0..M-1.
+    alignment : see :class:`Alignment`.
+
+    Returns
+    -------
+    Evaluation
+        ``metrics`` holds t_rel_percent [%], r_rel_deg_per_100m [deg/100 m], ate_m,
+        rpe_trans_m [m], rpe_rot_deg [deg], rmse_rot_deg [deg], rmse_trans_m [m],
+        distance_m (GT path over the evaluated frames) and frames (count).
+    """
+    gt_all = np.asarray(gt_poses, dtype=np.float64)
+    est = np.asarray(est_poses, dtype=np.float64)
+    frames = np.arange(len(est)) if est_frames is None else np.asarray(est_frames, dtype=np.int64)
+    if len(frames) != len(est) or len(est) < 2:
+        raise ValueError(f"need >= 2 estimated poses with one frame index each, got "
+                         f"{len(est)} poses and {len(frames)} indices")
+    if frames.min() < 0 or frames.max() >= len(gt_all) or np.any(np.diff(frames) <= 0):
+        raise ValueError(f"estimated frame indices must increase within 0..{len(gt_all) - 1}")
+    gt_full = _rebase(gt_all, gt_all[frames[0]])
+    est = _rebase(est, est[0])
+    gt = gt_full[frames]
+    est_aligned = align(gt, est, alignment)
+
+    est_full = np.repeat(np.eye(4)[None], len(gt_full), axis=0)
+    est_full[frames] = est_aligned
+    present = np.zeros(len(gt_full), dtype=bool)
+    present[frames] = True
+    seg = segment_errors(gt_full, est_full, present)
+
+    pair = np.flatnonzero(np.diff(frames) == 1)
+    rel_gt = np.linalg.inv(gt[pair]) @ gt[pair + 1]
+    rel_est = np.linalg.inv(est_aligned[pair]) @ est_aligned[pair + 1]
+    rel_err = np.linalg.inv(rel_gt) @ rel_est
+
+    # the paper's orientation error: well-conditioned angle (the trace formula loses
+    # ~0.02 deg to the 7-digit rounding of KITTI rotations near zero error)
+    rot_err = np.linalg.norm(matrix_to_rotvec(np.swapaxes(gt[:, :3, :3], 1, 2) @ est[:, :3, :3]), axis=1)
+    metrics = {
+        "t_rel_percent": 100.0 * float(np.mean(seg.t_err)) if len(seg.t_err) else float("nan"),
+        "r_rel_deg_per_100m": float(np.degrees(np.mean(seg.r_err)) * 100.0) if len(seg.r_err) else float("nan"),
+        "ate_m": float(np.sqrt(np.mean(np.sum((gt[:, :3, 3] - est_aligned[:, :3, 3]) ** 2, axis=1)))),
+        "rpe_trans_m": float(np.mean(np.linalg.norm(rel_err[:, :3, 3], axis=1))) if len(pair) else float("nan"),
+        "rpe_rot_deg": float(np.degrees(np.mean(rotation_angle(rel_err[:, :3, :3])))) if len(pair) else float("nan"),
+        "rmse_rot_deg": float(np.degrees(np.sqrt(np.mean(rot_err**2)))),
+        "rmse_trans_m": float(np.sqrt(np.mean(np.sum((gt[:, :3, 3] - est[:, :3, 3]) ** 2, axis=1)))),
+        "distance_m": float(path_distances(gt[:, :3, 3])[-1]),
+        "frames": float(len(frames)),
+    }
+    return Evaluation(metrics=metrics, frames=frames, gt=gt, est=est_aligned, segments=seg)
+
+
+def mean_metrics(per_sequence: dict[str, dict[str, float]]) -> dict[str, float]:
+    """Unweighted mean of each metric over sequences (NaNs ignored; frames and distance summed)."""
+    out: dict[str, float] = {}
+    for key in METRIC_KEYS:
+        values = np.array([m[key] for m in per_sequence.values()], dtype=np.float64)
+        if key in ("distance_m", "frames"):
+            out[key] = float(values.sum())
+        else:
+            finite = values[np.isfinite(values)]
+            out[key] = float(finite.mean()) if finite.size else float("nan")
+    return out

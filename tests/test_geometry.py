@@ -1,0 +1,79 @@
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+from scipy.spatial.transform import Rotation
+
+from vodrnn import geometry as g
+
+rotvecs = arrays(np.float64, 3, elements=st.floats(-3.0, 3.0))
+
+
+@given(rotvecs)
+def test_rotvec_matrix_round_trip(xi):
+    R = g.rotvec_to_matrix(xi)
+    assert np.allclose(R @ R.T, np.eye(3), atol=1e-12)
+    assert np.allclose(g.rotvec_to_matrix(g.matrix_to_rotvec(R)), R, atol=1e-9)
+
+
+@given(arrays(np.float64, 3, elements=st.floats(-1.7, 1.7)))  # norm < pi: no wrap-around
+def test_rotation_angle_is_rotvec_norm(xi):
+    assert g.rotation_angle(g.rotvec_to_matrix(xi)) == pytest.approx(np.linalg.norm(xi), abs=1e-6)
+
+
+def test_batched_shapes():
+    xi = np.random.default_rng(0).normal(size=(5, 7, 3)) * 0.3
+    R = g.rotvec_to_matrix(xi)
+    assert R.shape == (5, 7, 3, 3)
+    assert np.allclose(g.matrix_to_rotvec(R), xi)
+
+
+def random_trajectory(n, seed=0):
+    rng = np.random.default_rng(seed)
+    R = Rotation.from_rotvec(rng.normal(size=(n, 3)) * 0.5).as_matrix()
+    return g.make_pose(R, rng.normal(size=(n, 3)) * 10)
+
+
+def test_inverse_and_relative_poses():
+    T = random_trajectory(6)
+    assert np.allclose(g.inverse_pose(T) @ T, np.eye(4), atol=1e-12)
+    rel = g.relative_poses(T)
+    assert rel.shape == (5, 4, 4)
+    assert np.allclose(T[:-1] @ rel, T[1:], atol=1e-12)
+
+
+def test_integrate_inverts_relative_poses():
+    """Integrating the true increments (rotation, unit direction in camera k, length) gives T back."""
+    T = random_trajectory(20, seed=1)
+    rel = g.relative_poses(T)
+    # displacement of camera k seen in camera k: R_rel^T t_rel
+    d = np.einsum("kji,kj->ki", rel[:, :3, :3], rel[:, :3, 3])
+    scales = np.linalg.norm(rel[:, :3, 3], axis=1)
+    out = g.integrate(g.matrix_to_rotvec(rel[:, :3, :3]), d, scales, start=T[0])
+    assert np.allclose(out, T, atol=1e-9)
+
+
+def test_integrate_checks_shapes():
+    with pytest.raises(ValueError):
+        g.integrate(np.zeros((3, 3)), np.zeros((2, 3)), np.ones(3))
+
+
+@settings(deadline=None)
+@given(st.integers(0, 1000), st.booleans())
+def test_umeyama_recovers_similarity(seed, with_scale):
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(30, 3)) * 5
+    R = Rotation.random(random_state=seed).as_matrix()
+    s = 2.5 if with_scale else 1.0
+    t = rng.normal(size=3)
+    y = s * x @ R.T + t
+    R_hat, t_hat, s_hat = g.umeyama(x, y, with_scale)
+    assert np.allclose(R_hat, R, atol=1e-8)
+    assert np.allclose(t_hat, t, atol=1e-7)
+    assert s_hat == pytest.approx(s)
+
+
+def test_rebase_starts_at_identity():
+    T = random_trajectory(4, seed=3)
+    assert np.allclose(g.rebase(T)[0], np.eye(4), atol=1e-12)

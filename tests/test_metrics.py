@@ -1,0 +1,156 @@
+"""The evaluator against published figures and against a plain re-statement of the devkit."""
+
+import bisect
+import json
+
+import numpy as np
+import pytest
+
+from vodrnn.cli import main
+from vodrnn.datasets.kitti import read_pose_file, read_poses, write_poses
+from vodrnn.evaluation.metrics import Alignment, evaluate
+from vodrnn.geometry import umeyama
+
+
+def oracle(gt_all, est_poses, est_frames, alignment):
+    """The kitti-odom-eval semantics written out frame by frame with dicts (slow and plain)."""
+    pred = {int(f): T for f, T in zip(est_frames, est_poses)}
+    f0 = int(est_frames[0])
+    inv_p0, inv_g0 = np.linalg.inv(pred[f0]), np.linalg.inv(gt_all[f0])
+    pred = {f: inv_p0 @ T for f, T in pred.items()}
+    gt = {f: inv_g0 @ T for f, T in enumerate(gt_all)}
+    keys = sorted(pred)
+    if alignment == "scale":
+        x = np.array([pred[f][:3, 3] for f in keys])
+        y = np.array([gt[f][:3, 3] for f in keys])
+        s = np.sum(x * y) / np.sum(x * x)
+        for f in keys:
+            pred[f] = pred[f].copy()
+            pred[f][:3, 3] *= s
+    elif alignment != "none":
+        x = np.array([pred[f][:3, 3] for f in keys])
+        y = np.array([gt[f][:3, 3] for f in keys])
+        R, t, s = umeyama(x, y, alignment != "6dof")
+        A = np.eye(4)
+        A[:3, :3], A[:3, 3] = R, t
+        for f in keys:
+            T = pred[f].copy()
+            T[:3, 3] *= s
+            pred[f] = A @ T if alignment in ("6dof", "7dof") else T
+    dist = [0.0]
+    for i in range(1, len(gt)):
+        dist.append(dist[-1] + np.linalg.norm(gt[i][:3, 3] - gt[i - 1][:3, 3]))
+    t_errs, r_errs = [], []
+    for first in range(0, len(gt), 10):
+        for length in range(100, 900, 100):
+            last = bisect.bisect_right(dist, dist[first] + length)
+            if last >= len(dist) or first not in pred or last not in pred:
+                continue
+            E = np.linalg.inv(np.linalg.inv(pred[first]) @ pred[last]) @ (np.linalg.inv(gt[first]) @ gt[last])
+            t_errs.append(np.linalg.norm(E[:3, 3]) / length)
+            r_errs.append(np.arccos(max(min(0.5 * (np.trace(E[:3, :3]) - 1), 1.0), -1.0)) / length)
+    ate = np.sqrt(np.mean([np.sum((gt[f][:3, 3] - pred[f][:3, 3]) ** 2) for f in keys]))
+    rpe_t, rpe_r = [], []
+    for f in keys:
+        if f + 1 in pred:
+            E = np.linalg.inv(np.linalg.inv(gt[f]) @ gt[f + 1]) @ (np.linalg.inv(pred[f]) @ pred[f + 1])
+            rpe_t.append(np.linalg.norm(E[:3, 3]))
+            rpe_r.append(np.arccos(max(min(0.5 * (np.trace(E[:3, :3]) - 1), 1.0), -1.0)))
+    return {"t_rel_percent": 100 * np.mean(t_errs), "r_rel_deg_per_100m": np.degrees(np.mean(r_errs)) * 100,
+            "ate_m": ate, "rpe_trans_m": np.mean(rpe_t), "rpe_rot_deg": np.degrees(np.mean(rpe_r))}
+
+
+def test_orb_slam2_on_00_matches_published_figures(kitti_poses_dir, published_results):
+    gt = read_poses(kitti_poses_dir / "00.txt")
+    est = read_pose_file(published_results / "orb_kitti00" / "00.txt")
+    m = evaluate(gt, est.poses, est.frames).metrics
+    assert m["t_rel_percent"] == pytest.approx(0.6997, abs=5e-5)
+    assert m["r_rel_deg_per_100m"] == pytest.approx(0.2533, abs=5e-5)
+    assert m["ate_m"] == pytest.approx(7.790, abs=5e-4)
+    assert m["rmse_trans_m"] == m["ate_m"]
+    assert m["frames"] == 4541
+    assert m["distance_m"] == pytest.approx(3724.19, abs=0.01)
+
+
+def test_sptam_on_00_matches_published_figures(kitti_poses_dir, published_results):
+    gt = read_poses(kitti_poses_dir / "00.txt")
+    est = read_pose_file(published_results / "sptam_kitti00" / "00.txt")
+    m = evaluate(gt, est.poses, est.frames).metrics
+    assert m["t_rel_percent"] == pytest.approx(1.487, abs=5e-4)
+    assert m["r_rel_deg_per_100m"] == pytest.approx(0.558, abs=5e-4)
+
+
+@pytest.mark.parametrize("folder", ["dfvo_example_0", "dfvo_example_1"])
+@pytest.mark.parametrize("seq", ["09", "10"])
+@pytest.mark.parametrize("alignment", [a.value for a in Alignment])
+def test_agrees_with_plain_devkit_statement(kitti_poses_dir, published_results, folder, seq, alignment):
+    gt = read_poses(kitti_poses_dir / f"{seq}.txt")
+    est = read_pose_file(published_results / folder / f"{seq}.txt")
+    ours = evaluate(gt, est.poses, est.frames, alignment).metrics
+    ref = oracle(gt, est.poses, est.frames, alignment)
+    for key, value in ref.items():
+        assert ours[key] == pytest.approx(value, rel=1e-9), key
+
+
+@pytest.mark.parametrize("folder", ["dfvo_example_0", "dfvo_example_1"])
+def test_published_dfvo_results_are_plausible(kitti_poses_dir, published_results, folder):
+    """A learned mono VO with Sim(3) alignment: a few percent drift, a fraction of a degree per 100 m."""
+    for seq in ("09", "10"):
+        gt = read_poses(kitti_poses_dir / f"{seq}.txt")
+        est = read_pose_file(published_results / folder / f"{seq}.txt")
+        m = evaluate(gt, est.poses, est.frames, "7dof").metrics
+        assert 0.5 < m["t_rel_percent"] < 10
+        assert 0.05 < m["r_rel_deg_per_100m"] < 2
+        assert m["ate_m"] < 30
+        assert m["frames"] == len(est.frames)
+
+
+def test_indexed_file_skips_frames(kitti_poses_dir, published_results):
+    est = read_pose_file(published_results / "dfvo_example_0" / "10.txt")
+    assert est.frames[0] == 4  # frames 0-3 missing: the evaluation starts at frame 4
+    gt = read_poses(kitti_poses_dir / "10.txt")
+    ev = evaluate(gt, est.poses, est.frames)
+    assert ev.frames[0] == 4 and np.allclose(ev.gt[0], np.eye(4), atol=1e-9)
+
+
+def test_perfect_estimate_has_zero_error(kitti_poses_dir):
+    gt = read_poses(kitti_poses_dir / "07.txt")
+    for alignment in Alignment:
+        m = evaluate(gt, gt, alignment=alignment).metrics
+        for key in ("t_rel_percent", "r_rel_deg_per_100m", "ate_m", "rpe_trans_m", "rmse_rot_deg"):
+            assert m[key] < 1e-6, (alignment, key)
+
+
+def test_scale_alignment_removes_a_global_scale(kitti_poses_dir):
+    gt = read_poses(kitti_poses_dir / "07.txt")
+    est = gt.copy()
+    est[:, :3, 3] *= 0.37
+    assert evaluate(gt, est).metrics["ate_m"] > 10
+    for alignment in ("scale", "scale_7dof", "7dof"):
+        assert evaluate(gt, est, alignment=alignment).metrics["ate_m"] < 1e-6
+
+
+def test_cli_eval_json_plots_and_errors(tmp_path, kitti_poses_dir, capsys):
+    gt_dir, est_dir = tmp_path / "gt", tmp_path / "est"
+    gt = read_poses(kitti_poses_dir / "04.txt")
+    write_poses(gt_dir / "04.txt", gt)
+    est = gt.copy()
+    est[:, :3, 3] *= 1.02
+    write_poses(est_dir / "04.txt", est)
+    rc = main(["eval", "--gt", str(gt_dir), "--est", str(est_dir), "--json", str(tmp_path / "r.json"),
+               "--plots", str(tmp_path / "plots")])
+    assert rc == 0
+    data = json.loads((tmp_path / "r.json").read_text())
+    assert data["alignment"] == "none"
+    assert set(data["sequences"]) == {"04"}
+    assert data["sequences"]["04"]["t_rel_percent"] == pytest.approx(2.0, abs=0.05)
+    assert data["mean"]["frames"] == 271
+    assert (tmp_path / "plots" / "04_trajectory.png").stat().st_size > 1000
+    assert (tmp_path / "plots" / "04_segments.png").exists()
+
+    capsys.readouterr()
+    (est_dir / "04.txt").write_text("1 2 3\n")
+    assert main(["eval", "--gt", str(gt_dir), "--est", str(est_dir)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "04.txt:1: 3 columns" in err and "Traceback" not in err
+    assert main(["eval", "--gt", str(gt_dir), "--est", str(tmp_path / "missing")]) == 2
