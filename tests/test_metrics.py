@@ -60,24 +60,22 @@ def oracle(gt_all, est_poses, est_frames, alignment):
             "ate_m": ate, "rpe_trans_m": np.mean(rpe_t), "rpe_rot_deg": np.degrees(np.mean(rpe_r))}
 
 
-def test_orb_slam2_on_00_matches_published_figures(kitti_poses_dir, published_results):
+@pytest.mark.parametrize("folder, t_rel, r_rel, ate", [
+    ("orb_kitti00", 0.6997, 0.2533, 7.790),  # figures in ../shared/README.md (devkit definitions)
+    ("sptam_kitti00", 1.487, 0.558, None),
+])
+def test_published_slam_results_on_00(kitti_poses_dir, published_results, folder, t_rel, r_rel, ate):
     gt = read_poses(kitti_poses_dir / "00.txt")
-    est = read_pose_file(published_results / "orb_kitti00" / "00.txt")
+    est = read_pose_file(published_results / folder / "00.txt")
     m = evaluate(gt, est.poses, est.frames).metrics
-    assert m["t_rel_percent"] == pytest.approx(0.6997, abs=5e-5)
-    assert m["r_rel_deg_per_100m"] == pytest.approx(0.2533, abs=5e-5)
-    assert m["ate_m"] == pytest.approx(7.790, abs=5e-4)
+    tol = 0.5 * 10.0 ** -(len(str(t_rel).split(".")[1]))  # half a unit of the last published digit
+    assert m["t_rel_percent"] == pytest.approx(t_rel, abs=tol)
+    assert m["r_rel_deg_per_100m"] == pytest.approx(r_rel, abs=tol)
+    if ate is not None:
+        assert m["ate_m"] == pytest.approx(ate, abs=5e-4)
     assert m["rmse_trans_m"] == m["ate_m"]
     assert m["frames"] == 4541
     assert m["distance_m"] == pytest.approx(3724.19, abs=0.01)
-
-
-def test_sptam_on_00_matches_published_figures(kitti_poses_dir, published_results):
-    gt = read_poses(kitti_poses_dir / "00.txt")
-    est = read_pose_file(published_results / "sptam_kitti00" / "00.txt")
-    m = evaluate(gt, est.poses, est.frames).metrics
-    assert m["t_rel_percent"] == pytest.approx(1.487, abs=5e-4)
-    assert m["r_rel_deg_per_100m"] == pytest.approx(0.558, abs=5e-4)
 
 
 @pytest.mark.parametrize("folder", ["dfvo_example_0", "dfvo_example_1"])
