@@ -6,7 +6,9 @@ from pathlib import Path
 
 import pytest
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+# ../shared beside the repository (helper worktrees one level deeper find it one level up)
+SHARED = next((p / "shared" for p in Path(__file__).resolve().parents[1:4] if (p / "shared").is_dir()),
+              Path(__file__).resolve().parents[1].parent / "shared")
 
 
 def shared_path(*parts: str) -> Path:
@@ -17,19 +19,19 @@ def shared_path(*parts: str) -> Path:
     return path
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def kitti_poses_dir() -> Path:
     """Folder of the real KITTI ground-truth poses 00.txt .. 10.txt."""
     return shared_path("kitti", "poses")
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def real_snippet() -> Path:
     """Root of the 51 real KITTI frames of sequence 06 (KITTI layout)."""
     return shared_path("kitti", "real_snippet")
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def published_results() -> Path:
     """Folder of trajectories published by others on KITTI."""
     return shared_path("reference", "published_results")
