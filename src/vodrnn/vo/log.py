@@ -60,8 +60,9 @@ class FrameStatus(enum.IntEnum):
     OK: motion estimated from the essential matrix.
     TOO_FEW_MATCHES: fewer matches than the five-point solver needs robustly;
         fallback: the previous increment is repeated (constant-velocity model).
-    DEGENERATE: essential matrix failed or too few inliers (e.g. no motion);
-        fallback as above.
+    DEGENERATE: essential matrix failed or too few inliers; fallback as above.
+        When the matches barely move (duplicate frame, standstill) the camera is
+        taken as still: zero rotation, previous direction.
     FALLBACK: the estimate was rejected by a sanity check (e.g. implausible
         rotation jump); fallback as above.
     """

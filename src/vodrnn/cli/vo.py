@@ -1,0 +1,43 @@
+"""``vodrnn vo``: run the monocular VO on KITTI-layout sequences and write VO logs and trajectories."""
+
+from __future__ import annotations
+
+import argparse
+
+from vodrnn.cli._progress import progress_bar
+from vodrnn.vo.batch import log_path, parse_frames, poses_path, run_many
+from vodrnn.vo.config import DETECTORS, VOConfig
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``vo`` sub-command."""
+    p = subparsers.add_parser(
+        "vo", help="run the monocular VO on sequences",
+        description="Run the monocular VO and write OUT/logs/NN.npz and OUT/vo_poses/NN.txt "
+                    "(ground-truth scale, first pose = ground-truth pose of the first frame). "
+                    "Logs made with the same configuration and frames are reused.")
+    p.add_argument("--dataset", required=True, metavar="ROOT", help="KITTI odometry root")
+    p.add_argument("--seq", required=True, nargs="+", metavar="NN", help="sequence names")
+    p.add_argument("--frames", type=parse_frames, metavar="A:B", help="frames A to B-1 (default: all)")
+    p.add_argument("--detector", choices=DETECTORS, help="feature back end (overrides --config)")
+    p.add_argument("--config", metavar="FILE", help="VO options in TOML (flat or under [vo])")
+    p.add_argument("--workers", type=int, metavar="N", help="parallel processes (default: one per core)")
+    p.add_argument("--out", required=True, metavar="OUT", help="output folder")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the VO on every requested sequence; returns the exit code."""
+    config = VOConfig.from_toml(args.config) if args.config else VOConfig()
+    if args.detector:
+        config = config.replace(detector=args.detector)
+    frames_done: dict[str, tuple[int, int]] = {}
+    with progress_bar("vo") as bar:
+        def report(seq: str, done: int, total: int) -> None:
+            frames_done[seq] = (done, total)
+            bar(sum(d for d, _ in frames_done.values()), sum(t for _, t in frames_done.values()))
+
+        run_many(args.dataset, args.seq, config, args.out, args.frames, args.workers, report)
+    for seq in args.seq:
+        print(f"{seq}: {log_path(args.out, seq)}  {poses_path(args.out, seq)}")
+    return 0

@@ -1,0 +1,108 @@
+"""The VO pipeline: accuracy on real KITTI frames, hard frames, the log it writes."""
+
+import numpy as np
+import pytest
+
+from vodrnn.datasets.kitti import Sequence
+from vodrnn.geometry import relative_poses, rotation_angle
+from vodrnn.vo.config import PRESETS, VOConfig
+from vodrnn.vo.log import FrameStatus, VOLog
+from vodrnn.vo.pipeline import STAGES, MonocularVO
+
+
+def trajectory_rmse(est: np.ndarray, gt: np.ndarray) -> tuple[float, float]:
+    """(rotation RMSE [deg], position RMSE [m]) of poses (N, 4, 4), no alignment."""
+    ang = np.degrees(rotation_angle(np.swapaxes(gt[:, :3, :3], 1, 2) @ est[:, :3, :3]))
+    pos = np.linalg.norm(gt[:, :3, 3] - est[:, :3, 3], axis=1)
+    return float(np.sqrt(np.mean(ang ** 2))), float(np.sqrt(np.mean(pos ** 2)))
+
+
+@pytest.fixture(scope="module")
+def seq(snippet_root):
+    return Sequence(snippet_root, "06")
+
+
+@pytest.fixture(scope="module")
+def default_log(seq):
+    return MonocularVO(seq.calibration, VOConfig()).run(seq)
+
+
+def test_default_configuration_meets_accuracy_target(seq, default_log):
+    rot_deg, trans_m = trajectory_rmse(default_log.trajectory(), seq.poses)
+    assert rot_deg <= 1.0, rot_deg
+    assert trans_m <= 0.5, trans_m
+    assert np.all(default_log.status == FrameStatus.OK)
+
+
+def test_log_contents_and_round_trip(seq, default_log, tmp_path):
+    log = default_log
+    assert len(log) == len(seq) - 1
+    assert np.array_equal(log.frames, np.arange(len(seq)))
+    assert np.allclose(np.linalg.norm(log.direction, axis=1), 1.0)
+    gt_steps = np.linalg.norm(relative_poses(seq.poses)[:, :3, 3], axis=1)
+    assert np.allclose(log.scale, gt_steps)
+    assert np.all(log.n_inliers <= log.n_matches) and np.all(log.n_matches <= log.n_keypoints)
+    # the car drives forward: features flow downwards on average below the horizon, rms >= |mean|
+    assert np.all(log.moments[:, 6:] >= np.abs(log.moments[:, :2]) - 1e-9)
+    assert log.header["stages"] == list(STAGES) and log.time_ms.shape == (len(log), len(STAGES))
+    assert np.allclose(log.header["start_pose"], seq.poses[0])
+    assert VOConfig.from_dict(log.header["config"]) == VOConfig()
+    log.save(tmp_path / "06.npz")
+    back = VOLog.load(tmp_path / "06.npz")
+    assert back.header == {**log.header, "format": back.header["format"]}
+    for name in ("rotvec", "direction", "scale", "moments", "n_inliers", "status", "time_ms", "frames"):
+        assert np.array_equal(getattr(back, name), getattr(log, name))
+    assert np.allclose(back.trajectory(), log.trajectory())
+
+
+def test_frames_subrange_starts_at_its_ground_truth_pose(seq):
+    log = MonocularVO(seq.calibration, VOConfig()).run(seq, frames=range(10, 16))
+    assert np.array_equal(log.frames, np.arange(10, 16))
+    assert np.allclose(log.trajectory()[0], seq.poses[10])
+    rot_deg, trans_m = trajectory_rmse(log.trajectory(), seq.poses[10:16])
+    assert rot_deg < 0.3 and trans_m < 0.1
+
+
+@pytest.mark.parametrize("detector", ["klt", "orb"])
+def test_hard_frames_give_status_and_the_run_goes_on(seq, detector):
+    real = [seq.image(i) for i in range(4)]
+    black = np.zeros_like(real[0])
+    flat = np.full_like(real[0], 128)
+    sparse = np.zeros_like(real[0])
+    sparse[150:190, 600:640] = 255  # one square: a handful of corners
+    sparse_moved = np.roll(sparse, 3, axis=1)
+    vo = MonocularVO(seq.calibration, VOConfig(detector=detector, n_features=800))
+    stream = [real[0], real[1], black, flat, real[2], real[2], sparse, sparse_moved, real[3]]
+    results = [vo.step(img) for img in stream]
+    assert results[0] is None
+    status = [r.status for r in results[1:]]
+    assert status == [FrameStatus.OK,               # real 0 -> 1
+                      FrameStatus.TOO_FEW_MATCHES,  # 1 -> black
+                      FrameStatus.TOO_FEW_MATCHES,  # black -> textureless
+                      FrameStatus.TOO_FEW_MATCHES,  # textureless -> real 2
+                      FrameStatus.DEGENERATE,       # duplicate frame
+                      FrameStatus.TOO_FEW_MATCHES,  # real 2 -> sparse
+                      FrameStatus.TOO_FEW_MATCHES,  # sparse -> sparse moved: a few corners only
+                      FrameStatus.TOO_FEW_MATCHES]  # sparse -> real 3
+    ok = results[1]
+    for r in results[2:5]:  # fallback: the previous increment repeated
+        assert np.array_equal(r.rotvec, ok.rotvec) and np.array_equal(r.direction, ok.direction)
+    assert np.array_equal(results[5].rotvec, np.zeros(3))  # duplicate frame: standing still
+    assert results[5].n_matches > 100 and results[5].n_inliers == 0
+    assert results[2].n_keypoints == 0 and np.array_equal(results[2].moments, np.zeros(8))
+    assert vo.step(seq.image(4)).status == FrameStatus.OK  # recovers
+
+
+def test_implausible_rotation_is_replaced_by_the_fallback(seq):
+    vo = MonocularVO(seq.calibration, VOConfig(max_rotation_deg=1e-4))
+    results = [vo.step(seq.image(i)) for i in range(3)]
+    assert [r.status for r in results[1:]] == [FrameStatus.FALLBACK, FrameStatus.FALLBACK]
+    assert np.array_equal(results[1].rotvec, np.zeros(3)) and np.array_equal(results[1].direction, np.zeros(3))
+
+
+@pytest.mark.parametrize("name", ["fast", "orb", "akaze", "sift"])
+def test_other_configurations_track_the_start_of_the_snippet(seq, name):
+    log = MonocularVO(seq.calibration, PRESETS[name]).run(seq, frames=range(0, 8))
+    rot_deg, trans_m = trajectory_rmse(log.trajectory(), seq.poses[:8])
+    assert np.all(log.status == FrameStatus.OK)
+    assert rot_deg < 0.5 and trans_m < 0.2
