@@ -1,0 +1,112 @@
+"""``vodrnn vo`` and the cached batch runner on a few frames of the real snippet."""
+
+import shutil
+
+import numpy as np
+import pytest
+
+from vodrnn.cli import main
+from vodrnn.datasets.kitti import read_poses
+from vodrnn.errors import InputError
+from vodrnn.vo.batch import log_path, parse_frames, poses_path, run_many, run_vo
+from vodrnn.vo.config import VOConfig
+from vodrnn.vo.log import VOLog
+
+
+@pytest.fixture()
+def small_root(snippet_root, tmp_path):
+    """A copy of the first 6 frames of the snippet, as sequences 06 and 16."""
+    root = tmp_path / "kitti"
+    for name in ("06", "16"):
+        src, dst = snippet_root / "sequences" / "06", root / "sequences" / name
+        (dst / "image_0").mkdir(parents=True)
+        shutil.copy(src / "calib.txt", dst / "calib.txt")
+        for i in range(6):
+            shutil.copy(src / "image_0" / f"{i:06d}.png", dst / "image_0" / f"{i:06d}.png")
+        (dst / "times.txt").write_text("".join(f"{0.1 * i:.1f}\n" for i in range(6)))
+        (root / "poses").mkdir(exist_ok=True)
+        lines = (snippet_root / "poses" / "06.txt").read_text().splitlines()[:6]
+        (root / "poses" / f"{name}.txt").write_text("\n".join(lines) + "\n")
+    return root
+
+
+def test_cli_writes_logs_and_kitti_poses(small_root, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["vo", "--dataset", str(small_root), "--seq", "06", "16", "--frames", "1:5",
+                 "--out", str(out)]) == 0
+    gt = read_poses(small_root / "poses" / "06.txt")
+    for seq in ("06", "16"):
+        log = VOLog.load(log_path(out, seq))
+        assert list(log.frames) == [1, 2, 3, 4]
+        poses = read_poses(poses_path(out, seq))
+        assert poses.shape == (4, 4, 4)
+        assert np.allclose(poses[0], gt[1], atol=1e-8)
+        assert np.allclose(poses, log.trajectory(), atol=1e-8)
+        assert np.linalg.norm(poses[-1, :3, 3] - gt[4, :3, 3]) < 0.1
+    assert "frame/s" in capsys.readouterr().err
+
+
+def test_cli_detector_and_config_file(small_root, tmp_path):
+    cfg = tmp_path / "vo.toml"
+    cfg.write_text(VOConfig(n_features=500, ransac_threshold=0.8).to_toml())
+    out = tmp_path / "out"
+    assert main(["vo", "--dataset", str(small_root), "--seq", "06", "--frames", "0:3", "--detector", "orb",
+                 "--config", str(cfg), "--out", str(out)]) == 0
+    config = VOConfig.from_dict(VOLog.load(log_path(out, "06")).header["config"])
+    assert config == VOConfig(detector="orb", n_features=500, ransac_threshold=0.8)
+
+
+def test_existing_log_with_same_config_is_reused(small_root, tmp_path):
+    out = tmp_path / "out"
+    calls = []
+    first = run_vo(small_root, "06", VOConfig(), out, frames=(0, 4), progress=lambda d, t: calls.append(d))
+    assert calls == [1, 2, 3, 4]
+    mtime = log_path(out, "06").stat().st_mtime_ns
+    again = run_vo(small_root, "06", VOConfig(), out, frames=(0, 4), progress=lambda d, t: calls.append(d))
+    assert calls == [1, 2, 3, 4] and log_path(out, "06").stat().st_mtime_ns == mtime
+    assert np.array_equal(again.rotvec, first.rotvec)
+    other = run_vo(small_root, "06", VOConfig(n_features=400), out, frames=(0, 4))
+    assert other.header["config"]["n_features"] == 400
+    assert len(run_vo(small_root, "06", VOConfig(n_features=400), out, frames=(0, 3))) == 2
+
+
+def test_parallel_runs_match_serial_ones(small_root, tmp_path):
+    seen = set()
+    done = run_many(small_root, ["06", "16"], VOConfig(), tmp_path / "par", frames=(0, 4), workers=2,
+                    progress=lambda seq, d, t: seen.add((seq, d, t)))
+    assert sorted(done) == ["06", "16"] and ("06", 4, 4) in seen and ("16", 4, 4) in seen
+    serial = run_vo(small_root, "06", VOConfig(), tmp_path / "ser", frames=(0, 4))
+    parallel = VOLog.load(log_path(tmp_path / "par", "06"))
+    assert np.allclose(parallel.rotvec, serial.rotvec, atol=1e-9)
+    assert np.array_equal(parallel.status, serial.status)
+
+
+def test_truncated_image_is_an_error_naming_the_file(small_root, tmp_path, capsys):
+    bad = small_root / "sequences" / "06" / "image_0" / "000003.png"
+    bad.write_bytes(bad.read_bytes()[:200])
+    code = main(["vo", "--dataset", str(small_root), "--seq", "06", "--workers", "1", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and "000003.png" in err and "Traceback" not in err
+
+
+def test_missing_image_after_listing_is_reported(small_root, tmp_path):
+    from vodrnn.datasets.kitti import Sequence
+    from vodrnn.vo.pipeline import MonocularVO
+    seq = Sequence(small_root, "06")
+    seq.image_paths[2].unlink()
+    with pytest.raises(InputError, match="000002.png"):
+        MonocularVO(seq.calibration).run(seq)
+
+
+def test_bad_frames_and_config_are_input_errors(small_root, tmp_path):
+    with pytest.raises(InputError, match="--frames"):
+        parse_frames("3")
+    with pytest.raises(InputError, match="fewer than 2"):
+        run_vo(small_root, "06", VOConfig(), tmp_path, frames=(5, 9))
+    bad = tmp_path / "bad.toml"
+    bad.write_text('detector = "surf"\n')
+    with pytest.raises(InputError, match="bad.toml"):
+        VOConfig.from_toml(bad)
+    bad.write_text("n_feature = 3\n")
+    with pytest.raises(InputError, match="unknown VO option"):
+        VOConfig.from_toml(bad)
