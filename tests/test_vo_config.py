@@ -21,3 +21,5 @@ def test_invalid_values_are_rejected():
         VOConfig(detector="surf")
     with pytest.raises(ValueError):
         VOConfig(grid=(0, 3))
+    with pytest.raises(ValueError):
+        VOConfig(detect_scale=1.5)

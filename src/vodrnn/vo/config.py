@@ -30,6 +30,8 @@ class VOConfig:
     klt_window : Lucas-Kanade window side [px].
     klt_levels : pyramid levels above the full image.
     fb_threshold : forward-backward tracking error above which a track is dropped [px].
+    detect_scale : descriptor back ends detect on the image resized by this factor
+        (positions are mapped back to full resolution) [1].
     ratio : Lowe ratio test for descriptor matching (0 disables it).
     ransac_threshold : MSAC inlier threshold (Sampson distance) [px].
     ransac_confidence : MSAC confidence.
@@ -48,9 +50,10 @@ class VOConfig:
     corner: str = "fast"
     fast_threshold: int = 30
     min_corner_distance: float = 8.0
-    klt_window: int = 15
+    klt_window: int = 11
     klt_levels: int = 3
     fb_threshold: float = 1.0
+    detect_scale: float = 1.0
     ratio: float = 0.0
     ransac_threshold: float = 0.5
     ransac_confidence: float = 0.999
@@ -66,6 +69,8 @@ class VOConfig:
             raise ValueError(f"detector {self.detector!r} is not one of {DETECTORS}")
         if self.corner not in ("fast", "shi-tomasi"):
             raise ValueError(f"corner {self.corner!r} is not 'fast' or 'shi-tomasi'")
+        if not 0.0 < self.detect_scale <= 1.0:
+            raise ValueError(f"detect_scale {self.detect_scale} must be in (0, 1]")
         if self.n_features < 8 or min(self.grid) < 1:
             raise ValueError("n_features must be >= 8 and the grid at least 1x1")
         object.__setattr__(self, "grid", tuple(int(g) for g in self.grid))
@@ -124,8 +129,9 @@ class VOConfig:
 #: Named configurations measured in benchmarks/vo_speed.py.
 PRESETS: dict[str, VOConfig] = {
     "default": VOConfig(),
-    "fast": VOConfig(n_features=600, klt_window=11),
+    "fast": VOConfig(n_features=600),
     "orb": VOConfig(detector="orb", n_features=2000, ratio=0.8),
     "akaze": VOConfig(detector="akaze", n_features=2000, ratio=0.8),
-    "sift": VOConfig(detector="sift", n_features=2000, ratio=0.8),
+    "sift": VOConfig(detector="sift", n_features=2000, ratio=0.8, detect_scale=0.5),
+    "sift-full": VOConfig(detector="sift", n_features=2000, ratio=0.8),
 }

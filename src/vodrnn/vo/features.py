@@ -121,12 +121,18 @@ class DescriptorTracker(FeatureTracker):
         """Bucketed keypoint positions (N, 2) [px] and their descriptors (N, D).
 
         Detection and description run together: for SIFT and AKAZE, describing a
-        subset afterwards would build the scale space a second time.
+        subset afterwards would build the scale space a second time.  With
+        ``detect_scale`` < 1 they run on a reduced image (positions are mapped
+        back to full resolution); OpenCV's SIFT always doubles its input first,
+        so 0.5 makes it start at the original resolution, at a quarter of the cost.
         """
-        keypoints, desc = self.detector.detectAndCompute(image, None)
+        f = self.config.detect_scale
+        small = image if f == 1.0 else cv2.resize(image, None, fx=f, fy=f, interpolation=cv2.INTER_AREA)
+        keypoints, desc = self.detector.detectAndCompute(small, None)
         if desc is None or not keypoints:
             return np.zeros((0, 2), np.float32), np.zeros((0, 0), np.uint8)
-        pts = np.array([kp.pt for kp in keypoints], dtype=np.float32)
+        # pixel centres: x_full + 0.5 = (x_small + 0.5) / f
+        pts = (np.array([kp.pt for kp in keypoints], dtype=np.float32) + 0.5) / f - 0.5
         resp = np.array([kp.response for kp in keypoints], dtype=np.float32)
         h, w = image.shape
         keep = bucket(pts, resp, (w, h), self.config.grid, self.config.n_features)
