@@ -1,0 +1,16 @@
+"""Monocular visual odometry (the paper's feature-based pipeline).
+
+Modules, in data-flow order:
+
+* :mod:`~vodrnn.vo.config` -- :class:`VOConfig` and the named ``PRESETS``;
+* :mod:`~vodrnn.vo.features` -- feature back ends (KLT, ORB, AKAZE, SIFT; SURF is
+  patented and not in the PyPI OpenCV wheels) giving correspondences per frame pair;
+* :mod:`~vodrnn.vo.matching` -- mutual nearest-neighbour descriptor matching;
+* :mod:`~vodrnn.vo.motion` -- five-point essential matrix with MSAC, ``recoverPose``;
+* :mod:`~vodrnn.vo.scale` -- scale providers (ground truth in the paper protocol);
+* :mod:`~vodrnn.vo.pipeline` -- :class:`MonocularVO` (``step`` online, ``run`` on a sequence);
+* :mod:`~vodrnn.vo.log` -- :class:`VOLog`, the per-sequence result on disk;
+* :mod:`~vodrnn.vo.batch` -- ``run_vo`` / ``run_many``: cached runs writing logs and poses.
+
+Nothing is imported here so that reading a log does not load OpenCV.
+"""

@@ -57,16 +57,18 @@ def resolve_frames(sequence: Sequence, frames: tuple[int, int | None] | None) ->
     return range(start, stop)
 
 
-def cached_log(path: Path, config: VOConfig, frames: range) -> VOLog | None:
-    """The log at ``path`` if it exists and was made with ``config`` on ``frames``, else None."""
+def cached_log(path: Path, sequence: Sequence, config: VOConfig, frames: range) -> VOLog | None:
+    """The log at ``path`` if it was made from ``sequence`` with ``config`` on ``frames``, else None."""
     if not path.exists():
         return None
     try:
         log = VOLog.load(path)
     except InputError:
-        return None
-    same_frames = log.header.get("source", {}).get("frames") == [frames.start, frames.stop]
-    return log if same_frames and log.header.get("config") == config.to_dict() else None
+        return None  # unreadable (e.g. interrupted by an older version): run again
+    wanted = {"root": str(sequence.root.resolve()), "frames": [frames.start, frames.stop]}
+    same = (log.header.get("source") == wanted and log.header.get("sequence") == sequence.name
+            and log.header.get("config") == config.to_dict())
+    return log if same else None
 
 
 def run_vo(dataset_root: PathLike, seq: str, config: VOConfig, out_dir: PathLike,
@@ -90,7 +92,7 @@ def run_vo(dataset_root: PathLike, seq: str, config: VOConfig, out_dir: PathLike
     sequence = Sequence(dataset_root, seq)
     span = resolve_frames(sequence, frames)
     path = log_path(out_dir, seq)
-    log = cached_log(path, config, span)
+    log = cached_log(path, sequence, config, span)
     if log is None:
         log = MonocularVO(sequence.calibration, config).run(sequence, progress=progress, frames=span)
         log.save(path)

@@ -89,8 +89,10 @@ class MonocularVO:
         self.n_frames = 0
 
     def step(self, image: NDArray[np.uint8]) -> FrameResult | None:
-        """Process the next frame (8-bit grayscale); None for the very first frame."""
+        """Process the next frame (8-bit grayscale, or BGR converted here); None for the very first frame."""
         c = self.config
+        if image.ndim == 3:
+            image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
         corr = self.tracker.process(image)
         self.n_frames += 1
         if self.n_frames == 1:
@@ -165,7 +167,7 @@ class MonocularVO:
         start = sequence.poses[frames.start] if sequence.poses is not None else np.eye(4)
         header = {
             "sequence": sequence.name,
-            "source": {"root": str(sequence.root), "frames": [frames.start, frames.stop]},
+            "source": {"root": str(sequence.root.resolve()), "frames": [frames.start, frames.stop]},
             "config": self.config.to_dict(),
             "versions": {"vodrnn": __version__, "numpy": np.__version__, "opencv": cv2.__version__},
             "K": self.calibration.K.tolist(),
