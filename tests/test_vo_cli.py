@@ -9,7 +9,7 @@ from vodrnn.cli import main
 from vodrnn.datasets.kitti import read_poses
 from vodrnn.errors import InputError
 from vodrnn.vo.batch import log_path, parse_frames, poses_path, run_many, run_vo
-from vodrnn.vo.config import VOConfig
+from vodrnn.vo.config import PRESETS, VOConfig
 from vodrnn.vo.log import VOLog
 
 
@@ -54,6 +54,9 @@ def test_cli_detector_and_config_file(small_root, tmp_path):
                  "--config", str(cfg), "--out", str(out)]) == 0
     config = VOConfig.from_dict(VOLog.load(log_path(out, "06")).header["config"])
     assert config == VOConfig(detector="orb", n_features=500, ransac_threshold=0.8)
+    assert main(["vo", "--dataset", str(small_root), "--seq", "06", "--frames", "0:3", "--detector", "sift",
+                 "--out", str(tmp_path / "sift")]) == 0
+    assert VOLog.load(log_path(tmp_path / "sift", "06")).header["config"] == PRESETS["sift"].to_dict()
 
 
 def test_existing_log_with_same_config_is_reused(small_root, tmp_path):

@@ -89,3 +89,16 @@ def test_motion_moments_order_and_values():
     assert m[6] == pytest.approx(np.sqrt((du ** 2).mean())) and m[7] == pytest.approx(np.sqrt((dv ** 2).mean()))
     assert np.array_equal(motion_moments(np.zeros((0, 2)), np.zeros((0, 2))), np.zeros(8))
     assert motion_moments(prev, prev + 1.0)[4] == 0.0  # zero variance: skewness 0
+
+
+def test_score_method_is_read_by_find_essential_mat():
+    p0, p1, _ = synthetic_pair(np.array([0.0, 0.02, 0.0]), np.array([0.0, 0.0, 1.0]), noise=1.0)
+    p1 = p1.copy()
+    p1[::5] += 30.0  # outliers
+    msac = usac_params(VOConfig())
+    ransac = usac_params(VOConfig())
+    ransac.score = cv2.SCORE_METHOD_RANSAC
+    a, b = estimate_motion(p0, p1, K, msac), estimate_motion(p0, p1, K, ransac)
+    again = estimate_motion(p0, p1, K, usac_params(VOConfig()))
+    assert np.array_equal(a.R_rel, again.R_rel)          # deterministic given the seed
+    assert not np.array_equal(a.R_rel, b.R_rel)          # the score changes the result

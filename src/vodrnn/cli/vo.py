@@ -6,7 +6,7 @@ import argparse
 
 from vodrnn.cli._progress import progress_bar
 from vodrnn.vo.batch import log_path, parse_frames, poses_path, run_many
-from vodrnn.vo.config import DETECTORS, VOConfig
+from vodrnn.vo.config import DETECTORS, VOConfig, detector_preset
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -19,7 +19,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--dataset", required=True, metavar="ROOT", help="KITTI odometry root")
     p.add_argument("--seq", required=True, nargs="+", metavar="NN", help="sequence names")
     p.add_argument("--frames", type=parse_frames, metavar="A:B", help="frames A to B-1 (default: all)")
-    p.add_argument("--detector", choices=DETECTORS, help="feature back end (overrides --config)")
+    p.add_argument("--detector", choices=DETECTORS,
+                   help="feature back end: its preset configuration, or with --config only the detector")
     p.add_argument("--config", metavar="FILE", help="VO options in TOML (flat or under [vo])")
     p.add_argument("--workers", type=int, metavar="N", help="parallel processes (default: one per core)")
     p.add_argument("--out", required=True, metavar="OUT", help="output folder")
@@ -28,9 +29,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the VO on every requested sequence; returns the exit code."""
-    config = VOConfig.from_toml(args.config) if args.config else VOConfig()
-    if args.detector:
-        config = config.replace(detector=args.detector)
+    if args.config:
+        config = VOConfig.from_toml(args.config)
+        config = config.replace(detector=args.detector) if args.detector else config
+    else:
+        config = detector_preset(args.detector or "klt")
     frames_done: dict[str, tuple[int, int]] = {}
     with progress_bar("vo") as bar:
         def report(seq: str, done: int, total: int) -> None:

@@ -135,3 +135,10 @@ PRESETS: dict[str, VOConfig] = {
     "sift": VOConfig(detector="sift", n_features=2000, ratio=0.8, detect_scale=0.5),
     "sift-full": VOConfig(detector="sift", n_features=2000, ratio=0.8),
 }
+
+
+def detector_preset(detector: str) -> VOConfig:
+    """The preset configuration of a feature back end (``klt`` gives the default)."""
+    if detector not in DETECTORS:
+        raise ValueError(f"detector {detector!r} is not one of {DETECTORS}")
+    return PRESETS["default" if detector == "klt" else detector]
