@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 
 from vodrnn.cli import main
-from vodrnn.datasets.kitti import read_poses
+from vodrnn.datasets.kitti import Sequence, read_poses
 from vodrnn.errors import InputError
 from vodrnn.vo.batch import log_path, parse_frames, poses_path, run_many, run_vo
 from vodrnn.vo.config import PRESETS, VOConfig
 from vodrnn.vo.log import VOLog
+from vodrnn.vo.pipeline import MonocularVO
 
 
 @pytest.fixture()
@@ -93,8 +94,6 @@ def test_truncated_image_is_an_error_naming_the_file(small_root, tmp_path, capsy
 
 
 def test_missing_image_after_listing_is_reported(small_root, tmp_path):
-    from vodrnn.datasets.kitti import Sequence
-    from vodrnn.vo.pipeline import MonocularVO
     seq = Sequence(small_root, "06")
     seq.image_paths[2].unlink()
     with pytest.raises(InputError, match="000002.png"):

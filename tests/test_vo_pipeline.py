@@ -93,6 +93,13 @@ def test_hard_frames_give_status_and_the_run_goes_on(seq, detector):
     assert vo.step(seq.image(4)).status == FrameStatus.OK  # recovers
 
 
+def test_low_contrast_frames_still_give_corners_and_motion(seq):
+    dim = [(seq.image(i) // 6).astype(np.uint8) for i in range(3)]  # contrast / 6
+    vo = MonocularVO(seq.calibration, VOConfig())
+    results = [vo.step(img) for img in dim][1:]
+    assert all(r.status == FrameStatus.OK and r.n_keypoints >= 0.5 * VOConfig().n_features for r in results)
+
+
 def test_implausible_rotation_is_replaced_by_the_fallback(seq):
     vo = MonocularVO(seq.calibration, VOConfig(max_rotation_deg=1e-4))
     results = [vo.step(seq.image(i)) for i in range(3)]

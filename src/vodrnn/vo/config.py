@@ -25,7 +25,8 @@ class VOConfig:
     grid : (columns, rows) of the bucketing grid; each cell keeps its share of the
         strongest features so that they cover the image.
     corner : KLT corner detector, ``"fast"`` or ``"shi-tomasi"``.
-    fast_threshold : FAST intensity threshold [grey levels] (KLT with FAST).
+    fast_threshold : FAST intensity threshold [grey levels] (KLT with FAST); halved,
+        then quartered, on frames where it finds fewer than ``n_features`` corners.
     min_corner_distance : Shi-Tomasi minimum distance between corners [px].
     klt_window : Lucas-Kanade window side [px].
     klt_levels : pyramid levels above the full image.

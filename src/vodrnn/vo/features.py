@@ -174,7 +174,12 @@ class KLTTracker(FeatureTracker):
         c = self.config
         h, w = image.shape
         if c.corner == "fast":
-            keypoints = self.fast.detect(image, None)
+            # low-contrast frames (dusk, shadow): lower the threshold until there are enough corners
+            for threshold in (c.fast_threshold, c.fast_threshold // 2, max(c.fast_threshold // 4, 1)):
+                self.fast.setThreshold(threshold)
+                keypoints = self.fast.detect(image, None)
+                if len(keypoints) >= c.n_features:
+                    break
             pts = np.array([kp.pt for kp in keypoints], dtype=np.float32).reshape(-1, 2)
             scores = np.array([kp.response for kp in keypoints], dtype=np.float32)
         else:
