@@ -16,6 +16,7 @@ the resident memory while streaming many frames (it must stay flat).
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -97,7 +98,8 @@ def main() -> None:
     args = parser.parse_args()
     seq = Sequence(args.dataset, args.seq)
     print(f"{seq}: {seq.image_size[0]}x{seq.image_size[1]}, OpenCV {cv2.__version__}, "
-          f"{cv2.getNumThreads()} OpenCV threads", flush=True)
+          f"{cv2.getNumThreads()} OpenCV threads, load average {os.getloadavg()[0]:.1f} "
+          f"on {os.cpu_count()} cores", flush=True)
     for name in args.configs:
         bench_config(seq, name, args.repeats)
     bench_matching(seq)

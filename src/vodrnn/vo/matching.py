@@ -65,7 +65,9 @@ def mutual_nearest(
     keep = best >= score.max(axis=0)[ib]
     ia, ib, best = ia[keep], ib[keep], best[keep]
     if ratio > 0 and score.shape[1] >= 2:
-        second = -np.partition(-score[ia], 1, axis=1)[:, 1]
+        rows = score[ia]
+        rows[np.arange(len(ia)), ib] = -np.inf
+        second = rows.max(axis=1)
         d1, d2 = np.maximum(-best, 0.0), np.maximum(-second, 0.0)
         ok = d1 < (ratio * ratio * d2 if not binary else ratio * d2)
         ia, ib = ia[ok], ib[ok]
