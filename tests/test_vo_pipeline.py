@@ -107,9 +107,10 @@ def test_implausible_rotation_is_replaced_by_the_fallback(seq):
     assert np.array_equal(results[1].rotvec, np.zeros(3)) and np.array_equal(results[1].direction, np.zeros(3))
 
 
-@pytest.mark.parametrize("name", ["fast", "orb", "akaze", "sift", "sift-full"])
-def test_other_configurations_track_the_start_of_the_snippet(seq, name):
-    log = MonocularVO(seq.calibration, PRESETS[name]).run(seq, frames=range(0, 8))
+@pytest.mark.parametrize("config", [PRESETS[name] for name in ("fast", "orb", "akaze", "sift", "sift-full")]
+                         + [VOConfig(corner="shi-tomasi")], ids=lambda c: f"{c.detector}-{c.corner}-{c.n_features}")
+def test_other_configurations_track_the_start_of_the_snippet(seq, config):
+    log = MonocularVO(seq.calibration, config).run(seq, frames=range(0, 8))
     rot_deg, trans_m = trajectory_rmse(log.trajectory(), seq.poses[:8])
     assert np.all(log.status == FrameStatus.OK)
     assert rot_deg < 0.5 and trans_m < 0.2
