@@ -6,7 +6,7 @@ import pytest
 
 from vodrnn.geometry import make_pose, matrix_to_rotvec, rotvec_to_matrix
 from vodrnn.vo.config import VOConfig
-from vodrnn.vo.motion import estimate_motion, motion_moments, usac_params
+from vodrnn.vo.motion import estimate_motion, motion_moments, rotation_only, usac_params
 
 K = np.array([[707.0912, 0.0, 601.8873], [0.0, 707.0912, 183.1104], [0.0, 0.0, 1.0]])
 
@@ -102,3 +102,12 @@ def test_score_method_is_read_by_find_essential_mat():
     again = estimate_motion(p0, p1, K, usac_params(VOConfig()))
     assert np.array_equal(a.R_rel, again.R_rel)          # deterministic given the seed
     assert not np.array_equal(a.R_rel, b.R_rel)          # the score changes the result
+
+
+def test_rotation_only_recovers_a_pure_rotation_and_measures_parallax():
+    p0, p1, _ = synthetic_pair(np.array([0.01, -0.03, 0.005]), np.zeros(3))
+    R_rel, parallax = rotation_only(p0, p1, K)
+    assert np.allclose(matrix_to_rotvec(R_rel), [0.01, -0.03, 0.005], atol=1e-9)
+    assert parallax < 1e-6
+    p0, p1, _ = synthetic_pair(np.array([0.01, -0.03, 0.005]), np.array([0.0, 0.0, 1.0]))
+    assert rotation_only(p0, p1, K)[1] > 3.0  # driving 1 m leaves parallax

@@ -1,10 +1,11 @@
 """The VO pipeline: accuracy on real KITTI frames, hard frames, the log it writes."""
 
+import cv2
 import numpy as np
 import pytest
 
 from vodrnn.datasets.kitti import Sequence
-from vodrnn.geometry import relative_poses, rotation_angle
+from vodrnn.geometry import relative_poses, rotation_angle, rotvec_to_matrix
 from vodrnn.vo.config import PRESETS, VOConfig
 from vodrnn.vo.log import FrameStatus, VOLog
 from vodrnn.vo.pipeline import STAGES, MonocularVO
@@ -87,7 +88,7 @@ def test_hard_frames_give_status_and_the_run_goes_on(seq, detector):
     ok = results[1]
     for r in results[2:5]:  # fallback: the previous increment repeated
         assert np.array_equal(r.rotvec, ok.rotvec) and np.array_equal(r.direction, ok.direction)
-    assert np.array_equal(results[5].rotvec, np.zeros(3))  # duplicate frame: standing still
+    assert np.allclose(results[5].rotvec, 0.0, atol=1e-9)  # duplicate frame: standing still
     assert results[5].n_matches > 100 and results[5].n_inliers == 0
     assert results[2].n_keypoints == 0 and np.array_equal(results[2].moments, np.zeros(8))
     assert vo.step(seq.image(4)).status == FrameStatus.OK  # recovers
@@ -98,6 +99,19 @@ def test_low_contrast_frames_still_give_corners_and_motion(seq):
     vo = MonocularVO(seq.calibration, VOConfig())
     results = [vo.step(img) for img in dim][1:]
     assert all(r.status == FrameStatus.OK and r.n_keypoints >= 0.5 * VOConfig().n_features for r in results)
+
+
+def test_turning_on_the_spot_uses_the_pure_rotation(seq):
+    xi = np.array([0.0, 0.02, 0.003])  # camera k in camera k-1
+    K = seq.calibration.K
+    H = K @ rotvec_to_matrix(xi).T @ np.linalg.inv(K)  # pixels of k-1 to pixels of k
+    img = seq.image(0)
+    turned = cv2.warpPerspective(img, H, (img.shape[1], img.shape[0]), flags=cv2.INTER_CUBIC)
+    vo = MonocularVO(seq.calibration, VOConfig())
+    vo.step(seq.image(0))
+    result = vo.step(turned)
+    assert result.status == FrameStatus.DEGENERATE
+    assert np.allclose(result.rotvec, xi, atol=2e-4)
 
 
 def test_implausible_rotation_is_replaced_by_the_fallback(seq):

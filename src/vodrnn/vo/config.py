@@ -39,9 +39,15 @@ class VOConfig:
     ransac_max_iters : MSAC iteration cap.
     min_matches : fewer matches than this give TOO_FEW_MATCHES.
     min_inliers : fewer cheirality-checked inliers than this give DEGENERATE.
-    min_parallax : median match displacement below this means no usable motion
-        (duplicate frame, standstill) and gives DEGENERATE [px].
+    min_parallax : median match displacement left after removing the best pure
+        rotation; below this the translation is unobservable (duplicate frame,
+        standstill, turning on the spot) and the pair is DEGENERATE [px].
     max_rotation_deg : increments rotating more than this are rejected (FALLBACK) [deg].
+    low_parallax : below this parallax (after removing the pure rotation) the
+        essential matrix is ill-conditioned [px]: its rotation is kept only if it
+        agrees with the pure-rotation fit within ``max_rotation_disagreement_deg``,
+        else the pair is DEGENERATE with the pure-rotation fit.
+    max_rotation_disagreement_deg : see ``low_parallax`` [deg].
     seed : seed of the MSAC sampler (runs are deterministic).
     """
 
@@ -63,6 +69,8 @@ class VOConfig:
     min_inliers: int = 12
     min_parallax: float = 0.5
     max_rotation_deg: float = 10.0
+    low_parallax: float = 3.0
+    max_rotation_disagreement_deg: float = 0.5
     seed: int = 0
 
     def __post_init__(self) -> None:

@@ -61,10 +61,11 @@ class FrameStatus(enum.IntEnum):
     TOO_FEW_MATCHES: fewer matches than the five-point solver needs robustly;
         fallback: the previous increment is repeated (constant-velocity model).
     DEGENERATE: essential matrix failed or too few inliers; fallback as above.
-        When the matches barely move (duplicate frame, standstill) the camera is
-        taken as still: zero rotation, previous direction.
-    FALLBACK: the estimate was rejected by a sanity check (e.g. implausible
-        rotation jump); fallback as above.
+        When a pure rotation explains the matches (duplicate frame, standstill,
+        turning on the spot) the translation is unobservable: the rotation of
+        that fit is used (zero for a still camera) with the previous direction.
+    FALLBACK: the estimate was rejected by a sanity check (implausible rotation
+        or direction jump); fallback as above.
     """
 
     OK = 0

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
 
 from vodrnn.vo.config import VOConfig
 from vodrnn.vo.log import MOMENT_NAMES
@@ -93,6 +94,33 @@ def estimate_motion(prev: NDArray, cur: NDArray, K: NDArray[np.float64],
     if n_front == 0 or norm == 0 or not np.isfinite(norm):
         return None
     return MotionEstimate(R_rel=R.T.copy(), direction=-t / norm, inliers=mask.ravel() > 0)
+
+
+def bearings(points: NDArray, K: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Unit viewing rays (M, 3) in the camera frame of pixels (M, 2)."""
+    rays = np.c_[np.asarray(points, dtype=np.float64), np.ones(len(points))] @ np.linalg.inv(K).T
+    return rays / np.linalg.norm(rays, axis=1, keepdims=True)
+
+
+def rotation_only(prev: NDArray, cur: NDArray, K: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
+    """Best pure rotation between two views and the parallax it leaves unexplained.
+
+    Fits the rotation that maps the rays of frame k-1 onto those of frame k
+    (least squares, Kabsch) and measures the median distance [px] between the
+    matches in frame k and the frame k-1 pixels moved by that rotation alone.
+    That residual is the translation parallax: near zero for a camera that
+    stands still or only turns, when the essential matrix is undetermined.
+
+    Returns
+    -------
+    R_rel : (3, 3) rotation of camera k in camera k-1; parallax : median residual [px].
+    """
+    f0, f1 = bearings(prev, K), bearings(cur, K)
+    R, _ = Rotation.align_vectors(f1, f0)  # f1 ~ R f0, i.e. x_k = R x_{k-1}
+    R = R.as_matrix()
+    moved = (f0 @ R.T) @ K.T
+    residual = np.linalg.norm(moved[:, :2] / moved[:, 2:] - np.asarray(cur, dtype=np.float64), axis=1)
+    return R.T, float(np.median(residual))
 
 
 def motion_moments(prev: NDArray, cur: NDArray) -> NDArray[np.float64]:

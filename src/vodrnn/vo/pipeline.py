@@ -8,12 +8,19 @@ Hard frames never stop the pipeline.  Checks, in order:
 
 1. fewer than ``min_matches`` matches (black or textureless image, lost track):
    TOO_FEW_MATCHES, the previous increment is repeated;
-2. median match displacement below ``min_parallax`` px (duplicate frame,
-   standstill): DEGENERATE with zero rotation and the previous direction, since
-   the camera has not moved (repeating a turn here would accumulate it);
+2. the parallax left once the best pure rotation is removed is below
+   ``min_parallax`` px (duplicate frame, standstill, turning on the spot): the
+   translation is unobservable, DEGENERATE with the rotation of that pure-rotation
+   fit (zero for a still camera) and the previous direction; repeating the
+   previous increment here would accumulate a turn while the car waits;
 3. no essential matrix or fewer than ``min_inliers`` inliers: DEGENERATE, the
    previous increment is repeated;
-4. a rotation above ``max_rotation_deg``: FALLBACK, the previous increment is repeated.
+4. a rotation above ``max_rotation_deg``: FALLBACK, the previous increment is repeated;
+5. a parallax below ``low_parallax`` px, where the essential matrix is
+   ill-conditioned (short baseline, e.g. pulling away while turning), and a
+   rotation that disagrees with the pure-rotation fit by more than
+   ``max_rotation_disagreement_deg``: DEGENERATE with the pure-rotation fit and
+   the previous direction (the symptom of a wrong decomposition).
 
 "Previous increment" is the last one reported (constant-velocity model); before
 any, it is zero rotation and a zero (unknown) direction.  Moments are taken on
@@ -37,7 +44,7 @@ from vodrnn.geometry import matrix_to_rotvec, rotation_angle
 from vodrnn.vo.config import VOConfig
 from vodrnn.vo.features import make_tracker
 from vodrnn.vo.log import FrameStatus, VOLog
-from vodrnn.vo.motion import estimate_motion, motion_moments, usac_params
+from vodrnn.vo.motion import estimate_motion, motion_moments, rotation_only, usac_params
 from vodrnn.vo.scale import ConstantScale, GroundTruthScale, ScaleProvider
 
 #: Pipeline stages timed per frame (columns of VOLog.time_ms); "read" is image decoding in run().
@@ -86,6 +93,7 @@ class MonocularVO:
         self.params = usac_params(self.config)
         self._last_rotvec = np.zeros(3)
         self._last_direction = np.zeros(3)
+        self._last_ok = False
         self.n_frames = 0
 
     def step(self, image: NDArray[np.uint8]) -> FrameResult | None:
@@ -98,32 +106,39 @@ class MonocularVO:
         if self.n_frames == 1:
             return None
         t0 = time.perf_counter()
-        n = len(corr)
-        rotvec, direction = self._last_rotvec, self._last_direction
-        inliers = None
-        if n < c.min_matches:
-            status = FrameStatus.TOO_FEW_MATCHES
-        elif np.median(np.linalg.norm(corr.cur - corr.prev, axis=1)) < c.min_parallax:
-            status = FrameStatus.DEGENERATE
-            rotvec = np.zeros(3)
-        else:
-            est = estimate_motion(corr.prev, corr.cur, self.calibration.K, self.params)
-            if est is None or est.n_inliers < c.min_inliers:
-                status = FrameStatus.DEGENERATE
-            elif np.degrees(rotation_angle(est.R_rel)) > c.max_rotation_deg:
-                status = FrameStatus.FALLBACK
-            else:
-                status = FrameStatus.OK
-                rotvec, direction, inliers = matrix_to_rotvec(est.R_rel), est.direction, est.inliers
+        status, rotvec, direction, inliers = self._motion(corr.prev, corr.cur)
         sel = slice(None) if inliers is None else inliers
         moments = motion_moments(corr.prev[sel], corr.cur[sel])
         self._last_rotvec, self._last_direction = rotvec, direction
+        self._last_ok = status == FrameStatus.OK
         motion_ms = 1e3 * (time.perf_counter() - t0)
         return FrameResult(
             rotvec=np.array(rotvec, dtype=np.float64), direction=np.array(direction, dtype=np.float64),
-            moments=moments, n_keypoints=corr.n_keypoints, n_matches=n,
+            moments=moments, n_keypoints=corr.n_keypoints, n_matches=len(corr),
             n_inliers=0 if inliers is None else int(inliers.sum()), status=status,
             time_ms={"detect": corr.detect_ms, "match": corr.match_ms, "motion": motion_ms})
+
+    def _motion(self, prev: NDArray[np.float32], cur: NDArray[np.float32]
+                ) -> tuple[FrameStatus, NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_] | None]:
+        """Status, rotation increment, direction and inlier mask (None unless OK) of one pair."""
+        c = self.config
+        fallback = (self._last_rotvec, self._last_direction, None)
+        if len(prev) < c.min_matches:
+            return FrameStatus.TOO_FEW_MATCHES, *fallback
+        est = estimate_motion(prev, cur, self.calibration.K, self.params)
+        sel = slice(None) if est is None else est.inliers
+        R_rot, parallax = rotation_only(prev[sel], cur[sel], self.calibration.K)
+        if parallax < c.min_parallax:  # standing still or turning on the spot
+            return FrameStatus.DEGENERATE, matrix_to_rotvec(R_rot), self._last_direction, None
+        if est is None or est.n_inliers < c.min_inliers:
+            return FrameStatus.DEGENERATE, *fallback
+        if np.degrees(rotation_angle(est.R_rel)) > c.max_rotation_deg:
+            return FrameStatus.FALLBACK, *fallback
+        if parallax < c.low_parallax:
+            disagreement = np.degrees(rotation_angle(R_rot.T @ est.R_rel))
+            if disagreement > c.max_rotation_disagreement_deg:
+                return FrameStatus.DEGENERATE, matrix_to_rotvec(R_rot), self._last_direction, None
+        return FrameStatus.OK, matrix_to_rotvec(est.R_rel), est.direction, est.inliers
 
     def run(self, sequence: Sequence, progress: ProgressCallback | None = None,
             frames: range | None = None, scale: ScaleProvider | None = None) -> VOLog:
