@@ -93,7 +93,6 @@ class MonocularVO:
         self.params = usac_params(self.config)
         self._last_rotvec = np.zeros(3)
         self._last_direction = np.zeros(3)
-        self._last_ok = False
         self.n_frames = 0
 
     def step(self, image: NDArray[np.uint8]) -> FrameResult | None:
@@ -110,7 +109,6 @@ class MonocularVO:
         sel = slice(None) if inliers is None else inliers
         moments = motion_moments(corr.prev[sel], corr.cur[sel])
         self._last_rotvec, self._last_direction = rotvec, direction
-        self._last_ok = status == FrameStatus.OK
         motion_ms = 1e3 * (time.perf_counter() - t0)
         return FrameResult(
             rotvec=np.array(rotvec, dtype=np.float64), direction=np.array(direction, dtype=np.float64),
