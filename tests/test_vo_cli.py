@@ -15,18 +15,18 @@ from vodrnn.vo.pipeline import MonocularVO
 
 
 @pytest.fixture()
-def small_root(snippet_root, tmp_path):
+def small_root(real_snippet, tmp_path):
     """A copy of the first 6 frames of the snippet, as sequences 06 and 16."""
     root = tmp_path / "kitti"
     for name in ("06", "16"):
-        src, dst = snippet_root / "sequences" / "06", root / "sequences" / name
+        src, dst = real_snippet / "sequences" / "06", root / "sequences" / name
         (dst / "image_0").mkdir(parents=True)
         shutil.copy(src / "calib.txt", dst / "calib.txt")
         for i in range(6):
             shutil.copy(src / "image_0" / f"{i:06d}.png", dst / "image_0" / f"{i:06d}.png")
         (dst / "times.txt").write_text("".join(f"{0.1 * i:.1f}\n" for i in range(6)))
         (root / "poses").mkdir(exist_ok=True)
-        lines = (snippet_root / "poses" / "06.txt").read_text().splitlines()[:6]
+        lines = (real_snippet / "poses" / "06.txt").read_text().splitlines()[:6]
         (root / "poses" / f"{name}.txt").write_text("\n".join(lines) + "\n")
     return root
 

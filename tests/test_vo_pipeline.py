@@ -19,8 +19,8 @@ def trajectory_rmse(est: np.ndarray, gt: np.ndarray) -> tuple[float, float]:
 
 
 @pytest.fixture(scope="module")
-def seq(snippet_root):
-    return Sequence(snippet_root, "06")
+def seq(real_snippet):
+    return Sequence(real_snippet, "06")
 
 
 @pytest.fixture(scope="module")
