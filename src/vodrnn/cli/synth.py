@@ -1,0 +1,81 @@
+"""``vodrnn synth``: render a synthetic KITTI sequence along a real or given trajectory."""
+
+from __future__ import annotations
+
+import argparse
+
+from vodrnn.cli._progress import progress_bar
+from vodrnn.datasets.kitti import KITTI_CAMERAS, Calibration, kitti_camera, read_poses
+from vodrnn.datasets.synthetic import (KITTI_TRAJECTORIES, load_kitti_trajectory, load_nuisances,
+                                       require_renderer, write_sequence)
+from vodrnn.errors import InputError
+
+
+def _frames(text: str | None, n: int) -> range:
+    if text is None:
+        return range(n)
+    start, sep, stop = text.partition(":")
+    try:
+        a = int(start) if start else 0
+        b = int(stop) if stop else n
+    except ValueError:
+        raise InputError(f"--frames {text!r}: expected A:B with integers (e.g. 0:200)") from None
+    if not sep or not (0 <= a < b <= n):
+        raise InputError(f"--frames {text!r}: need 0 <= A < B <= {n} (the trajectory has {n} poses)")
+    return range(a, b)
+
+
+def _numbers(text: str, count: int, option: str, example: str) -> list[float]:
+    parts = text.replace("x", ",").split(",")
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        values = []
+    if len(values) != count or min(values) <= 0:
+        raise InputError(f"{option} {text!r}: expected {example}")
+    return values
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "synth", help="render a synthetic KITTI sequence (procedural street along a trajectory)",
+        description="Render a procedural street world along a trajectory and write it in KITTI "
+                    "odometry layout (image_0/, calib.txt, times.txt, synth.json, poses/NN.txt).")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--kitti-trajectory", metavar="NN", choices=KITTI_TRAJECTORIES,
+                     help="drive the shipped KITTI ground-truth trajectory NN (00-10)")
+    src.add_argument("--poses", metavar="FILE", help="drive the trajectory in a KITTI pose file")
+    p.add_argument("--seq", required=True, metavar="NN",
+                   help="sequence name to write; sets image size and nominal calibration (KITTI 00-10)")
+    p.add_argument("--out", required=True, metavar="ROOT", help="dataset root to write into")
+    p.add_argument("--frames", metavar="A:B", help="render poses A..B-1 only (default: all)")
+    p.add_argument("--seed", type=int, default=0, help="world and noise seed (default 0)")
+    p.add_argument("--nuisance", default="default", metavar="default|none|FILE",
+                   help="imaging nuisances: realistic 'default', clean 'none', or a TOML file")
+    p.add_argument("--size", metavar="WxH", help="override the image size [px]")
+    p.add_argument("--intrinsics", metavar="FX,FY,CX,CY", help="override the nominal intrinsics [px]")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    nuisances = load_nuisances(args.nuisance)
+    if args.kitti_trajectory:
+        poses, source = load_kitti_trajectory(args.kitti_trajectory), f"KITTI ground truth {args.kitti_trajectory}"
+    else:
+        poses, source = read_poses(args.poses), f"pose file {args.poses}"
+    frames = _frames(args.frames, len(poses))
+    calibration, size = kitti_camera(args.seq) if args.seq in KITTI_CAMERAS else (None, None)
+    if args.size:
+        w, h = _numbers(args.size, 2, "--size", "WxH, e.g. 640x192")
+        size = (int(w), int(h))
+    if args.intrinsics:
+        fx, fy, cx, cy = _numbers(args.intrinsics, 4, "--intrinsics", "FX,FY,CX,CY")
+        calibration = Calibration.from_intrinsics(fx, fy, cx, cy)
+    if calibration is None or size is None:
+        raise InputError(f"--seq {args.seq!r} is not a KITTI sequence 00-10: give both --size and --intrinsics")
+    require_renderer()
+    with progress_bar(f"synth {args.seq}") as progress:
+        out = write_sequence(args.out, args.seq, poses, calibration, size, nuisances, args.seed, frames,
+                             source, progress)
+    print(f"wrote {len(frames)} frames to {out}")
+    return 0

@@ -1,0 +1,148 @@
+"""Imaging nuisances: the ways a real camera differs from the ideal one the VO assumes.
+
+Each parameter is an error source the paper names or that a real KITTI camera has,
+with its physical cause:
+
+- ``focal_scale``, ``principal_offset_px``: the true intrinsics used for rendering
+  differ from the nominal ones written to calib.txt, by the amount a real
+  checkerboard calibration leaves (focal length ~0.5-1 %, principal point a few px).
+- ``radial_k1``, ``radial_k2``: small lens distortion left unmodelled after
+  rectification (KITTI images are rectified; residual distortion remains).
+- ``noise_read_dn``, ``noise_shot``: sensor read noise [DN] and photon shot noise
+  (variance ``noise_shot * I`` for intensity I [DN]) -> feature-detection noise.
+- ``exposure_time_s``, ``blur_taps``: motion blur from the camera's translation and
+  rotation during the exposure (KITTI's Flea2 cameras expose a few ms at 10 Hz).
+- ``gain_log_sigma``, ``gain_correlation_frames``: auto-exposure/gain changing with
+  scene brightness (sun and shade), an AR(1) process on the log gain.
+- ``vignetting``: relative light fall-off at the image corners (lens optics).
+- ``moving_cars_per_km``: oncoming vehicles, the independently moving objects that
+  create wrong associations (outliers) for the essential-matrix estimate.
+
+``DEFAULT`` is the realistic set (the parameters to tune against real KITTI once
+the VO exists); ``NONE`` is the ideal pinhole camera in a static world.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vodrnn.errors import InputError
+
+
+@dataclass(frozen=True)
+class Nuisances:
+    """Imaging nuisance parameters (see the module docstring for the physics of each)."""
+
+    focal_scale: float = 1.0
+    principal_offset_px: tuple[float, float] = (0.0, 0.0)
+    radial_k1: float = 0.0
+    radial_k2: float = 0.0
+    noise_read_dn: float = 0.0
+    noise_shot: float = 0.0
+    exposure_time_s: float = 0.0
+    blur_taps: int = 1
+    gain_log_sigma: float = 0.0
+    gain_correlation_frames: float = 20.0
+    vignetting: float = 0.0
+    moving_cars_per_km: float = 0.0
+
+    def true_intrinsics(self, K: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The rendering (true) camera matrix from the nominal ``K`` (3, 3) [px]."""
+        T = np.array(K, dtype=np.float64)
+        T[0, 0] *= self.focal_scale
+        T[1, 1] *= self.focal_scale
+        T[0, 2] += self.principal_offset_px[0]
+        T[1, 2] += self.principal_offset_px[1]
+        return T
+
+    def gains(self, n: int, seed: int) -> NDArray[np.float64]:
+        """Exposure gain of frames 0..n-1 (stationary AR(1) on log gain, mean log gain 0)."""
+        if self.gain_log_sigma == 0.0 or n == 0:
+            return np.ones(n)
+        rng = np.random.default_rng([seed, 31337])
+        rho = float(np.exp(-1.0 / max(self.gain_correlation_frames, 1e-6)))
+        eps = rng.standard_normal(n) * self.gain_log_sigma * np.sqrt(1.0 - rho ** 2)
+        x = np.empty(n)
+        x[0] = rng.standard_normal() * self.gain_log_sigma
+        for k in range(1, n):
+            x[k] = rho * x[k - 1] + eps[k]
+        return np.exp(x)
+
+    def to_dict(self) -> dict[str, object]:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(self).items()}
+
+
+#: The ideal camera in a static world.
+NONE = Nuisances()
+
+#: Realistic nuisances of a KITTI-like camera and street (to be tuned against real KITTI).
+DEFAULT = Nuisances(
+    focal_scale=1.008,
+    principal_offset_px=(2.5, -1.8),
+    radial_k1=-0.008,
+    radial_k2=0.002,
+    noise_read_dn=1.5,
+    noise_shot=0.04,
+    exposure_time_s=0.004,
+    blur_taps=5,
+    gain_log_sigma=0.08,
+    gain_correlation_frames=20.0,
+    vignetting=0.25,
+    moving_cars_per_km=12.0,
+)
+
+PRESETS: dict[str, Nuisances] = {"default": DEFAULT, "none": NONE}
+
+
+def load_nuisances(spec: str | os.PathLike[str]) -> Nuisances:
+    """A preset name (``default``, ``none``) or a TOML file of parameters.
+
+    The TOML file may set ``base = "default"`` or ``"none"`` (default: ``none``) and
+    any field of :class:`Nuisances`; unknown keys and wrong types are errors.
+    """
+    if str(spec) in PRESETS:
+        return PRESETS[str(spec)]
+    path = Path(spec)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError(f"{path}: nuisance file not found (or use 'default' / 'none')") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise InputError(f"{path}: cannot read nuisance TOML ({exc})") from None
+    base_name = data.pop("base", "none")
+    if base_name not in PRESETS:
+        raise InputError(f"{path}: base = {base_name!r}, expected 'default' or 'none'")
+    base = PRESETS[base_name]
+    fields = {f.name: f for f in dataclasses.fields(Nuisances)}
+    changes: dict[str, object] = {}
+    for key, value in data.items():
+        if key not in fields:
+            raise InputError(f"{path}: unknown nuisance parameter {key!r} (known: {', '.join(fields)})")
+        current = getattr(base, key)
+        if isinstance(current, tuple):
+            if not (isinstance(value, list) and len(value) == len(current)
+                    and all(isinstance(x, (int, float)) for x in value)):
+                raise InputError(f"{path}: {key} must be a list of {len(current)} numbers")
+            changes[key] = tuple(float(x) for x in value)
+        elif isinstance(current, int) and not isinstance(current, bool) and fields[key].type in ("int", int):
+            if not isinstance(value, int) or value < 1:
+                raise InputError(f"{path}: {key} must be a positive integer")
+            changes[key] = value
+        else:
+            if not isinstance(value, (int, float)) or isinstance(value, bool) or not np.isfinite(value):
+                raise InputError(f"{path}: {key} must be a finite number")
+            changes[key] = float(value)
+    result = dataclasses.replace(base, **changes)
+    if result.focal_scale <= 0 or min(result.noise_read_dn, result.noise_shot, result.exposure_time_s,
+                                      result.gain_log_sigma, result.vignetting,
+                                      result.moving_cars_per_km) < 0:
+        raise InputError(f"{path}: focal_scale must be > 0 and noise, exposure, gain, vignetting "
+                         "and car density >= 0")
+    return result

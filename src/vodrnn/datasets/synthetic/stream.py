@@ -1,0 +1,129 @@
+"""Streaming synthetic KITTI: render the frames of a trajectory without touching disk."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vodrnn.datasets.kitti import Calibration
+from vodrnn.datasets.synthetic.nuisances import DEFAULT, Nuisances
+from vodrnn.datasets.synthetic.path import CAMERA_HEIGHT, road_path
+from vodrnn.datasets.synthetic.renderer import Exposure, Mesh, Renderer, TrueCamera
+from vodrnn.datasets.synthetic.textures import make_textures
+from vodrnn.datasets.synthetic.world import CHUNK_STATIONS, World
+from vodrnn.geometry import inverse_pose, matrix_to_rotvec
+
+#: Frame interval of KITTI odometry [s] (10 Hz).
+FRAME_INTERVAL = 0.1
+
+
+class StreetRenderer:
+    """The street world along a trajectory and the camera that drives it.
+
+    Parameters
+    ----------
+    poses : (N, 4, 4) T_wc [m] of the whole trajectory (the world is built around it).
+    calibration : nominal calibration (the one written to calib.txt); the true
+        camera is derived from it by ``nuisances``.
+    image_size : (width, height) [px].
+    nuisances : imaging nuisances.
+    seed : world and noise seed.
+    camera_height : camera height above the road [m].
+
+    World chunks are built when the camera comes near and dropped behind it, so
+    memory and per-frame cost do not grow with the trajectory length.
+    """
+
+    def __init__(self, poses: NDArray[np.float64], calibration: Calibration, image_size: tuple[int, int],
+                 nuisances: Nuisances = DEFAULT, seed: int = 0,
+                 camera_height: float = CAMERA_HEIGHT) -> None:
+        self.poses = np.asarray(poses, dtype=np.float64)
+        self.nuisances, self.seed = nuisances, seed
+        self.times = FRAME_INTERVAL * np.arange(len(self.poses))
+        self.path = road_path(self.poses, camera_height)
+        self.world = World(self.path, seed, self.times, nuisances.moving_cars_per_km)
+        w, h = image_size
+        self.camera = TrueCamera(nuisances.true_intrinsics(calibration.K), w, h,
+                                 nuisances.radial_k1, nuisances.radial_k2)
+        self.renderer = Renderer(self.camera, make_textures(seed),
+                                 max_taps=nuisances.blur_taps if nuisances.exposure_time_s > 0 else 1,
+                                 noise=nuisances.noise_read_dn > 0 or nuisances.noise_shot > 0)
+        self.gains = nuisances.gains(len(self.poses), seed)
+        self._chunks: dict[int, tuple[Mesh, Mesh]] = {}
+        self._traffic = self.renderer.mesh(np.zeros((0, 7), np.float32), reserve=1 << 16)
+
+    def __enter__(self) -> "StreetRenderer":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Release the GL context and every mesh."""
+        self.renderer.close()
+        self._chunks.clear()
+
+    def _update_chunks(self, s: float) -> None:
+        wanted = set(self.world.chunks_near(s))
+        for index in list(self._chunks):
+            if index not in wanted:
+                for mesh in self._chunks.pop(index):
+                    mesh.release()
+        for index in sorted(wanted - set(self._chunks)):
+            opaque, cutout = self.world.chunk_mesh(index)
+            self._chunks[index] = (self.renderer.mesh(opaque), self.renderer.mesh(cutout, cutout=True))
+
+    def exposure(self, k: int) -> Exposure:
+        """Camera velocities at frame ``k`` (central differences of the poses) and exposure settings."""
+        n = len(self.poses)
+        a, b = max(k - 1, 0), min(k + 1, n - 1)
+        dt = max(b - a, 1) * FRAME_INTERVAL
+        Ta, Tb, Tk = self.poses[a], self.poses[b], self.poses[k]
+        velocity = Tk[:3, :3].T @ (Tb[:3, 3] - Ta[:3, 3]) / dt
+        omega = matrix_to_rotvec(Ta[:3, :3].T @ Tb[:3, :3]) / dt
+        nz = self.nuisances
+        return Exposure(velocity, omega, nz.exposure_time_s, float(self.gains[k]),
+                        nz.vignetting, nz.noise_read_dn, nz.noise_shot, (self.seed, k))
+
+    def frame(self, k: int, extra: tuple[Mesh, ...] = ()) -> NDArray[np.uint8]:
+        """Frame ``k`` as the camera delivers it: (h, w) uint8; ``extra`` meshes are drawn too."""
+        s = float(self.path.frame_s[k])
+        self._update_chunks(s)
+        self._traffic = self.renderer.update(self._traffic, self.world.traffic_mesh(self.times[k], s))
+        # Nearest chunks first: the depth test then rejects most hidden fragments before shading.
+        here = self.path.index(s) // CHUNK_STATIONS
+        order = sorted(self._chunks, key=lambda i: abs(i - here))
+        meshes = [self._traffic, *extra, *(m for i in order for m in self._chunks[i])]
+        return self.renderer.render(self.poses[k], meshes, self.exposure(k))
+
+
+def render_sequence(poses: NDArray[np.float64], calibration: Calibration, image_size: tuple[int, int],
+                    nuisances: Nuisances = DEFAULT, seed: int = 0, frames: range | None = None,
+                    progress: Callable[[int, int], None] | None = None,
+                    ) -> Iterator[tuple[NDArray[np.uint8], NDArray[np.float64]]]:
+    """Render frames of a trajectory, yielding ``(image, T_wc)`` one frame at a time.
+
+    Parameters
+    ----------
+    poses : (N, 4, 4) T_wc [m] of the whole trajectory.
+    calibration, image_size, nuisances, seed : see :class:`StreetRenderer`.
+    frames : the frames to render (default all); the world does not depend on it.
+    progress : optional ``progress(done, total)`` callback.
+
+    Yields
+    ------
+    image : (h, w) uint8 grayscale.
+    T_wc : (4, 4) ground-truth pose re-based so that the first rendered frame is the identity.
+    """
+    frames = range(len(poses)) if frames is None else frames
+    if len(frames) == 0:
+        return
+    origin_inv = inverse_pose(poses[frames[0]])
+    with StreetRenderer(poses, calibration, image_size, nuisances, seed) as street:
+        for i, k in enumerate(frames):
+            image = street.frame(k)
+            yield image, origin_inv @ poses[k]
+            if progress is not None:
+                progress(i + 1, len(frames))

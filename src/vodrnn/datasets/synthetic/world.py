@@ -1,0 +1,351 @@
+"""Procedural street world along a road path, built in chunks on demand.
+
+Lateral offsets are metres right of the camera track (negative = left).  The
+camera drives in the right lane of a two-lane road (KITTI was recorded in
+Germany, right-hand traffic): the road spans ``ROAD`` laterally, the oncoming
+lane is centred at ``ONCOMING_LANE``.  A chunk covers ``CHUNK_STATIONS`` metres
+of the path; its content depends only on (seed, chunk index), so any frame range
+of a trajectory sees the same world, and a chunk can be dropped and rebuilt.
+
+Vertices are float32 rows ``(x, y, z, u, v, layer, shade)``: world position [m],
+texture coordinates, texture-array layer, and a Lambertian shade factor for a
+fixed sun.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from vodrnn.datasets.synthetic.path import STATION_SPACING, RoadPath, centreline_tree
+from vodrnn.datasets.synthetic.textures import LAYER
+
+VERTEX_FLOATS = 7
+CHUNK_STATIONS = 40
+#: Road edges [m] (lateral, right of the camera track) and the lane layout.
+ROAD = (-5.6, 1.9)
+CENTRE_LINE = -1.85
+ONCOMING_LANE = -3.75
+KERB_HEIGHT = 0.12
+PAVEMENT_WIDTH = 3.0
+GROUND_WIDTH = 25.0
+#: Buildings may not come closer than this to any road centre point [m].
+BUILDING_CLEARANCE = 5.8
+#: Chunks kept around the camera: this far behind and ahead [m].
+VIEW_BEHIND, VIEW_AHEAD = 40.0, 180.0
+_SUN = np.array([0.45, -0.8, 0.35]) / np.linalg.norm([0.45, -0.8, 0.35])
+
+Quads = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
+
+
+def mesh_from_quads(pos: NDArray[np.float64], uv: NDArray[np.float64],
+                    layer: NDArray[np.float64]) -> NDArray[np.float32]:
+    """Triangle vertices (6 Q, 7) from quads: corners (Q, 4, 3), texture coords (Q, 4, 2), layers (Q,)."""
+    if len(pos) == 0:
+        return np.zeros((0, VERTEX_FLOATS), np.float32)
+    n = np.cross(pos[:, 1] - pos[:, 0], pos[:, 3] - pos[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    shade = 0.5 + 0.5 * np.abs(n @ _SUN)
+    idx = np.array([0, 1, 2, 0, 2, 3])
+    v = np.empty((len(pos), 6, VERTEX_FLOATS), np.float32)
+    v[..., 0:3] = pos[:, idx]
+    v[..., 3:5] = uv[:, idx]
+    v[..., 5] = np.asarray(layer)[:, None]
+    v[..., 6] = shade[:, None]
+    return v.reshape(-1, VERTEX_FLOATS)
+
+
+def box_quads(bottom: NDArray[np.float64], up: NDArray[np.float64], z0: float, z1: float,
+              layer: int, tile: tuple[float, float] | None, faces: tuple[int, ...] = (0, 1, 2, 3),
+              uv_offset: tuple[float, float] = (0.0, 0.0)) -> Quads:
+    """Vertical faces of a prism over ``bottom`` (4, 3) corners, from height ``z0`` to ``z1`` [m].
+
+    Face i joins corners i and i+1.  ``tile`` = (width, height) [m] of one texture
+    repeat, or None to stretch the texture once over each face (cars).
+    """
+    pos, uv = [], []
+    for i in faces:
+        a, b = bottom[i], bottom[(i + 1) % 4]
+        pos.append([a + z0 * up, b + z0 * up, b + z1 * up, a + z1 * up])
+        if tile is None:
+            uv.append([[0, 1], [1, 1], [1, 0], [0, 0]])
+        else:
+            w = np.linalg.norm(b - a) / tile[0]
+            u0, v0 = uv_offset
+            top = v0 + (z1 - z0) / tile[1]
+            uv.append([[u0, top], [u0 + w, top], [u0 + w, v0], [u0, v0]])
+    return np.array(pos, float), np.array(uv, float), np.full(len(faces), layer, float)
+
+
+def car_quads(centre: NDArray[np.float64], forward: NDArray[np.float64], right: NDArray[np.float64],
+              up: NDArray[np.float64], layer: int) -> Quads:
+    """A car (body and cabin boxes, 4.3 m x 1.8 m x 1.45 m) standing at ``centre`` facing ``forward``."""
+    parts = []
+    for half_l, half_w, z0, z1, lay in ((2.15, 0.9, 0.0, 0.95, layer),
+                                        (1.2, 0.78, 0.95, 1.45, LAYER["car_glass"])):
+        f, r = half_l * forward, half_w * right
+        bottom = np.array([centre - f - r, centre + f - r, centre + f + r, centre - f + r])
+        parts.append(box_quads(bottom, up, z0, z1, lay, None))
+        top = (bottom + z1 * up)[None]
+        parts.append((top, np.array([[[0, 0], [1, 0], [1, 1], [0, 1]]], float), np.array([float(lay)])))
+    return _concat(parts)
+
+
+def _concat(parts: list[Quads]) -> Quads:
+    parts = [p for p in parts if len(p[0])]
+    if not parts:
+        return np.zeros((0, 4, 3)), np.zeros((0, 4, 2)), np.zeros(0)
+    return (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]),
+            np.concatenate([p[2] for p in parts]))
+
+
+@dataclass(frozen=True)
+class MovingCar:
+    """A car in the oncoming lane: at arc length ``meet_s`` [m] at time ``meet_t`` [s], speed [m/s]."""
+
+    meet_s: float
+    meet_t: float
+    speed: float
+    layer: int
+
+
+class World:
+    """The street world along ``path``, deterministic given ``seed``.
+
+    Parameters
+    ----------
+    path : RoadPath
+        Road stations under the trajectory.
+    seed : int
+        World seed.
+    frame_times : (N,) times of the trajectory frames [s] (to time the moving cars).
+    moving_cars_per_km : float
+        Oncoming cars met per kilometre driven.
+    """
+
+    def __init__(self, path: RoadPath, seed: int, frame_times: NDArray[np.float64],
+                 moving_cars_per_km: float) -> None:
+        self.path = path
+        self.seed = seed
+        self._centre_tree: cKDTree = centreline_tree(path, CENTRE_LINE)
+        self.traffic = self._make_traffic(frame_times, moving_cars_per_km)
+
+    def _make_traffic(self, times: NDArray[np.float64], per_km: float) -> list[MovingCar]:
+        rng = np.random.default_rng([self.seed, 424242])
+        length = float(self.path.frame_s[-1])
+        n = rng.poisson(per_km * max(length, 1.0) / 1000.0)
+        meet_s = np.sort(rng.uniform(0.0, length + 100.0, n))
+        s, t = self.path.frame_s, times
+        keep = np.concatenate([[True], np.diff(s) > 1e-6])
+        meet_t = np.interp(meet_s, s[keep], t[keep]) if keep.sum() > 1 else np.full(n, t[0])
+        cars = []
+        for ms, mt in zip(meet_s, meet_t):
+            cars.append(MovingCar(float(ms), float(mt), float(rng.uniform(7.0, 14.0)),
+                                  LAYER[f"car{rng.integers(4)}"]))
+        return cars
+
+    # -- chunks -------------------------------------------------------------------------------
+    def chunks_near(self, s: float) -> list[int]:
+        """Indices of the chunks within the view range of a camera at arc length ``s`` [m]."""
+        n_chunks = (len(self.path.s) - 2) // CHUNK_STATIONS + 1
+        lo = int((self.path.index(s - VIEW_BEHIND)) // CHUNK_STATIONS)
+        hi = int((self.path.index(s + VIEW_AHEAD)) // CHUNK_STATIONS)
+        return list(range(max(lo, 0), min(hi, n_chunks - 1) + 1))
+
+    def chunk_mesh(self, index: int) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """Vertices of chunk ``index`` (stations ``40 index`` .. ``40 (index + 1)``): opaque, cut-out (foliage)."""
+        rng = np.random.default_rng([self.seed, index])
+        j0 = index * CHUNK_STATIONS
+        j1 = min(j0 + CHUNK_STATIONS, len(self.path.s) - 1)
+        parts = self._ground(rng, j0, j1)
+        for side in (+1, -1):
+            parts += self._roadside(rng, j0, j1, side)
+        vertices = mesh_from_quads(*_concat(parts))
+        cut = vertices[:, 5] == LAYER["foliage"]
+        return vertices[~cut], vertices[cut]
+
+    def _strip(self, j0: int, j1: int, a, b, h: float, layer: int, planar_tile: float | None,
+               along_tile: tuple[float, float] = (1.0, 1.0)) -> Quads:
+        """Quads between stations j0..j1 from lateral ``a`` to ``b`` (scalars or per-station) at height h."""
+        p = self.path
+        sl = slice(j0, j1 + 1)
+        a = np.broadcast_to(np.asarray(a, float), (j1 + 1 - j0,))[:, None]
+        b = np.broadcast_to(np.asarray(b, float), (j1 + 1 - j0,))[:, None]
+        left = p.centre[sl] + a * p.right[sl] + h * p.up[sl]
+        right = p.centre[sl] + b * p.right[sl] + h * p.up[sl]
+        pos = np.stack([left[:-1], right[:-1], right[1:], left[1:]], axis=1)
+        if planar_tile is not None:
+            uv = pos[..., [0, 2]] / planar_tile
+        else:
+            s = p.s[sl]
+            u = np.stack([np.zeros(len(s) - 1), np.ones(len(s) - 1), np.ones(len(s) - 1),
+                          np.zeros(len(s) - 1)], axis=1) * along_tile[0]
+            v = np.stack([s[:-1], s[:-1], s[1:], s[1:]], axis=1) / along_tile[1]
+            uv = np.stack([u, v], axis=-1)
+        return pos, uv, np.full(len(pos), layer, float)
+
+    def _kerb(self, j0: int, j1: int, lateral: float) -> Quads:
+        p = self.path
+        sl = slice(j0, j1 + 1)
+        base = p.centre[sl] + lateral * p.right[sl]
+        top = base + KERB_HEIGHT * p.up[sl]
+        pos = np.stack([base[:-1], base[1:], top[1:], top[:-1]], axis=1)
+        s = p.s[sl]
+        uv = np.stack([np.stack([s[:-1], s[1:], s[1:], s[:-1]], 1) / 2.0,
+                       np.tile([0.0, 0.0, 0.25, 0.25], (len(s) - 1, 1))], axis=-1)
+        return pos, uv, np.full(len(pos), LAYER["kerb"], float)
+
+    def _ground(self, rng: np.random.Generator, j0: int, j1: int) -> list[Quads]:
+        p = self.path
+        asphalt = LAYER["asphalt_worn" if rng.random() < 0.4 else "asphalt"]
+        parts = [self._strip(j0, j1, ROAD[0], ROAD[1], 0.0, asphalt, 5.0)]
+        # Lane markings: dashed centre line (3 m dash, 6 m gap), solid edge lines.
+        for j in range(j0, j1):
+            if int(np.rint(p.s[j])) % 9 < 3:
+                parts.append(self._strip(j, j + 1, CENTRE_LINE - 0.06, CENTRE_LINE + 0.06, 0.01,
+                                         LAYER["marking"], 2.0))
+        for lat in (ROAD[0] + 0.25, ROAD[1] - 0.2):
+            parts.append(self._strip(j0, j1, lat - 0.06, lat + 0.06, 0.01, LAYER["marking"], 2.0))
+        parts += [self._kerb(j0, j1, ROAD[0]), self._kerb(j0, j1, ROAD[1])]
+        # Pavements and verges; on the inside of a bend the verge is cut short so it does not fold over.
+        kappa = p.curvature[j0:j1 + 1]
+        inside = np.where(np.abs(kappa) > 1e-4, 0.7 / np.maximum(np.abs(kappa), 1e-4), 1e4)
+        for side in (+1, -1):
+            edge = ROAD[1] if side > 0 else ROAD[0]
+            limit = np.where(np.sign(kappa) == side, inside, 1e4)
+            walk = edge + side * np.minimum(PAVEMENT_WIDTH, limit)
+            far = edge + side * np.maximum(np.minimum(PAVEMENT_WIDTH + GROUND_WIDTH, limit),
+                                           np.abs(walk - edge))
+            verge = LAYER["grass" if rng.random() < 0.6 else "gravel"]
+            lo_w, hi_w = (edge, walk) if side > 0 else (walk, edge)
+            lo_g, hi_g = (walk, far) if side > 0 else (far, walk)
+            parts.append(self._strip(j0, j1, lo_w, hi_w, KERB_HEIGHT, LAYER["pavement"], 4.0))
+            parts.append(self._strip(j0, j1, lo_g, hi_g, KERB_HEIGHT, verge, 6.0))
+        return parts
+
+    def _clear_of_road(self, points: NDArray[np.float64]) -> bool:
+        d, _ = self._centre_tree.query(points)
+        return bool(np.all(d >= BUILDING_CLEARANCE))
+
+    def _roadside(self, rng: np.random.Generator, j0: int, j1: int, side: int) -> list[Quads]:
+        """Buildings, poles, signs, trees and parked cars on one side (+1 right, -1 left)."""
+        p = self.path
+        urban = rng.random() < 0.6
+        kerb = ROAD[1] if side > 0 else ROAD[0]
+        walk_edge = kerb + side * PAVEMENT_WIDTH
+        parts: list[Quads] = []
+        # Buildings: a row along the chunk with gaps; each is clipped to the chunk.
+        j = j0 + int(rng.integers(0, 4))
+        while j < j1 - 4:
+            if rng.random() < (0.12 if urban else 0.45):
+                j += int(rng.uniform(3, 8) if urban else rng.uniform(4, 15))
+                continue
+            length = int(rng.uniform(10, 25) if urban else rng.uniform(8, 14))
+            jb = min(j + length, j1)
+            setback = rng.uniform(0.0, 1.5) if urban else rng.uniform(3.0, 9.0)
+            height = rng.uniform(9.0, 20.0) if urban else rng.uniform(5.0, 9.0)
+            front = walk_edge + side * setback
+            back = front + side * 10.0
+            up = p.up[(j + jb) // 2]
+            # Corners in the order that makes face 0 (the front) read left to right from the road.
+            ja, jz = (jb, j) if side > 0 else (j, jb)
+            bottom = np.array([p.centre[ja] + front * p.right[ja], p.centre[jz] + front * p.right[jz],
+                               p.centre[jz] + back * p.right[jz], p.centre[ja] + back * p.right[ja]])
+            probe = np.vstack([bottom, (bottom[0] + bottom[1]) / 2, bottom.mean(axis=0)])
+            facade = LAYER[f"facade{rng.integers(8)}"]
+            shop = LAYER[f"shop{rng.integers(4)}"] if urban and rng.random() < 0.6 else None
+            offset = (float(rng.uniform(0, 1)), float(rng.uniform(0, 1)))
+            if self._clear_of_road(probe):
+                # Face 0 (front) faces the road, faces 1 and 3 are the ends; the back is never seen.
+                z_shop = 4.0 if shop is not None else -0.5
+                parts.append(box_quads(bottom, up, z_shop, height, facade, (12.0, 12.0), (0, 1, 3), offset))
+                if shop is not None:
+                    parts.append(box_quads(bottom, up, -0.5, 4.0, shop, (12.0, 4.0), (0,)))
+                    parts.append(box_quads(bottom, up, -0.5, 4.0, facade, (12.0, 12.0), (1, 3)))
+                if not urban and rng.random() < 0.5:  # front-garden hedge
+                    hedge = front - side * 1.0
+                    hb = np.array([p.centre[j] + hedge * p.right[j], p.centre[jb] + hedge * p.right[jb],
+                                   p.centre[jb] + (hedge + side * 0.6) * p.right[jb],
+                                   p.centre[j] + (hedge + side * 0.6) * p.right[j]])
+                    parts.append(box_quads(hb, up, 0.0, 1.3, LAYER["hedge"], (3.0, 1.5)))
+            j = jb + (0 if urban else int(rng.integers(2, 6)))
+        # Street lamps, some with a sign board facing the traffic.
+        s = p.s[j0] + rng.uniform(0, 30)
+        while s < p.s[j1]:
+            base = p.point(s, walk_edge - side * 0.4)
+            parts.append(self._post(base, p.heading(s), p.up[p.index(s)], 0.16, 7.0))
+            if rng.random() < 0.3:
+                parts.append(self._board(base - 0.1 * p.heading(s), p.heading(s), p.up[p.index(s)],
+                                         0.9, 2.2, 3.1, LAYER[f"sign{rng.integers(3)}"]))
+            s += rng.uniform(25, 40)
+        # Trees near the back of the pavement (more in suburban streets).
+        s = p.s[j0] + rng.uniform(0, 10)
+        while s < p.s[j1]:
+            if rng.random() < (0.35 if urban else 0.8):
+                parts.append(self._tree(rng, p.point(s, walk_edge - side * 0.9), p.heading(s),
+                                        p.up[p.index(s)]))
+            s += rng.uniform(8, 18)
+        # Billboards in suburban set-backs.
+        if not urban and rng.random() < 0.5:
+            sb = p.s[j0] + rng.uniform(0, CHUNK_STATIONS)
+            base = p.point(sb, walk_edge + side * 1.5)
+            parts.append(self._post(base, p.heading(sb), p.up[p.index(sb)], 0.12, 2.0))
+            parts.append(self._board(base - 0.08 * p.heading(sb), p.heading(sb), p.up[p.index(sb)],
+                                     2.4, 1.8, 3.6, LAYER[f"sign{rng.integers(3)}"]))
+        # Parked cars half on the pavement, in gaps of random length.
+        s = p.s[j0] + rng.uniform(0, 6)
+        while s < p.s[j1] - 2.5:
+            if rng.random() < (0.6 if urban else 0.3):
+                lat = kerb + side * 1.0
+                centre = p.point(s, lat, KERB_HEIGHT * 0.5)
+                f = p.heading(s)
+                parts.append(car_quads(centre, f, p.right[p.index(s)], p.up[p.index(s)],
+                                       LAYER[f"car{rng.integers(4)}"]))
+                s += 4.3 + rng.uniform(0.8, 2.5)
+            else:
+                s += rng.uniform(4, 12)
+        return parts
+
+    @staticmethod
+    def _post(base, forward, up, width: float, height: float, layer: int = LAYER["metal"]) -> Quads:
+        right = np.cross(forward, up)
+        f, r = 0.5 * width * forward, 0.5 * width * right
+        bottom = np.array([base - f - r, base + f - r, base + f + r, base - f + r])
+        return box_quads(bottom, up, 0.0, height, layer, (1.0, 4.0))
+
+    @staticmethod
+    def _board(centre, forward, up, width: float, z0: float, z1: float, layer: int) -> Quads:
+        """A sign board facing oncoming traffic (normal = -forward), ``width`` wide from z0 to z1 [m]."""
+        right = np.cross(forward, up)
+        a, b = centre - 0.5 * width * right, centre + 0.5 * width * right
+        pos = np.array([[a + z0 * up, b + z0 * up, b + z1 * up, a + z1 * up]])
+        return pos, np.array([[[0, 1], [1, 1], [1, 0], [0, 0]]], float), np.array([float(layer)])
+
+    def _tree(self, rng: np.random.Generator, base, forward, up) -> Quads:
+        trunk = self._post(base, forward, up, 0.25, 3.0, LAYER["bark"])
+        size, z = rng.uniform(3.0, 5.5), rng.uniform(2.0, 2.8)
+        right = np.cross(forward, up)
+        angle = rng.uniform(0, np.pi / 2)
+        d1 = np.cos(angle) * right + np.sin(angle) * forward
+        pos = []
+        for d in (d1, np.cross(up, d1)):  # two crossed vertical sprites
+            a, b = base - 0.5 * size * d, base + 0.5 * size * d
+            pos.append([a + z * up, b + z * up, b + (z + size) * up, a + (z + size) * up])
+        uv = np.tile(np.array([[0, 1], [1, 1], [1, 0], [0, 0]], float), (len(pos), 1, 1))
+        return _concat([trunk, (np.array(pos), uv, np.full(len(pos), LAYER["foliage"], float))])
+
+    # -- traffic ------------------------------------------------------------------------------
+    def traffic_mesh(self, t: float, camera_s: float) -> NDArray[np.float32]:
+        """Vertices of the oncoming cars within view at time ``t`` [s] (camera at arc length ``camera_s``)."""
+        parts = []
+        lo, hi = camera_s - 20.0, camera_s + VIEW_AHEAD - 30.0
+        for car in self.traffic:
+            s = car.meet_s - car.speed * (t - car.meet_t)
+            if lo < s < hi:
+                i = self.path.index(s)
+                parts.append(car_quads(self.path.point(s, ONCOMING_LANE), -self.path.forward[i],
+                                       -self.path.right[i], self.path.up[i], car.layer))
+        return mesh_from_quads(*_concat(parts))

@@ -1,0 +1,115 @@
+"""Write a synthetic sequence in the exact KITTI odometry layout.
+
+::
+
+    ROOT/sequences/NN/image_0/000000.png ...   8-bit grayscale
+    ROOT/sequences/NN/calib.txt                 NOMINAL P0..P3 (what a user of KITTI would be given)
+    ROOT/sequences/NN/times.txt                 10 Hz
+    ROOT/sequences/NN/synth.json                every parameter, the seed, the vodrnn version
+    ROOT/poses/NN.txt                           ground truth, first written frame = identity
+
+Images are encoded by a pool of writer threads (OpenCV releases the GIL), each
+written atomically; the text files come last, so a folder with a ``synth.json``
+is complete.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections import deque
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
+from pathlib import Path
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from vodrnn import __version__
+from vodrnn.datasets.kitti import Calibration, write_calib, write_poses
+from vodrnn.datasets.synthetic.nuisances import DEFAULT, Nuisances
+from vodrnn.datasets.synthetic.path import CAMERA_HEIGHT
+from vodrnn.datasets.synthetic.stream import FRAME_INTERVAL, render_sequence
+from vodrnn.errors import InputError
+from vodrnn.fileio import atomic_path, write_text_atomic
+
+#: PNG compression level (0-9): 1 is several times faster than the default 3 and ~10 % larger.
+PNG_COMPRESSION = 1
+#: KITTI's stereo baseline [m], used for the nominal P1..P3 (camera 0 is the one rendered).
+_BASELINES = {"P0": 0.0, "P1": -0.54, "P2": 0.06, "P3": -0.48}
+
+
+def kitti_projections(calibration: Calibration) -> dict[str, NDArray[np.float64]]:
+    """Nominal P0..P3 in KITTI's form: P_i = K [I | (b_i, 0, 0)] with KITTI's rig baselines [m]."""
+    K = calibration.K
+    return {name: np.hstack([K, (K @ np.array([b, 0.0, 0.0]))[:, None]]) for name, b in _BASELINES.items()}
+
+
+def _write_png(path: Path, image: NDArray[np.uint8]) -> None:
+    with atomic_path(path) as tmp:
+        if not cv2.imwrite(os.fspath(tmp), image, [cv2.IMWRITE_PNG_COMPRESSION, PNG_COMPRESSION]):
+            raise InputError(f"{path}: cannot write image")
+
+
+def write_sequence(root: str | os.PathLike[str], seq: str, poses: NDArray[np.float64],
+                   calibration: Calibration, image_size: tuple[int, int],
+                   nuisances: Nuisances = DEFAULT, seed: int = 0, frames: range | None = None,
+                   source: str = "", progress: Callable[[int, int], None] | None = None,
+                   workers: int = 2) -> Path:
+    """Render ``frames`` of trajectory ``poses`` and write them as KITTI sequence ``seq`` under ``root``.
+
+    Parameters
+    ----------
+    root : dataset root (``sequences/`` and ``poses/`` are created in it).
+    seq : sequence name, e.g. "07".
+    poses : (N, 4, 4) T_wc [m], the whole trajectory (the world is built around it).
+    calibration : NOMINAL calibration, written to calib.txt; the rendering camera
+        differs from it by ``nuisances``.
+    image_size : (width, height) [px].
+    frames : frames of ``poses`` to render (default all); written as 000000, 000001, ...
+    source : a description of where ``poses`` came from, recorded in synth.json.
+    progress : ``progress(done, total)`` callback.
+    workers : PNG writer threads.
+
+    Returns
+    -------
+    The sequence folder ``root/sequences/seq``.
+    """
+    root = Path(root)
+    frames = range(len(poses)) if frames is None else frames
+    if len(frames) == 0:
+        raise InputError("no frames to render (empty --frames range)")
+    seq_dir = root / "sequences" / seq
+    image_dir = seq_dir / "image_0"
+    image_dir.mkdir(parents=True, exist_ok=True)
+    names = {f"{i:06d}.png" for i in range(len(frames))}
+    for stale in image_dir.glob("*.png"):  # images of an earlier, longer run would break the counts
+        if stale.name not in names:
+            stale.unlink()
+    (seq_dir / "synth.json").unlink(missing_ok=True)
+    gt = np.empty((len(frames), 4, 4))
+    pending: deque[Future[None]] = deque()
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        for i, (image, T) in enumerate(render_sequence(poses, calibration, image_size, nuisances, seed,
+                                                       frames, progress)):
+            gt[i] = T
+            pending.append(pool.submit(_write_png, image_dir / f"{i:06d}.png", image))
+            while len(pending) > 2 * workers:  # bound the images held in memory
+                pending.popleft().result()
+        for future in pending:
+            future.result()
+    write_calib(seq_dir / "calib.txt", kitti_projections(calibration))
+    write_text_atomic(seq_dir / "times.txt", "".join(f"{FRAME_INTERVAL * i:.6e}\n" for i in range(len(frames))))
+    write_poses(root / "poses" / f"{seq}.txt", gt)
+    true_K = nuisances.true_intrinsics(calibration.K)
+    meta = {
+        "generator": "vodrnn synth", "version": __version__, "seed": seed, "sequence": seq,
+        "source": source, "frames": {"start": frames.start, "stop": frames.stop, "step": frames.step},
+        "image_size": list(image_size), "camera_height_m": CAMERA_HEIGHT,
+        "frame_interval_s": FRAME_INTERVAL,
+        "nominal_K": calibration.K.tolist(), "true_K": true_K.tolist(),
+        "nuisances": nuisances.to_dict(), "png_compression": PNG_COMPRESSION,
+    }
+    write_text_atomic(seq_dir / "synth.json", json.dumps(meta, indent=2) + "\n")
+    return seq_dir
