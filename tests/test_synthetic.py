@@ -1,0 +1,196 @@
+"""Synthetic KITTI: trajectories, road path, nuisances, rendering geometry, writer, CLI."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vodrnn.cli import main
+from vodrnn.datasets.kitti import Calibration, Sequence, kitti_camera
+from vodrnn.datasets.synthetic import (DEFAULT, INSTALL_COMMAND, KITTI_TRAJECTORIES, NONE,
+                                       RendererUnavailableError, StreetRenderer, load_kitti_trajectory,
+                                       load_nuisances, render_sequence, write_sequence)
+from vodrnn.datasets.synthetic.path import CAMERA_HEIGHT, STATION_SPACING, road_path
+from vodrnn.datasets.synthetic.textures import LAYER
+from vodrnn.datasets.synthetic.world import World, mesh_from_quads
+from vodrnn.errors import InputError
+
+SHARED = Path(__file__).parents[2] / "shared"
+
+#: A small camera for fast rendering tests (not a KITTI size: the projection holds for any K).
+SMALL_CAL = Calibration.from_intrinsics(310.0, 308.0, 201.3, 62.7)
+SMALL_SIZE = (400, 128)
+
+
+def straight_poses(n: int, step: float = 1.0) -> np.ndarray:
+    T = np.tile(np.eye(4), (n, 1, 1))
+    T[:, 2, 3] = step * np.arange(n)
+    return T
+
+
+def test_shipped_trajectories_match_kitti() -> None:
+    for name in KITTI_TRAJECTORIES:
+        T = load_kitti_trajectory(name)
+        assert T.shape[1:] == (4, 4) and len(T) > 200
+        np.testing.assert_allclose(np.linalg.det(T[:, :3, :3]), 1.0, atol=1e-9)
+        np.testing.assert_allclose(T[0], np.eye(4), atol=1e-5)
+    gt = SHARED / "kitti" / "poses" / "07.txt"
+    if not gt.exists():
+        pytest.skip(f"{gt} absent")
+    ref = np.loadtxt(gt)
+    T = load_kitti_trajectory("07")
+    np.testing.assert_allclose(T[:, :3, :].reshape(-1, 12), ref, atol=1e-4)
+    with pytest.raises(InputError, match="known: 00-10"):
+        load_kitti_trajectory("11")
+
+
+def test_road_lies_camera_height_below_the_camera() -> None:
+    T = load_kitti_trajectory("07")
+    path = road_path(T)
+    assert np.allclose(np.diff(path.s), STATION_SPACING)
+    for k in (0, 200, 700):
+        i = path.index(path.frame_s[k])
+        down = T[k, :3, :3].T @ (path.centre[i] - T[k, :3, 3])  # road point in the camera frame
+        assert abs(down[1] - CAMERA_HEIGHT) < 0.15 and abs(down[0]) < 0.5
+    np.testing.assert_allclose(np.sum(path.forward * path.right, axis=1), 0.0, atol=1e-9)
+    # 07 starts with a sharp left turn: negative curvature (positive is to the right).
+    assert path.curvature[path.index(5.0)] < -0.05
+
+
+def test_world_is_seeded_and_chunked() -> None:
+    T = load_kitti_trajectory("00")
+    path = road_path(T)
+    times = 0.1 * np.arange(len(T))
+    w1, w2, w3 = (World(path, s, times, 10.0) for s in (1, 1, 2))
+    a, b, c = w1.chunk_mesh(5)[0], w2.chunk_mesh(5)[0], w3.chunk_mesh(5)[0]
+    assert np.array_equal(a, b) and not (a.shape == c.shape and np.array_equal(a, c))
+    # The chunks in view do not depend on how far along the trajectory the camera is.
+    counts = {len(w1.chunks_near(s)) for s in np.linspace(0, path.frame_s[-1], 50)}
+    assert max(counts) <= 7
+    # Moving cars exist and move.
+    s0 = w1.traffic[3].meet_s
+    t0 = w1.traffic[3].meet_t
+    m1, m2 = w1.traffic_mesh(t0 - 1.0, s0 - 10.0), w1.traffic_mesh(t0 - 0.5, s0 - 10.0)
+    assert len(m1) > 0 and len(m1) == len(m2) and not np.allclose(m1, m2)
+
+
+def test_nuisances_presets_and_toml(tmp_path: Path) -> None:
+    assert load_nuisances("none") == NONE and load_nuisances("default") == DEFAULT
+    K = SMALL_CAL.K
+    Kt = DEFAULT.true_intrinsics(K)
+    assert 0.003 < abs(Kt[0, 0] / K[0, 0] - 1) < 0.02 and 0 < abs(Kt[0, 2] - K[0, 2]) < 5
+    np.testing.assert_array_equal(NONE.true_intrinsics(K), K)
+    f = tmp_path / "n.toml"
+    f.write_text('base = "default"\nradial_k1 = -0.02\nprincipal_offset_px = [1.0, 2]\nblur_taps = 3\n')
+    n = load_nuisances(f)
+    assert n.radial_k1 == -0.02 and n.principal_offset_px == (1.0, 2.0) and n.blur_taps == 3
+    assert n.noise_read_dn == DEFAULT.noise_read_dn
+    f.write_text("radial_k3 = 0.1\n")
+    with pytest.raises(InputError, match="unknown nuisance parameter 'radial_k3'"):
+        load_nuisances(f)
+    f.write_text('noise_shot = "a lot"\n')
+    with pytest.raises(InputError, match="noise_shot must be a finite number"):
+        load_nuisances(f)
+    with pytest.raises(InputError, match="not found"):
+        load_nuisances(tmp_path / "missing.toml")
+    g = DEFAULT.gains(500, 0)
+    assert np.all(g > 0) and 0.02 < np.std(np.log(g)) < 0.2 and np.all(NONE.gains(5, 0) == 1)
+
+
+def test_marker_appears_at_its_pinhole_projection() -> None:
+    """With nuisances off a world point projects exactly through the (true = nominal) K."""
+    T = straight_poses(30)
+    with StreetRenderer(T, SMALL_CAL, SMALL_SIZE, NONE, seed=5) as street:
+        k = 10
+        base = street.frame(k).astype(int)
+        for Xc in ([0.7, -0.6, 7.0], [-2.1, 0.4, 9.5], [3.0, -0.4, 6.5]):
+            Xc = np.asarray(Xc)
+            h = 0.25
+            corners = Xc + np.array([[-h, -h, 0], [h, -h, 0], [h, h, 0], [-h, h, 0]])
+            world = corners @ T[k, :3, :3].T + T[k, :3, 3]
+            marker = street.renderer.mesh(mesh_from_quads(world[None], np.zeros((1, 4, 2)),
+                                                          np.array([float(LAYER["marking"])])))
+            img = street.frame(k, (marker,)).astype(int)
+            marker.release()
+            v, u = np.nonzero(img != base)
+            expected = SMALL_CAL.K @ Xc
+            expected = expected[:2] / expected[2]
+            assert len(u) > 50
+            assert abs(u.mean() - expected[0]) < 0.5 and abs(v.mean() - expected[1]) < 0.5
+
+
+def test_same_seed_same_bytes_other_seed_other_images() -> None:
+    T = load_kitti_trajectory("07")
+    frames = range(100, 103)
+
+    def render(seed: int) -> list[np.ndarray]:
+        return [img for img, _ in render_sequence(T, SMALL_CAL, SMALL_SIZE, DEFAULT, seed, frames)]
+
+    a, b, c = render(3), render(3), render(4)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    assert all(np.mean(x != y) > 0.3 for x, y in zip(a, c))
+    assert a[0].dtype == np.uint8 and a[0].shape == (SMALL_SIZE[1], SMALL_SIZE[0])
+    assert np.std(a[0]) > 20  # structure, not a flat image
+
+
+def test_streamed_poses_are_rebased() -> None:
+    T = load_kitti_trajectory("07")
+    out = list(render_sequence(T, SMALL_CAL, SMALL_SIZE, NONE, 0, range(50, 53)))
+    np.testing.assert_allclose(out[0][1], np.eye(4), atol=1e-12)
+    np.testing.assert_allclose(out[2][1], np.linalg.inv(T[50]) @ T[52], atol=1e-9)
+
+
+def test_written_sequence_reads_back_as_kitti(tmp_path: Path) -> None:
+    T = load_kitti_trajectory("07")
+    cal, size = kitti_camera("07")
+    write_sequence(tmp_path, "07", T, cal, size, DEFAULT, seed=1, frames=range(10, 14), source="test")
+    seq = Sequence(tmp_path, "07")
+    assert len(seq) == 4 and len(seq.times) == 4 and seq.poses.shape == (4, 4, 4)
+    assert seq.image_size == size
+    np.testing.assert_allclose(seq.calibration.K, cal.K)
+    assert set(seq.calibration.projections) == {"P0", "P1", "P2", "P3"}
+    np.testing.assert_allclose(seq.times, [0.0, 0.1, 0.2, 0.3])
+    np.testing.assert_allclose(seq.poses[0], np.eye(4), atol=1e-9)
+    np.testing.assert_allclose(seq.poses[3], np.linalg.inv(T[10]) @ T[13], atol=1e-6)
+    meta = json.loads((seq.path / "synth.json").read_text())
+    assert meta["seed"] == 1 and meta["nuisances"]["radial_k1"] == DEFAULT.radial_k1
+    assert meta["true_K"][0][0] == pytest.approx(cal.fx * DEFAULT.focal_scale)
+    # A shorter rerun replaces the sequence instead of leaving stale frames behind.
+    write_sequence(tmp_path, "07", T, cal, size, NONE, seed=1, frames=range(0, 2))
+    assert len(Sequence(tmp_path, "07")) == 2
+
+
+def test_missing_egl_is_one_line_with_the_install_command(monkeypatch, capsys, tmp_path: Path) -> None:
+    import moderngl
+
+    def no_egl(*args, **kwargs):
+        raise Exception("libEGL.so: cannot open shared object file:\nNo such file or directory")
+
+    monkeypatch.setattr(moderngl, "create_standalone_context", no_egl)
+    with pytest.raises(RendererUnavailableError) as err:
+        StreetRenderer(straight_poses(3), SMALL_CAL, SMALL_SIZE, NONE)
+    assert INSTALL_COMMAND in str(err.value) and "\n" not in str(err.value)
+    code = main(["synth", "--kitti-trajectory", "07", "--seq", "07", "--out", str(tmp_path),
+                 "--frames", "0:2"])
+    line = capsys.readouterr().err.strip()
+    assert code == 2 and INSTALL_COMMAND in line and len(line.splitlines()) == 1
+    assert not (tmp_path / "sequences").exists()
+
+
+def test_cli_synth(tmp_path: Path, capsys) -> None:
+    poses = tmp_path / "p.txt"
+    T = load_kitti_trajectory("07")[:40]
+    poses.write_text("".join(" ".join(f"{v:.9e}" for v in t[:3].ravel()) + "\n" for t in T))
+    code = main(["synth", "--poses", str(poses), "--seq", "99", "--out", str(tmp_path / "o"),
+                 "--frames", "5:8", "--seed", "2", "--nuisance", "none", "--size", "320x96",
+                 "--intrinsics", "250,250,160,48"])
+    assert code == 0
+    seq = Sequence(tmp_path / "o", "99")
+    assert len(seq) == 3 and seq.image_size == (320, 96) and seq.calibration.fx == 250
+    assert main(["synth", "--kitti-trajectory", "07", "--seq", "07", "--out", str(tmp_path),
+                 "--frames", "9:3"]) == 2
+    assert main(["synth", "--kitti-trajectory", "07", "--seq", "42", "--out", str(tmp_path)]) == 2
+    assert "--size and --intrinsics" in capsys.readouterr().err
