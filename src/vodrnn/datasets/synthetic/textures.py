@@ -110,7 +110,9 @@ def _windows(img: Tex, rng: np.random.Generator, cols: int, rows: int, y0: int, 
 def facade(rng: np.random.Generator) -> Tex:
     """Plaster or brick wall with a grid of windows; the texture spans 12 m x 12 m."""
     wall = float(rng.uniform(0.35, 0.85))
-    img = wall + 0.05 * _noise(rng, 8)
+    # Weathered plaster: stains at metre scale and grain at centimetre scale, so that a wall
+    # seen from a few metres still has texture to track.
+    img = wall + 0.06 * _noise(rng, 8) + 0.05 * _noise(rng, 96, 2) + 0.04 * _speckle(rng, 0.01, 2)
     if rng.random() < 0.5:  # brick courses
         bh = 8
         for i, y in enumerate(range(0, N, bh)):
@@ -118,6 +120,7 @@ def facade(rng: np.random.Generator) -> Tex:
             off = (i % 2) * 12
             for x in range(off, N, 24):
                 img[y:y + bh, x:x + 2] -= 0.15
+                img[y + 2:y + bh, x + 2:x + 24] += float(rng.normal(0.0, 0.05))  # brick-to-brick shade
         img += 0.06 * _noise(rng, 64, 1)
     _windows(img, rng, cols=int(rng.choice([4, 4, 6])), rows=4, y0=0, wall=wall)
     for y in range(0, N, N // 4):  # floor bands
@@ -197,7 +200,8 @@ def car_body(rng: np.random.Generator) -> Tex:
 
 
 def car_glass(rng: np.random.Generator) -> Tex:
-    img = 0.12 + 0.05 * _noise(rng, 4)
+    # Dark glass with the sky reflected in its upper part, and pillars.
+    img = 0.12 + 0.25 * np.linspace(1.0, 0.0, N, dtype=np.float32)[:, None] + 0.05 * _noise(rng, 4)
     for x in range(0, N, N // 3):
         img[:, x:x + 16] = 0.45  # pillars
     return img

@@ -85,7 +85,7 @@ def car_quads(centre: NDArray[np.float64], forward: NDArray[np.float64], right: 
     """A car (body and cabin boxes, 4.3 m x 1.8 m x 1.45 m) standing at ``centre`` facing ``forward``."""
     parts = []
     for half_l, half_w, z0, z1, lay in ((2.15, 0.9, 0.0, 0.95, layer),
-                                        (1.2, 0.78, 0.95, 1.45, LAYER["car_glass"])):
+                                        (1.1, 0.75, 0.95, 1.45, LAYER["car_glass"])):
         f, r = half_l * forward, half_w * right
         bottom = np.array([centre - f - r, centre + f - r, centre + f + r, centre - f + r])
         parts.append(box_quads(bottom, up, z0, z1, lay, None))
@@ -160,9 +160,11 @@ class World:
         rng = np.random.default_rng([self.seed, index])
         j0 = index * CHUNK_STATIONS
         j1 = min(j0 + CHUNK_STATIONS, len(self.path.s) - 1)
-        parts = self._ground(rng, j0, j1)
+        ground = self._ground(rng, j0, j1)
+        parts = []
         for side in (+1, -1):
             parts += self._roadside(rng, j0, j1, side)
+        parts += ground  # occluders first: the depth test then skips the ground hidden behind them
         vertices = mesh_from_quads(*_concat(parts))
         cut = vertices[:, 5] == LAYER["foliage"]
         return vertices[~cut], vertices[cut]
