@@ -121,7 +121,8 @@ void main() {
     vec3 dX = -vel - cross(omega, X);
     vec3 Xa = X - 0.5 * t_exp * dX, Xb = X + 0.5 * t_exp * dX;
     vec2 pa = Xa.xy / Xa.z * intr.xy + intr.zw, pb = Xb.xy / Xb.z * intr.xy + intr.zw;
-    int n = clamp(int(ceil(length(pb - pa))) + 1, 1, MAX_TAPS);
+    // One sample per pixel of blur; blur under a quarter pixel is not sampled at all.
+    int n = clamp(int(length(pb - pa) + 0.75) + 1, 1, MAX_TAPS);
     float c;
     if (n == 1) {
         c = texture(scene, tc(pu)).r;

@@ -38,6 +38,16 @@ BUILDING_CLEARANCE = 5.8
 VIEW_BEHIND, VIEW_AHEAD = 40.0, 180.0
 _SUN = np.array([0.45, -0.8, 0.35]) / np.linalg.norm([0.45, -0.8, 0.35])
 
+
+
+def world_parameters() -> dict[str, object]:
+    """The fixed layout of the street world [m], for the record in synth.json."""
+    return {"road_lateral_m": list(ROAD), "centre_line_m": CENTRE_LINE, "oncoming_lane_m": ONCOMING_LANE,
+            "kerb_height_m": KERB_HEIGHT, "pavement_width_m": PAVEMENT_WIDTH, "verge_width_m": GROUND_WIDTH,
+            "building_clearance_m": BUILDING_CLEARANCE, "chunk_length_m": CHUNK_STATIONS,
+            "view_behind_m": VIEW_BEHIND, "view_ahead_m": VIEW_AHEAD}
+
+
 Quads = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
 
 

@@ -31,6 +31,7 @@ from vodrnn.datasets.kitti import Calibration, write_calib, write_poses
 from vodrnn.datasets.synthetic.nuisances import DEFAULT, Nuisances
 from vodrnn.datasets.synthetic.path import CAMERA_HEIGHT
 from vodrnn.datasets.synthetic.stream import FRAME_INTERVAL, render_sequence
+from vodrnn.datasets.synthetic.world import world_parameters
 from vodrnn.errors import InputError
 from vodrnn.fileio import atomic_path, write_text_atomic
 
@@ -109,7 +110,7 @@ def write_sequence(root: str | os.PathLike[str], seq: str, poses: NDArray[np.flo
         "image_size": list(image_size), "camera_height_m": CAMERA_HEIGHT,
         "frame_interval_s": FRAME_INTERVAL,
         "nominal_K": calibration.K.tolist(), "true_K": true_K.tolist(),
-        "nuisances": nuisances.to_dict(), "png_compression": PNG_COMPRESSION,
+        "nuisances": nuisances.to_dict(), "world": world_parameters(), "png_compression": PNG_COMPRESSION,
     }
     write_text_atomic(seq_dir / "synth.json", json.dumps(meta, indent=2) + "\n")
     return seq_dir
