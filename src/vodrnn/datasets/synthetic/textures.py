@@ -45,8 +45,10 @@ def _speckle(rng: np.random.Generator, density: float, size: int = 2) -> Tex:
 
 
 def asphalt(rng: np.random.Generator) -> Tex:
-    base = 0.36 + 0.06 * _noise(rng, 4) + 0.05 * _noise(rng, 64, 2)
-    base += 0.08 * _speckle(rng, 0.02, 2)
+    # Stains at metre scale, aggregate grain at centimetre scale (the near road is where real
+    # KITTI frames get many of their large-flow features).
+    base = 0.36 + 0.06 * _noise(rng, 4) + 0.08 * _noise(rng, 96, 2)
+    base += 0.14 * _speckle(rng, 0.03, 2)
     # Wear: patched repairs and cracks.
     for _ in range(rng.integers(2, 5)):
         x, y, w, h = rng.integers(0, N, 2).tolist() + rng.integers(40, 160, 2).tolist()
@@ -67,8 +69,8 @@ def pavement(rng: np.random.Generator) -> Tex:
     shades = rng.uniform(-0.08, 0.08, (8, 8)).astype(np.float32)
     img += np.kron(shades, np.ones((step, step), np.float32))
     for i in range(0, N, step):
-        img[i:i + 3, :] = 0.3
-        img[:, i:i + 3] = 0.3
+        img[i:i + 3, :] -= 0.12
+        img[:, i:i + 3] -= 0.12
     return img
 
 
@@ -113,13 +115,13 @@ def facade(rng: np.random.Generator) -> Tex:
     # Weathered plaster: stains at metre scale and grain at centimetre scale, so that a wall
     # seen from a few metres still has texture to track.
     img = wall + 0.06 * _noise(rng, 8) + 0.05 * _noise(rng, 96, 2) + 0.04 * _speckle(rng, 0.01, 2)
-    if rng.random() < 0.5:  # brick courses
+    if rng.random() < 0.3:  # brick courses (kept rare: their regular corners make ambiguous matches)
         bh = 8
         for i, y in enumerate(range(0, N, bh)):
-            img[y:y + 2, :] -= 0.15
+            img[y:y + 2, :] -= 0.08
             off = (i % 2) * 12
             for x in range(off, N, 24):
-                img[y:y + bh, x:x + 2] -= 0.15
+                img[y:y + bh, x:x + 2] -= 0.08
                 img[y + 2:y + bh, x + 2:x + 24] += float(rng.normal(0.0, 0.05))  # brick-to-brick shade
         img += 0.06 * _noise(rng, 64, 1)
     _windows(img, rng, cols=int(rng.choice([4, 4, 6])), rows=4, y0=0, wall=wall)
