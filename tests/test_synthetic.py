@@ -102,24 +102,11 @@ def test_nuisances_presets_and_toml(tmp_path: Path) -> None:
 
 def test_marker_appears_at_its_pinhole_projection() -> None:
     """With nuisances off a world point projects exactly through the (true = nominal) K."""
-    T = straight_poses(30)
-    with StreetRenderer(T, SMALL_CAL, SMALL_SIZE, NONE, seed=5) as street:
-        k = 10
-        base = street.frame(k).astype(int)
+    with StreetRenderer(straight_poses(30), SMALL_CAL, SMALL_SIZE, NONE, seed=5) as street:
         for Xc in ([0.7, -0.6, 7.0], [-2.1, 0.4, 9.5], [3.0, -0.4, 6.5]):
-            Xc = np.asarray(Xc)
-            h = 0.25
-            corners = Xc + np.array([[-h, -h, 0], [h, -h, 0], [h, h, 0], [-h, h, 0]])
-            world = corners @ T[k, :3, :3].T + T[k, :3, 3]
-            marker = street.renderer.mesh(mesh_from_quads(world[None], np.zeros((1, 4, 2)),
-                                                          np.array([float(LAYER["marking"])])))
-            img = street.frame(k, (marker,)).astype(int)
-            marker.release()
-            v, u = np.nonzero(img != base)
-            expected = SMALL_CAL.K @ Xc
-            expected = expected[:2] / expected[2]
-            assert len(u) > 50
-            assert abs(u.mean() - expected[0]) < 0.5 and abs(v.mean() - expected[1]) < 0.5
+            expected = SMALL_CAL.K @ np.asarray(Xc)
+            got = _marker_centroid(street, 10, np.asarray(Xc))
+            assert np.all(np.abs(got - expected[:2] / expected[2]) < 0.5)
 
 
 def test_same_seed_same_bytes_other_seed_other_images() -> None:
@@ -194,3 +181,59 @@ def test_cli_synth(tmp_path: Path, capsys) -> None:
                  "--frames", "9:3"]) == 2
     assert main(["synth", "--kitti-trajectory", "07", "--seq", "42", "--out", str(tmp_path)]) == 2
     assert "--size and --intrinsics" in capsys.readouterr().err
+
+
+def _marker_centroid(street: StreetRenderer, k: int, Xc: np.ndarray, half: float = 0.25) -> np.ndarray:
+    """Pixel centroid of a square marker centred at camera point ``Xc`` in frame ``k``."""
+    corners = Xc + np.array([[-half, -half, 0], [half, -half, 0], [half, half, 0], [-half, half, 0]])
+    T = street.poses[k]
+    world = corners @ T[:3, :3].T + T[:3, 3]
+    base = street.frame(k).astype(int)
+    marker = street.renderer.mesh(mesh_from_quads(world[None], np.zeros((1, 4, 2)),
+                                                  np.array([float(LAYER["marking"])])))
+    img = street.frame(k, (marker,)).astype(int)
+    marker.release()
+    v, u = np.nonzero(img != base)
+    return np.array([u.mean(), v.mean()])
+
+
+def test_true_camera_follows_opencv_distortion_model() -> None:
+    """Focal/principal-point errors and radial distortion act as OpenCV's camera model says."""
+    import cv2
+    import dataclasses
+
+    nz = dataclasses.replace(NONE, focal_scale=1.01, principal_offset_px=(3.0, -2.0), radial_k1=-0.05)
+    T = straight_poses(30)
+    with StreetRenderer(T, SMALL_CAL, SMALL_SIZE, nz, seed=5) as street:
+        Kt = nz.true_intrinsics(SMALL_CAL.K)
+        for Xc in ([3.0, -0.3, 7.0], [-3.5, 0.5, 8.0]):
+            Xc = np.asarray(Xc)
+            got = _marker_centroid(street, 10, Xc, half=0.35)
+            want, _ = cv2.projectPoints(Xc[None], np.zeros(3), np.zeros(3), Kt,
+                                        np.array([nz.radial_k1, 0.0, 0.0, 0.0]))
+            pinhole = SMALL_CAL.K @ Xc
+            # Rasterised coverage alone can shift a centroid by up to 0.5 px; the curved edges of the
+            # distorted marker add a little more.
+            assert np.all(np.abs(got - want.ravel()) < 0.6)
+            assert np.linalg.norm(got - pinhole[:2] / pinhole[2]) > 3.0  # the nuisance is visible
+
+
+def test_motion_blur_grows_with_yaw_rate() -> None:
+    import cv2
+    import dataclasses
+
+    from vodrnn.datasets.synthetic.renderer import Exposure
+
+    nz = dataclasses.replace(NONE, exposure_time_s=0.01, blur_taps=8)
+    T = load_kitti_trajectory("07")
+    with StreetRenderer(T, SMALL_CAL, SMALL_SIZE, nz, seed=0) as street:
+        street.frame(200)
+        meshes = [m for pair in street._chunks.values() for m in pair]
+
+        def sharpness(omega_y: float) -> float:
+            img = street.renderer.render(T[200], meshes, Exposure(np.zeros(3), np.array([0.0, omega_y, 0.0]),
+                                                                  nz.exposure_time_s))
+            return float(cv2.Laplacian(img, cv2.CV_64F).var())
+
+        still, turning, fast = sharpness(0.0), sharpness(0.3), sharpness(1.0)
+    assert still > turning > fast

@@ -131,7 +131,7 @@ def load_nuisances(spec: str | os.PathLike[str]) -> Nuisances:
                     and all(isinstance(x, (int, float)) for x in value)):
                 raise InputError(f"{path}: {key} must be a list of {len(current)} numbers")
             changes[key] = tuple(float(x) for x in value)
-        elif isinstance(current, int) and not isinstance(current, bool) and fields[key].type in ("int", int):
+        elif fields[key].type == "int":
             if not isinstance(value, int) or value < 1:
                 raise InputError(f"{path}: {key} must be a positive integer")
             changes[key] = value
