@@ -257,7 +257,7 @@ class Renderer:
         x = (corners - camera.K[:2, 2]) / np.diag(camera.K)[:2]
         r2 = np.sum(x ** 2, axis=1)
         shift = np.max(np.abs(camera.k1 * r2 + camera.k2 * r2 ** 2) * np.sqrt(r2)) * camera.K[0, 0]
-        self.pad = int(np.ceil(shift)) + 24
+        self.pad = int(np.ceil(shift)) + 8
         self.scene_size = (camera.width + 2 * self.pad, camera.height + 2 * self.pad)
         Kp = camera.K.copy()
         Kp[:2, 2] += self.pad

@@ -83,7 +83,10 @@ def write_sequence(root: str | os.PathLike[str], seq: str, poses: NDArray[np.flo
         raise InputError("no frames to render (empty --frames range)")
     seq_dir = root / "sequences" / seq
     image_dir = seq_dir / "image_0"
-    image_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        image_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{image_dir}: cannot create the output folder ({exc.strerror})") from None
     names = {f"{i:06d}.png" for i in range(len(frames))}
     for stale in image_dir.glob("*.png"):  # images of an earlier, longer run would break the counts
         if stale.name not in names:
