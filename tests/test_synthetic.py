@@ -237,3 +237,20 @@ def test_motion_blur_grows_with_yaw_rate() -> None:
 
         still, turning, fast = sharpness(0.0), sharpness(0.3), sharpness(1.0)
     assert still > turning > fast
+
+
+def test_sensor_noise_follows_read_and_shot_model() -> None:
+    import dataclasses
+
+    noisy_nz = dataclasses.replace(NONE, noise_read_dn=2.0, noise_shot=0.05)
+    T = np.repeat(load_kitti_trajectory("07")[300:301], 3, axis=0)  # a camera standing still
+    with StreetRenderer(T, SMALL_CAL, SMALL_SIZE, NONE, seed=0) as clean_street:
+        clean = clean_street.frame(1).astype(float)
+    with StreetRenderer(T, SMALL_CAL, SMALL_SIZE, noisy_nz, seed=0) as street:
+        noisy, again, other = (street.frame(k).astype(float) for k in (1, 1, 2))
+    ok = (clean > 10) & (clean < 245)  # away from clipping
+    sigma = np.sqrt(2.0 ** 2 + 0.05 * clean[ok] + 1.0 / 12.0)  # + quantisation
+    z = (noisy - clean)[ok] / sigma
+    assert abs(np.mean(z)) < 0.05 and 0.9 < np.std(z) < 1.1
+    assert np.array_equal(noisy, again)  # reproducible per (seed, frame)
+    assert np.corrcoef((noisy - clean)[ok], (other - clean)[ok])[0, 1] < 0.05  # fresh noise each frame

@@ -94,7 +94,7 @@ uniform float gain;
 uniform float vignetting;
 uniform float corner2;      // squared distance principal point -> farthest corner [px^2]
 uniform vec2 noise;         // read noise [DN], shot-noise variance per DN
-uniform uvec2 noise_key;    // (seed, frame): the noise is a function of key and pixel
+uniform uint noise_key;     // frame_key(seed, frame): the noise is a function of key and pixel
 layout(location = 0) out float lum;
 
 uint pcg(uint v) {
@@ -102,7 +102,6 @@ uint pcg(uint v) {
     uint word = ((state >> ((state >> 28u) + 4u)) ^ state) * 277803737u;
     return (word >> 22u) ^ word;
 }
-float uniform01(uint v) { return (float(pcg(v) >> 8u) + 0.5) / 16777216.0; }
 vec2 tc(vec2 p) { return (p + pad + 0.5) / scene_size; }
 
 void main() {
@@ -121,30 +120,37 @@ void main() {
     vec3 dX = -vel - cross(omega, X);
     vec3 Xa = X - 0.5 * t_exp * dX, Xb = X + 0.5 * t_exp * dX;
     vec2 pa = Xa.xy / Xa.z * intr.xy + intr.zw, pb = Xb.xy / Xb.z * intr.xy + intr.zw;
-    // One sample per pixel of blur; blur under a quarter pixel is not sampled at all.
-    int n = clamp(int(length(pb - pa) + 0.75) + 1, 1, MAX_TAPS);
-    float c;
-    if (n == 1) {
-        c = texture(scene, tc(pu)).r;
-    } else {
-        c = 0.0;
-        for (int i = 0; i < n; i++) c += texture(scene, tc(mix(pa, pb, float(i) / float(n - 1)))).r;
-        c /= float(n);
-    }
+    // MAX_TAPS samples at the midpoints of equal parts of the path (a box filter over the exposure).
+    float c = 0.0;
+    for (int i = 0; i < MAX_TAPS; i++) c += texture(scene, tc(mix(pa, pb, (float(i) + 0.5) / float(MAX_TAPS)))).r;
+    c /= float(MAX_TAPS);
 #else
     float c = texture(scene, tc(pu)).r;
 #endif
     vec2 q = px - intr.zw;
     float dn = 255.0 * c * gain * (1.0 - vignetting * dot(q, q) / corner2);
 #if NOISE
+    // Unit normal deviate, approximated by the sum of the four bytes of one hash (Irwin-Hall, n = 4).
     uvec2 ip = uvec2(gl_FragCoord.xy);
-    uint h = pcg(noise_key.x ^ pcg(noise_key.y ^ pcg(ip.x ^ pcg(ip.y))));
-    float u1 = uniform01(h), u2 = uniform01(h ^ 0x9e3779b9u);
-    dn += sqrt(noise.x * noise.x + noise.y * max(dn, 0.0)) * sqrt(-2.0 * log(u1)) * cos(6.28318530718 * u2);
+    uint h = pcg((ip.x + (ip.y << 16u)) ^ noise_key);
+    float gauss = (float((h & 255u) + ((h >> 8u) & 255u) + ((h >> 16u) & 255u) + (h >> 24u)) - 510.0) / 147.8;
+    dn += sqrt(noise.x * noise.x + noise.y * max(dn, 0.0)) * gauss;
 #endif
     lum = dn / 255.0;   // the R8 target rounds to the nearest DN and saturates
 }
 """
+
+
+def _pcg(v: int) -> int:
+    """The PCG hash of the post shader, on 32-bit unsigned integers."""
+    state = (v * 747796405 + 2891336453) & 0xFFFFFFFF
+    word = (((state >> ((state >> 28) + 4)) ^ state) * 277803737) & 0xFFFFFFFF
+    return ((word >> 22) ^ word) & 0xFFFFFFFF
+
+
+def frame_key(seed: int, frame: int) -> int:
+    """32-bit key of the sensor noise of ``frame`` under ``seed`` (distinct frames, distinct noise)."""
+    return _pcg((seed & 0xFFFFFFFF) ^ _pcg(frame & 0xFFFFFFFF))
 
 
 def undistorted_coordinates(K: NDArray[np.float64], width: int, height: int, k1: float,
@@ -348,7 +354,7 @@ class Renderer:
                             ("t_exp", float(exposure.time_s)), ("gain", float(exposure.gain)),
                             ("vignetting", float(exposure.vignetting)),
                             ("noise", (float(exposure.read_noise_dn), float(exposure.shot_noise))),
-                            ("noise_key", tuple(int(x) & 0xFFFFFFFF for x in exposure.noise_key))):
+                            ("noise_key", frame_key(*exposure.noise_key))):
             self._set(name, value)
         self.post_vao.render(moderngl.TRIANGLES, vertices=3)
         data = self.out_fbo.read(components=1, dtype="f1")
