@@ -12,7 +12,7 @@ from vodrnn.datasets.synthetic.nuisances import DEFAULT, Nuisances
 from vodrnn.datasets.synthetic.path import CAMERA_HEIGHT, road_path
 from vodrnn.datasets.synthetic.renderer import Exposure, Mesh, Renderer, TrueCamera
 from vodrnn.datasets.synthetic.textures import make_textures
-from vodrnn.datasets.synthetic.world import CHUNK_STATIONS, World
+from vodrnn.datasets.synthetic.world import CHUNK_STATIONS, VERTEX_FLOATS, World
 from vodrnn.geometry import inverse_pose, matrix_to_rotvec
 
 #: Frame interval of KITTI odometry [s] (10 Hz).
@@ -52,7 +52,7 @@ class StreetRenderer:
                                  noise=nuisances.noise_read_dn > 0 or nuisances.noise_shot > 0)
         self.gains = nuisances.gains(len(self.poses), seed)
         self._chunks: dict[int, tuple[Mesh, Mesh]] = {}
-        self._traffic = self.renderer.mesh(np.zeros((0, 7), np.float32), reserve=1 << 16)
+        self._traffic = self.renderer.mesh(np.zeros((0, VERTEX_FLOATS), np.float32), reserve=1 << 16)
 
     def __enter__(self) -> "StreetRenderer":
         return self

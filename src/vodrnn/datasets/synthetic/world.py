@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from vodrnn.datasets.synthetic.path import STATION_SPACING, RoadPath, centreline_tree
+from vodrnn.datasets.synthetic.path import RoadPath, centreline_tree
 from vodrnn.datasets.synthetic.textures import LAYER
 
 VERTEX_FLOATS = 7
@@ -179,9 +179,12 @@ class World:
         cut = vertices[:, 5] == LAYER["foliage"]
         return vertices[~cut], vertices[cut]
 
-    def _strip(self, j0: int, j1: int, a, b, h: float, layer: int, planar_tile: float | None,
-               along_tile: tuple[float, float] = (1.0, 1.0)) -> Quads:
-        """Quads between stations j0..j1 from lateral ``a`` to ``b`` (scalars or per-station) at height h."""
+    def _strip(self, j0: int, j1: int, a, b, h: float, layer: int, tile: float) -> Quads:
+        """Quads between stations j0..j1 from lateral ``a`` to ``b`` (scalars or per-station) at height h.
+
+        Texture coordinates are world (x, z) / ``tile`` [m]: overlapping strips on the inside of a
+        bend then show the same texels, so the overlap cannot flicker.
+        """
         p = self.path
         sl = slice(j0, j1 + 1)
         a = np.broadcast_to(np.asarray(a, float), (j1 + 1 - j0,))[:, None]
@@ -189,15 +192,7 @@ class World:
         left = p.centre[sl] + a * p.right[sl] + h * p.up[sl]
         right = p.centre[sl] + b * p.right[sl] + h * p.up[sl]
         pos = np.stack([left[:-1], right[:-1], right[1:], left[1:]], axis=1)
-        if planar_tile is not None:
-            uv = pos[..., [0, 2]] / planar_tile
-        else:
-            s = p.s[sl]
-            u = np.stack([np.zeros(len(s) - 1), np.ones(len(s) - 1), np.ones(len(s) - 1),
-                          np.zeros(len(s) - 1)], axis=1) * along_tile[0]
-            v = np.stack([s[:-1], s[:-1], s[1:], s[1:]], axis=1) / along_tile[1]
-            uv = np.stack([u, v], axis=-1)
-        return pos, uv, np.full(len(pos), layer, float)
+        return pos, pos[..., [0, 2]] / tile, np.full(len(pos), layer, float)
 
     def _kerb(self, j0: int, j1: int, lateral: float) -> Quads:
         p = self.path
