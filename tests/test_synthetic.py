@@ -254,3 +254,12 @@ def test_sensor_noise_follows_read_and_shot_model() -> None:
     assert abs(np.mean(z)) < 0.05 and 0.9 < np.std(z) < 1.1
     assert np.array_equal(noisy, again)  # reproducible per (seed, frame)
     assert np.corrcoef((noisy - clean)[ok], (other - clean)[ok])[0, 1] < 0.05  # fresh noise each frame
+
+
+def test_a_frame_does_not_depend_on_the_rendered_range() -> None:
+    T = load_kitti_trajectory("07")
+    short = [img for img, _ in render_sequence(T, SMALL_CAL, SMALL_SIZE, DEFAULT, 7, range(120, 122))]
+    with StreetRenderer(T, SMALL_CAL, SMALL_SIZE, DEFAULT, 7) as street:
+        street.frame(0)  # a different history of loaded chunks
+        late = street.frame(121)
+    assert np.array_equal(short[1], late)
