@@ -15,6 +15,11 @@ with its physical cause:
 - ``gain_log_sigma``, ``gain_correlation_frames``: auto-exposure/gain changing with
   scene brightness (sun and shade), an AR(1) process on the log gain.
 - ``vignetting``: relative light fall-off at the image corners (lens optics).
+- ``haze_distance_m``: aerial perspective: light scattered by the air between the
+  scene and the camera lowers the contrast of distant objects by 1/e over this
+  distance (0 = clear air), so distant facades give fewer strong corners.  KITTI
+  was recorded in clear weather (visibility of kilometres), so ``DEFAULT`` leaves
+  it at 0; it is there for misty variants.
 - ``moving_cars_per_km``: oncoming vehicles, the independently moving objects that
   create wrong associations (outliers) for the essential-matrix estimate.
 
@@ -51,6 +56,7 @@ class Nuisances:
     gain_log_sigma: float = 0.0
     gain_correlation_frames: float = 20.0
     vignetting: float = 0.0
+    haze_distance_m: float = 0.0
     moving_cars_per_km: float = 0.0
 
     def true_intrinsics(self, K: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -95,6 +101,7 @@ DEFAULT = Nuisances(
     gain_log_sigma=0.08,
     gain_correlation_frames=20.0,
     vignetting=0.25,
+    haze_distance_m=0.0,
     moving_cars_per_km=12.0,
 )
 
@@ -142,7 +149,7 @@ def load_nuisances(spec: str | os.PathLike[str]) -> Nuisances:
     result = dataclasses.replace(base, **changes)
     if result.focal_scale <= 0 or min(result.noise_read_dn, result.noise_shot, result.exposure_time_s,
                                       result.gain_log_sigma, result.vignetting,
-                                      result.moving_cars_per_km) < 0:
-        raise InputError(f"{path}: focal_scale must be > 0 and noise, exposure, gain, vignetting "
-                         "and car density >= 0")
+                                      result.haze_distance_m, result.moving_cars_per_km) < 0:
+        raise InputError(f"{path}: focal_scale must be > 0 and noise, exposure, gain, vignetting, "
+                         "haze and car density >= 0")
     return result

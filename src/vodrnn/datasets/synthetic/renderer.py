@@ -52,24 +52,27 @@ _SCENE_VS = """
 #version 330
 uniform mat4 mvp;
 in vec3 in_pos; in vec2 in_uv; in float in_layer; in float in_shade;
-out vec2 uv; flat out float layer; out float shade;
+out vec2 uv; flat out float layer; out float shade; out float depth_m;
 void main() {
     gl_Position = mvp * vec4(in_pos, 1.0);
     uv = in_uv; layer = in_layer; shade = in_shade;
+    depth_m = gl_Position.w;  // the projection puts the camera depth Z [m] in w
 }
 """
 _SCENE_FS = """
 #version 330
 uniform sampler2DArray tex;
 uniform float lod_bias;     // sharpen distant/grazing textures (anisotropic filtering is too slow on llvmpipe)
-in vec2 uv; flat in float layer; in float shade;
+uniform float haze_per_m;   // extinction of aerial perspective [1/m] (0 = clear air)
+uniform float sky;          // luminance of the sky, which the haze tends to
+in vec2 uv; flat in float layer; in float shade; in float depth_m;
 layout(location = 0) out float lum;
 void main() {
     vec2 t = texture(tex, vec3(uv, layer), lod_bias).rg;
 #if CUTOUT
     if (t.g < 0.5) discard;
 #endif
-    lum = t.r * shade;
+    lum = mix(sky, t.r * shade, exp(-haze_per_m * depth_m));
 }
 """
 _POST_VS = """
@@ -248,11 +251,12 @@ class Renderer:
     lod_bias : mipmap level bias (negative = sharper, more aliasing).
     max_taps : most samples along the motion-blur path (1 = no blur).
     noise : compile the sensor-noise code.
+    haze_m : distance [m] over which haze lowers contrast by 1/e (0 = clear air).
     """
 
     def __init__(self, camera: TrueCamera, textures: NDArray[np.uint8], near: float = 0.3,
                  far: float = 400.0, sky: float = 0.85, lod_bias: float = -0.5,
-                 max_taps: int = 1, noise: bool = False) -> None:
+                 max_taps: int = 1, noise: bool = False, haze_m: float = 0.0) -> None:
         import moderngl
 
         self.camera, self.near, self.far, self.sky = camera, near, far, sky
@@ -297,6 +301,8 @@ class Renderer:
         for prog in self.scene_progs.values():
             prog["tex"].value = 0
             prog["lod_bias"].value = lod_bias
+            prog["sky"].value = sky
+            prog["haze_per_m"].value = 1.0 / haze_m if haze_m > 0 else 0.0
         self.ideal = ctx.texture((camera.width, camera.height), 2, undistorted_coordinates(
             camera.K, camera.width, camera.height, camera.k1, camera.k2).tobytes(), dtype="f4")
         self.ideal.filter = (moderngl.NEAREST, moderngl.NEAREST)

@@ -49,7 +49,8 @@ class StreetRenderer:
                                  nuisances.radial_k1, nuisances.radial_k2)
         self.renderer = Renderer(self.camera, make_textures(seed),
                                  max_taps=nuisances.blur_taps if nuisances.exposure_time_s > 0 else 1,
-                                 noise=nuisances.noise_read_dn > 0 or nuisances.noise_shot > 0)
+                                 noise=nuisances.noise_read_dn > 0 or nuisances.noise_shot > 0,
+                                 haze_m=nuisances.haze_distance_m)
         self.gains = nuisances.gains(len(self.poses), seed)
         self._chunks: dict[int, tuple[Mesh, Mesh]] = {}
         self._traffic = self.renderer.mesh(np.zeros((0, VERTEX_FLOATS), np.float32), reserve=1 << 16)
