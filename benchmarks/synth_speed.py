@@ -97,7 +97,7 @@ def main() -> None:
             for k in range(start, start + 100):
                 street.frame(k)
             print(f"after frames {start}-{start + 99} of 00 (s = {street.path.frame_s[k]:6.0f} m): "
-                  f"{len(street._chunks)} live chunks, RSS {rss_mb():.0f} MB, "
+                  f"{street.live_chunks} live chunks, RSS {rss_mb():.0f} MB, "
                   f"peak {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
     trackability(NONE, "none")
     trackability(DEFAULT, "default")

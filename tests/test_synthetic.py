@@ -228,7 +228,7 @@ def test_motion_blur_grows_with_yaw_rate() -> None:
     T = load_kitti_trajectory("07")
     with StreetRenderer(T, SMALL_CAL, SMALL_SIZE, nz, seed=0) as street:
         street.frame(200)
-        meshes = [m for pair in street._chunks.values() for m in pair]
+        meshes = street.world_meshes()
 
         def sharpness(omega_y: float) -> float:
             img = street.renderer.render(T[200], meshes, Exposure(np.zeros(3), np.array([0.0, omega_y, 0.0]),

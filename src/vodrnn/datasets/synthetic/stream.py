@@ -76,6 +76,15 @@ class StreetRenderer:
             opaque, cutout = self.world.chunk_mesh(index)
             self._chunks[index] = (self.renderer.mesh(opaque), self.renderer.mesh(cutout, cutout=True))
 
+    @property
+    def live_chunks(self) -> int:
+        """Number of world chunks currently on the GPU (bounded, whatever the trajectory length)."""
+        return len(self._chunks)
+
+    def world_meshes(self) -> list[Mesh]:
+        """The meshes of the loaded chunks (as left by the last :meth:`frame`)."""
+        return [m for pair in self._chunks.values() for m in pair]
+
     def exposure(self, k: int) -> Exposure:
         """Camera velocities at frame ``k`` (central differences of the poses) and exposure settings."""
         n = len(self.poses)
