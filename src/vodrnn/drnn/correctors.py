@@ -1,0 +1,124 @@
+"""The family of rotation-increment correctors: one interface, one training path.
+
+Every corrector maps the per-frame DRNN inputs X (M, 11) = [xi_vo (3), moments (8)]
+(:mod:`vodrnn.drnn.inputs`) to a corrected increment (M, 3) [rad] and has
+``name``, ``fit(X, Y, groups=None, progress=None) -> self``, ``predict(X)``,
+``save(path)`` and is read back by :func:`load_corrector`.
+
+Registry (:data:`CORRECTORS`, build one with :func:`make_corrector`):
+
+``drnn``
+    The paper's network: 11-30-3, logsig, min-max scaling, per-frame LM-BR.
+``drnn_robust``
+    The same with robust (percentile, clipped) input scaling.
+``drnn3``
+    The same network on the rotation increment alone (3-30-3).
+``drnn_drift``
+    Robust scaling and the drift-aware objective: per-frame residuals plus window
+    sums over W = 10 and 50 frames (:mod:`vodrnn.drnn.model`).
+``affine``
+    Least-squares affine map of the 3-vector, xi = A xi_vo + b: the baseline.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vodrnn.drnn import _store
+from vodrnn.drnn.lmbr import Progress
+from vodrnn.drnn.model import DRNN, KIND as MLP_KIND
+from vodrnn.errors import InputError
+
+FloatArray = NDArray[np.float64]
+AFFINE_KIND = "affine"
+ROTATION_COLUMNS = (0, 1, 2)
+
+
+class Corrector(Protocol):
+    """What every corrector offers."""
+
+    name: str
+
+    def fit(self, X: ArrayLike, Y: ArrayLike, groups: ArrayLike | None = None,
+            progress: Progress | None = None) -> "Corrector": ...
+
+    def predict(self, X: ArrayLike) -> FloatArray: ...
+
+    def save(self, path: str | os.PathLike[str]) -> None: ...
+
+
+class AffineCorrector:
+    """Least-squares affine correction ``y = A x_sel + b`` of chosen input columns.
+
+    Attributes after :meth:`fit`: ``coef_`` (D_sel + 1, O), the stacked ``[A^T; b]``.
+    """
+
+    def __init__(self, input_columns: tuple[int, ...] = ROTATION_COLUMNS, name: str = "affine") -> None:
+        self.input_columns = tuple(int(c) for c in input_columns)
+        self.name = name
+
+    def _design(self, X: ArrayLike) -> FloatArray:
+        Xs = np.asarray(X, dtype=np.float64)[:, list(self.input_columns)]
+        return np.hstack([Xs, np.ones((len(Xs), 1))])
+
+    def fit(self, X: ArrayLike, Y: ArrayLike, groups: ArrayLike | None = None,
+            progress: Progress | None = None) -> "AffineCorrector":
+        """Solve the linear least-squares problem (``groups`` is not used: no windows here)."""
+        self.coef_ = np.linalg.lstsq(self._design(X), np.asarray(Y, dtype=np.float64), rcond=None)[0]
+        if progress is not None:
+            progress(1, 1)
+        return self
+
+    def predict(self, X: ArrayLike) -> FloatArray:
+        return self._design(X) @ self.coef_
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        header = {"kind": AFFINE_KIND, "name": self.name, "input_columns": list(self.input_columns),
+                  "n_out": int(self.coef_.shape[1])}
+        _store.save_model(path, header, {"coef": self.coef_})
+
+    @classmethod
+    def from_arrays(cls, path: str | os.PathLike[str], header: dict[str, Any],
+                    arrays: dict[str, FloatArray]) -> "AffineCorrector":
+        try:
+            model = cls(tuple(header["input_columns"]), str(header["name"]))
+            n_out = int(header["n_out"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"{path}: bad affine-corrector header ({exc})") from None
+        _store.require(path, arrays, {"coef": (len(model.input_columns) + 1, n_out)})
+        model.coef_ = arrays["coef"]
+        return model
+
+
+CORRECTORS: dict[str, Callable[..., Corrector]] = {
+    "drnn": lambda **kw: DRNN(name="drnn", **kw),
+    "drnn_robust": lambda **kw: DRNN(name="drnn_robust", normalisation="robust", **kw),
+    "drnn3": lambda **kw: DRNN(name="drnn3", input_columns=ROTATION_COLUMNS, **kw),
+    "drnn_drift": lambda **kw: DRNN(name="drnn_drift", normalisation="robust", windows=(10, 50), **kw),
+    "affine": lambda **kw: AffineCorrector(name="affine"),
+}
+
+
+def make_corrector(name: str, **options: Any) -> Corrector:
+    """A fresh corrector from the registry; ``options`` (e.g. ``epochs``, ``seed``) go to DRNNs."""
+    try:
+        factory = CORRECTORS[name]
+    except KeyError:
+        raise ValueError(f"unknown corrector {name!r}; choose from {', '.join(CORRECTORS)}") from None
+    return factory(**options)
+
+
+def load_corrector(path: str | os.PathLike[str]) -> Corrector:
+    """Read any corrector written by its ``save``; a wrong or corrupted file is an :class:`InputError`."""
+    header, arrays = _store.load_model(path)
+    kind = header.get("kind")
+    if kind == MLP_KIND:
+        return DRNN.from_arrays(path, header, arrays)
+    if kind == AFFINE_KIND:
+        return AffineCorrector.from_arrays(path, header, arrays)
+    raise InputError(f"{path}: unknown model kind {kind!r}")

@@ -1,0 +1,363 @@
+"""The drift-reducing network: a one-hidden-layer MLP trained by LM with Bayesian regularisation.
+
+The paper's network is 11-30-3: inputs [xi_vo (3), moments (8)], a hidden layer
+of 30 logistic sigmoids (``activation="tanh"`` gives MATLAB's tansig shape), a
+linear output layer giving the corrected increment xi [rad].  Inputs and targets
+are scaled to [-1, 1] from the training data as MATLAB's ``mapminmax`` does
+(``normalisation="minmax"``); ``"robust"`` maps the 1st..99th percentiles of each
+input to [-1, 1] and clips at +-2, so a few heavy-tailed moment outliers do not
+squash the bulk of the data.  Targets always use min-max scaling.  The residuals
+the optimiser sees are in the normalised target space, as in MATLAB.
+
+Parameters are one vector (453 for 11-30-3): ``[W1 | b1]`` (H, D+1) row-major,
+then ``[W2 | b2]`` (O, H+1) row-major.
+
+Drift-aware objective (``windows=(10, 50)``): besides the per-frame residuals
+e_k, every run of consecutive frames with the same group id is tiled by
+non-overlapping windows of W frames and each window adds the residual
+``window_weight * sum_k e_k / sqrt(W)``.  For white errors this has the same
+variance as a per-frame residual (so the Bayesian noise estimate stays
+meaningful), while a bias b contributes ``sqrt(W) b``: bias is punished as it is
+in the integrated trajectory.  The Jacobian of a window residual is the same
+weighted sum of per-frame Jacobians.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import ArrayLike, NDArray
+
+from vodrnn.drnn import _store
+from vodrnn.drnn.lmbr import HISTORY_KEYS, LMBRResult, Progress, lmbr
+from vodrnn.errors import InputError
+
+FloatArray = NDArray[np.float64]
+ACTIVATIONS = ("logsig", "tanh")
+NORMALISATIONS = ("minmax", "robust")
+_CHUNK = 65536  # rows per inference block: keeps the hidden activations in cache
+_ROBUST_PERCENTILE = 1.0
+_ROBUST_CLIP = 2.0
+KIND = "mlp"  # the model-file kind of a DRNN
+
+
+@dataclass(frozen=True)
+class Scaler:
+    """Per-column affine map ``z = clip((v - center) * gain, -clip, clip)`` to about [-1, 1]."""
+
+    center: FloatArray
+    gain: FloatArray
+    clip: float = np.inf
+
+    @classmethod
+    def fit(cls, V: FloatArray, method: str = "minmax") -> "Scaler":
+        """Min-max (``mapminmax``) or percentile (``robust``) scaling of the columns of V (M, D)."""
+        q = 0.0 if method == "minmax" else _ROBUST_PERCENTILE
+        lo, hi = np.percentile(V, [q, 100.0 - q], axis=0)
+        span = hi - lo
+        gain = np.divide(2.0, span, out=np.ones_like(span), where=span > 0)  # constant column: pass
+        return cls(0.5 * (lo + hi), gain, np.inf if method == "minmax" else _ROBUST_CLIP)
+
+    def forward(self, V: FloatArray) -> FloatArray:
+        Z = (V - self.center) * self.gain
+        return Z if np.isinf(self.clip) else np.clip(Z, -self.clip, self.clip)
+
+    def inverse(self, Z: FloatArray) -> FloatArray:
+        return Z / self.gain + self.center
+
+
+@dataclass(frozen=True)
+class Network:
+    """Sizes and activation of an MLP D-H-O; pure functions of a parameter vector."""
+
+    n_in: int
+    hidden: int
+    n_out: int
+    activation: str = "logsig"
+
+    @property
+    def n_params(self) -> int:
+        return self.hidden * (self.n_in + 1) + self.n_out * (self.hidden + 1)
+
+    def unpack(self, w: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``[W1 | b1]`` (H, D+1) and ``[W2 | b2]`` (O, H+1) views of the vector w."""
+        k = self.hidden * (self.n_in + 1)
+        return (w[:k].reshape(self.hidden, self.n_in + 1),
+                w[k:].reshape(self.n_out, self.hidden + 1))
+
+    def _act(self, z: FloatArray) -> FloatArray:
+        if self.activation == "tanh":
+            return np.tanh(z, out=z)
+        np.negative(z, out=z)
+        with np.errstate(over="ignore"):  # exp overflow gives inf and then exactly 0: correct
+            np.exp(z, out=z)
+        z += 1.0
+        return np.reciprocal(z, out=z)
+
+    def _act_slope(self, a: FloatArray) -> FloatArray:
+        return 1.0 - a * a if self.activation == "tanh" else a * (1.0 - a)
+
+    def hidden_layer(self, w: FloatArray, Xn: FloatArray) -> FloatArray:
+        """Hidden activations (M, H) for normalised inputs Xn (M, D)."""
+        W1, W2 = self.unpack(w)
+        return self._act(Xn @ W1[:, :-1].T + W1[:, -1])
+
+    def forward(self, w: FloatArray, Xn: FloatArray) -> FloatArray:
+        """Normalised outputs (M, O)."""
+        W1, W2 = self.unpack(w)
+        out = np.empty((len(Xn), self.n_out))
+        for i in range(0, len(Xn), _CHUNK):
+            a = self.hidden_layer(w, Xn[i:i + _CHUNK])
+            out[i:i + _CHUNK] = a @ W2[:, :-1].T + W2[:, -1]
+        return out
+
+    def _factors(self, w: FloatArray, Xn: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Per-sample Jacobian factors: Z (M, H, D+1) = s'_h x~_d and A~ (M, H+1) = [a, 1]."""
+        a = self.hidden_layer(w, Xn)
+        Xt = np.hstack([Xn, np.ones((len(Xn), 1))])
+        Z = self._act_slope(a)[:, :, None] * Xt[:, None, :]
+        return Z, np.hstack([a, np.ones((len(Xn), 1))])
+
+    def jacobian(self, w: FloatArray, Xn: FloatArray) -> FloatArray:
+        """Analytic Jacobian (M, O, P) of the normalised outputs with respect to w."""
+        Z, At = self._factors(w, Xn)
+        W1, W2 = self.unpack(w)
+        m, o = len(Xn), self.n_out
+        J1 = W2[None, :, :-1, None] * Z[:, None, :, :]  # (M, O, H, D+1)
+        J2 = np.zeros((m, o, o, self.hidden + 1))
+        J2[:, np.arange(o), np.arange(o), :] = At[:, None, :]
+        return np.concatenate([J1.reshape(m, o, -1), J2.reshape(m, o, -1)], axis=2)
+
+    def normal_equations(self, w: FloatArray, Xn: FloatArray, Yn: FloatArray,
+                         S: sp.csr_matrix | None) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``J^T J``, ``J^T r`` and r for the residuals r = S (f(Xn) - Yn), flattened (G, O).
+
+        Uses the structure of the network instead of forming J: for residual row
+        (g, o) the first-layer block of J is ``W2[o, h] * Zg[g, h, :]`` and the second
+        ``e_o (x) A~g[g]``, with ``Zg = S Z`` and ``A~g = S A~``.  So
+        ``J^T J = [(W2^T W2 (x) 1) o Zg^T Zg, ...]`` needs one (G x H(D+1)) product
+        instead of one of (G O x P): three times fewer flops for three outputs.
+        """
+        Z, At = self._factors(w, Xn)
+        W1, W2 = self.unpack(w)
+        m, h, d1, o = len(Xn), self.hidden, self.n_in + 1, self.n_out
+        Z = Z.reshape(m, h * d1)
+        E = At @ W2.T - Yn
+        if S is not None:
+            Z, At, E = S @ Z, S @ At, S @ E
+        Wrep = np.repeat(W2[:, :-1], d1, axis=1)  # (O, H(D+1)): W2[o, h] for each (h, d)
+        k = h * d1
+        JtJ = np.zeros((self.n_params, self.n_params))
+        JtJ[:k, :k] = (Wrep.T @ Wrep) * (Z.T @ Z)
+        ZA = Z.T @ At
+        AA = At.T @ At
+        for j in range(o):
+            cols = slice(k + j * (h + 1), k + (j + 1) * (h + 1))
+            JtJ[:k, cols] = Wrep[j][:, None] * ZA
+            JtJ[cols, :k] = JtJ[:k, cols].T
+            JtJ[cols, cols] = AA
+        Jtr = np.concatenate([((Z.T @ E) * Wrep.T).sum(axis=1), (E.T @ At).ravel()])
+        return JtJ, Jtr, E.ravel()
+
+    def nguyen_widrow(self, rng: np.random.Generator) -> FloatArray:
+        """Nguyen-Widrow initial weights for inputs in [-1, 1].
+
+        Hidden weight rows get norm ``0.7 H^(1/D)`` (twice that for logsig, whose
+        active region is twice as wide as tanh's), biases spread over the same
+        range so the sigmoids' active regions tile the input box; output weights
+        are uniform in [-0.5, 0.5].
+        """
+        magnitude = 0.7 * self.hidden ** (1.0 / self.n_in) * (2.0 if self.activation == "logsig" else 1.0)
+        W = rng.uniform(-1.0, 1.0, (self.hidden, self.n_in))
+        W *= magnitude / np.linalg.norm(W, axis=1, keepdims=True)
+        b = magnitude * np.linspace(-1.0, 1.0, self.hidden) * np.sign(W[:, 0])
+        out = rng.uniform(-0.5, 0.5, (self.n_out, self.hidden + 1))
+        return np.concatenate([np.hstack([W, b[:, None]]).ravel(), out.ravel()])
+
+
+def window_matrix(groups: ArrayLike, windows: tuple[int, ...], weight: float = 1.0) -> sp.csr_matrix:
+    """Aggregation rows of the drift-aware objective, (n_windows, M).
+
+    Each maximal run of consecutive equal ``groups`` labels (a segment without
+    gaps) is tiled from its start by non-overlapping windows of W frames, for
+    each W in ``windows``; a trailing part shorter than W is left out.  A row
+    holds ``weight / sqrt(W)`` on the frames of its window.
+    """
+    g = np.asarray(groups)
+    m = len(g)
+    starts = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
+    ends = np.r_[starts[1:], m]
+    rows, cols, vals = [], [], []
+    n_rows = 0
+    for W in windows:
+        for s, e in zip(starts, ends):
+            n_win = (e - s) // W
+            if n_win == 0:
+                continue
+            idx = s + np.arange(n_win * W)
+            rows.append(n_rows + np.arange(n_win * W) // W)
+            cols.append(idx)
+            vals.append(np.full(n_win * W, weight / np.sqrt(W)))
+            n_rows += n_win
+    if n_rows == 0:
+        return sp.csr_matrix((0, m))
+    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                         shape=(n_rows, m))
+
+
+class DRNN:
+    """The drift-reducing network (scikit-learn style estimator).
+
+    Parameters
+    ----------
+    hidden : hidden-layer size (30 in the paper).
+    activation : ``"logsig"`` (paper) or ``"tanh"``.
+    epochs : maximum LM epochs (1500 in the paper).
+    normalisation : input scaling, ``"minmax"`` (mapminmax) or ``"robust"`` (see module docstring).
+    windows : window lengths W of the drift-aware objective; ``()`` = per-frame residuals only.
+    window_weight : weight of the window residuals.
+    regularise : Bayesian regularisation (trainbr); False = plain LM (trainlm).
+    input_columns : columns of X the network reads (None = all).
+    seed : seed of the Nguyen-Widrow initialisation.
+    min_grad : gradient stop of the optimiser.
+    name : corrector name stored with the model (see :mod:`vodrnn.drnn.correctors`).
+
+    Attributes (after :meth:`fit`)
+    ------------------------------
+    weights_ : (P,) parameter vector; x_scaler_, y_scaler_ : :class:`Scaler`;
+    network_ : :class:`Network`; history_ : dict of per-epoch arrays;
+    fit_info_ : dict (status, message, epochs, gamma, alpha, beta, samples, windows).
+    """
+
+    def __init__(self, hidden: int = 30, activation: str = "logsig", epochs: int = 1500,
+                 normalisation: str = "minmax", windows: tuple[int, ...] = (),
+                 window_weight: float = 1.0, regularise: bool = True,
+                 input_columns: tuple[int, ...] | None = None, seed: int = 0,
+                 min_grad: float = 1e-7, name: str = "drnn") -> None:
+        if activation not in ACTIVATIONS:
+            raise ValueError(f"activation must be one of {ACTIVATIONS}, got {activation!r}")
+        if normalisation not in NORMALISATIONS:
+            raise ValueError(f"normalisation must be one of {NORMALISATIONS}, got {normalisation!r}")
+        self.hidden = hidden
+        self.activation = activation
+        self.epochs = epochs
+        self.normalisation = normalisation
+        self.windows = tuple(int(w) for w in windows)
+        self.window_weight = window_weight
+        self.regularise = regularise
+        self.input_columns = None if input_columns is None else tuple(int(c) for c in input_columns)
+        self.seed = seed
+        self.min_grad = min_grad
+        self.name = name
+
+    def get_params(self) -> dict[str, Any]:
+        """Hyper-parameters as given to ``__init__`` (JSON-serialisable)."""
+        return {"hidden": self.hidden, "activation": self.activation, "epochs": self.epochs,
+                "normalisation": self.normalisation, "windows": list(self.windows),
+                "window_weight": self.window_weight, "regularise": self.regularise,
+                "input_columns": None if self.input_columns is None else list(self.input_columns),
+                "seed": self.seed, "min_grad": self.min_grad, "name": self.name}
+
+    def _select(self, X: ArrayLike) -> FloatArray:
+        X = np.asarray(X, dtype=np.float64)
+        return X if self.input_columns is None else X[:, list(self.input_columns)]
+
+    def fit(self, X: ArrayLike, Y: ArrayLike, groups: ArrayLike | None = None,
+            progress: Progress | None = None) -> "DRNN":
+        """Train on inputs X (M, D) and targets Y (M, O).
+
+        ``groups`` (M,) labels consecutive rows that belong to one gap-free segment
+        (windows never cross a change of label); None = one segment.
+        """
+        Xs, Y = self._select(X), np.asarray(Y, dtype=np.float64)
+        if len(Xs) != len(Y) or not (np.all(np.isfinite(Xs)) and np.all(np.isfinite(Y))):
+            raise ValueError("DRNN.fit needs finite X and Y with the same number of rows")
+        self.network_ = Network(Xs.shape[1], self.hidden, Y.shape[1], self.activation)
+        self.x_scaler_ = Scaler.fit(Xs, self.normalisation)
+        self.y_scaler_ = Scaler.fit(Y, "minmax")
+        Xn, Yn = self.x_scaler_.forward(Xs), self.y_scaler_.forward(Y)
+        S = None
+        if self.windows:
+            labels = np.zeros(len(Y), dtype=np.int64) if groups is None else np.asarray(groups)
+            S = sp.vstack([sp.identity(len(Y), format="csr"),
+                           window_matrix(labels, self.windows, self.window_weight)], format="csr")
+        net = self.network_
+
+        def residuals(w: FloatArray) -> FloatArray:
+            E = net.forward(w, Xn) - Yn
+            return (E if S is None else S @ E).ravel()
+
+        w0 = net.nguyen_widrow(np.random.default_rng(self.seed))
+        result = lmbr(residuals, lambda w: net.normal_equations(w, Xn, Yn, S), w0,
+                      epochs=self.epochs, regularise=self.regularise, min_grad=self.min_grad,
+                      progress=progress)
+        self._set_result(result, len(Y), 0 if S is None else S.shape[0] - len(Y))
+        return self
+
+    def _set_result(self, result: LMBRResult, n_samples: int, n_windows: int) -> None:
+        self.weights_ = result.x
+        self.history_ = result.history
+        self.fit_info_ = {"status": result.status, "message": result.message,
+                          "epochs": result.njev, "gamma": result.gamma, "alpha": result.alpha,
+                          "beta": result.beta, "E_D": result.E_D, "E_W": result.E_W,
+                          "samples": n_samples, "windows": n_windows}
+
+    def predict(self, X: ArrayLike) -> FloatArray:
+        """Corrected increments (M, O) [rad] for inputs X (M, D)."""
+        Xn = self.x_scaler_.forward(self._select(X))
+        return self.y_scaler_.inverse(self.network_.forward(self.weights_, Xn))
+
+    def jacobian(self, X: ArrayLike) -> FloatArray:
+        """Jacobian (M, O, P) of the normalised outputs with respect to ``weights_``."""
+        return self.network_.jacobian(self.weights_, self.x_scaler_.forward(self._select(X)))
+
+    def to_arrays(self) -> tuple[dict[str, Any], dict[str, FloatArray]]:
+        """Header fields and arrays that describe the trained model (for :meth:`save`)."""
+        net = self.network_
+        header = {"params": self.get_params(), "n_in": net.n_in, "n_out": net.n_out,
+                  "fit_info": self.fit_info_}
+        arrays = {"weights": self.weights_,
+                  "x_center": self.x_scaler_.center, "x_gain": self.x_scaler_.gain,
+                  "y_center": self.y_scaler_.center, "y_gain": self.y_scaler_.gain,
+                  **{f"history_{k}": v for k, v in self.history_.items()}}
+        return header, arrays
+
+    @classmethod
+    def from_arrays(cls, path: str | os.PathLike[str], header: dict[str, Any],
+                    arrays: dict[str, FloatArray]) -> "DRNN":
+        """Rebuild a model from :meth:`to_arrays` output; :class:`InputError` if inconsistent."""
+        try:
+            params = dict(header["params"])
+            params["windows"] = tuple(params["windows"])
+            model = cls(**params)
+            net = Network(int(header["n_in"]), model.hidden, int(header["n_out"]), model.activation)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"{path}: bad DRNN header ({exc})") from None
+        _store.require(path, arrays, {"weights": (net.n_params,), "x_center": (net.n_in,),
+                                      "x_gain": (net.n_in,), "y_center": (net.n_out,),
+                                      "y_gain": (net.n_out,)})
+        model.network_ = net
+        model.weights_ = arrays["weights"]
+        clip = np.inf if model.normalisation == "minmax" else _ROBUST_CLIP
+        model.x_scaler_ = Scaler(arrays["x_center"], arrays["x_gain"], clip)
+        model.y_scaler_ = Scaler(arrays["y_center"], arrays["y_gain"])
+        model.history_ = {k: arrays.get(f"history_{k}", np.zeros(0)) for k in HISTORY_KEYS}
+        model.fit_info_ = dict(header.get("fit_info", {}))
+        return model
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the trained model to one ``.npz`` file (JSON header, no pickle), atomically."""
+        header, arrays = self.to_arrays()
+        _store.save_model(path, {"kind": KIND, **header}, arrays)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> "DRNN":
+        """Read a model written by :meth:`save`; a wrong or corrupted file is an :class:`InputError`."""
+        header, arrays = _store.load_model(path)
+        if header.get("kind") != KIND:
+            raise InputError(f"{path}: holds a {header.get('kind')!r} model, not a DRNN")
+        return cls.from_arrays(path, header, arrays)
