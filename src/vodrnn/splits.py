@@ -1,0 +1,115 @@
+"""Train/test splits of KITTI sequences, as fractions of each sequence's frames.
+
+A :class:`Part` is the frames ``[round(start * N), round(stop * N))`` of a
+sequence of N frames (N = the number of ground-truth poses), halves rounded up.
+The paper split trains on the first 60 % of 00, 02, 05, 06, 07, 08, 09 and all of
+04 and tests on the last 40 % of those seven and all of 10 (the paper's text says
+"1", its Table I and the test lengths use 00).  With ``n_train = round(0.6 N)``
+(2725 of the 4541 frames of 00) the training part is frames 0 .. n_train-1 and
+the test part frames n_train .. N-1.  Rounding reproduces the test lengths of the
+paper's Table I to within 1 m; flooring would add about 1 m to 00, 02, 05, 08
+and 09.  A test part starts at the ground-truth pose of its first frame.  A
+frame pair (k-1, k) belongs to a part when both frames do, so the pair
+straddling the cut is in neither.
+
+A split can also be read from a TOML or JSON file::
+
+    name = "mine"
+    [[train]]
+    sequence = "00"
+    start = 0.0
+    stop = 0.6
+    [[test]]
+    sequence = "00"
+    start = 0.6          # start and stop default to 0 and 1
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vodrnn.errors import InputError
+
+
+@dataclass(frozen=True)
+class Part:
+    """Frames ``[round(start N), round(stop N))`` of sequence ``sequence`` (N frames), halves up."""
+
+    sequence: str
+    start: float = 0.0
+    stop: float = 1.0
+
+    def frame_range(self, n_frames: int) -> tuple[int, int]:
+        """(first, stop) dataset frame indices of the part, stop exclusive."""
+        return math.floor(self.start * n_frames + 0.5), math.floor(self.stop * n_frames + 0.5)
+
+    def pair_mask(self, frames: ArrayLike, n_frames: int) -> NDArray[np.bool_]:
+        """(M,) frame pairs of a log with frames (M+1,) that lie inside the part."""
+        f = np.asarray(frames)
+        first, stop = self.frame_range(n_frames)
+        inside = (f >= first) & (f < stop)
+        return inside[:-1] & inside[1:]
+
+
+@dataclass(frozen=True)
+class Split:
+    """Named training and test parts."""
+
+    name: str
+    train: tuple[Part, ...]
+    test: tuple[Part, ...]
+
+
+_PAPER_CUT = 0.6
+PAPER_SPLIT = Split(
+    name="paper",
+    train=tuple(Part(s, 0.0, _PAPER_CUT) for s in ("00", "02", "05", "06", "07", "08", "09"))
+    + (Part("04"),),
+    test=tuple(Part(s, _PAPER_CUT, 1.0) for s in ("00", "02", "05", "06", "07", "08", "09"))
+    + (Part("10"),),
+)
+
+
+def _parts(path: os.PathLike[str] | str, items: Any, key: str) -> tuple[Part, ...]:
+    if not isinstance(items, list) or not items:
+        raise InputError(f"{path}: split needs a non-empty list {key!r}")
+    parts = []
+    for i, item in enumerate(items):
+        try:
+            part = Part(str(item["sequence"]), float(item.get("start", 0.0)), float(item.get("stop", 1.0)))
+        except (TypeError, KeyError, ValueError, AttributeError) as exc:
+            raise InputError(f"{path}: {key}[{i}] is not a part with sequence/start/stop ({exc})") from None
+        if not 0.0 <= part.start < part.stop <= 1.0:
+            raise InputError(f"{path}: {key}[{i}] needs 0 <= start < stop <= 1")
+        parts.append(part)
+    return tuple(parts)
+
+
+def load_split(path: str | os.PathLike[str]) -> Split:
+    """Read a split from a ``.toml`` or ``.json`` file (format in the module docstring)."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+        data = json.loads(text) if p.suffix.lower() == ".json" else tomllib.loads(text)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read split file ({exc.strerror})") from None
+    except (ValueError, UnicodeDecodeError) as exc:  # JSONDecodeError and TOMLDecodeError
+        raise InputError(f"{path}: not a valid split file ({exc})") from None
+    if not isinstance(data, dict):
+        raise InputError(f"{path}: split file must hold a table")
+    return Split(str(data.get("name", p.stem)), _parts(path, data.get("train"), "train"),
+                 _parts(path, data.get("test"), "test"))
+
+
+def get_split(spec: str) -> Split:
+    """``"paper"`` or the path of a split file."""
+    return PAPER_SPLIT if spec == "paper" else load_split(spec)
