@@ -19,7 +19,7 @@ and the new hyper-parameters are ``alpha = gamma / (2 E_W)`` and
 re-estimate uses gamma = N), as trainbr does.
 
 The LM step solves ``(beta J^T J + (alpha + mu) I) dx = -(beta J^T e + alpha x)``
-(the Newton system of F / 2 with damping ``mu``).  ``mu`` starts at
+(the Newton system of F / 2 with damping ``mu``) by Cholesky.  ``mu`` starts at
 0.005, is multiplied by 0.1 after a step that lowers F and by 10 after one that
 does not; a failed step costs one residual evaluation, not a new Jacobian.
 Training stops when ``mu`` exceeds 1e10, after ``epochs`` epochs, or when the
@@ -32,6 +32,11 @@ The model enters only through two callables: ``residuals(x) -> e`` and
 ``normal_equations(x) -> (J^T J, J^T e, e)``.  :func:`from_jacobian` builds the
 latter from a plain Jacobian function with one BLAS product; models with
 structure (the DRNN) provide a faster one.
+
+Speed note: per epoch the work is one ``J^T J`` product and a few 453 x 453
+Cholesky factorisations.  On a 2-core machine shared with other work, a
+multi-threaded OpenBLAS spends more time waiting than computing (measured 4x
+slower than single-threaded); run training with ``OPENBLAS_NUM_THREADS=1`` there.
 """
 
 from __future__ import annotations
@@ -41,6 +46,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg import lapack
 
 FloatArray = NDArray[np.float64]
 Residuals = Callable[[FloatArray], FloatArray]
@@ -92,18 +98,22 @@ def from_jacobian(residuals: Residuals, jacobian: Callable[[FloatArray], FloatAr
     return normal
 
 
-# Linear algebra goes through numpy's LAPACK only: mixing numpy's and scipy's OpenBLAS
-# thread pools in one loop makes them fight for the cores (a 453 x 453 Cholesky then
-# took 40x longer on the 2-core machine).
-
 def _inverse_trace(JtJ: FloatArray, alpha: float, beta: float) -> float:
     """tr((beta J^T J + alpha I)^-1), via a Cholesky factor (eigenvalues if rounding spoils it)."""
-    try:
-        Linv = np.linalg.inv(np.linalg.cholesky(beta * JtJ + alpha * np.eye(len(JtJ))))
-        return float(np.sum(Linv * Linv))  # A = L L^T  =>  tr(A^-1) = |L^-1|_F^2
-    except np.linalg.LinAlgError:
-        lam = np.clip(np.linalg.eigvalsh(JtJ), 0.0, None)  # J^T J is PSD up to rounding
-        return float(np.sum(1.0 / (beta * lam + alpha)))
+    L, info = lapack.dpotrf(beta * JtJ + alpha * np.eye(len(JtJ)), lower=1)
+    if info == 0:
+        Linv, info = lapack.dtrtri(L, lower=1)
+    if info == 0:
+        return float(np.sum(np.tril(Linv) ** 2))  # A = L L^T  =>  tr(A^-1) = |L^-1|_F^2
+    lam = np.clip(np.linalg.eigvalsh(JtJ), 0.0, None)  # J^T J is PSD up to rounding
+    return float(np.sum(1.0 / (beta * lam + alpha)))
+
+
+def _damped_step(A: FloatArray, damping: float, grad: FloatArray) -> FloatArray | None:
+    """``-(A + damping I)^-1 grad`` by Cholesky, or None if the matrix is not positive definite."""
+    M = A + damping * np.eye(len(A))
+    _, step, info = lapack.dposv(M, grad, lower=1)
+    return None if info != 0 else -step
 
 
 def lmbr(
@@ -146,7 +156,6 @@ def lmbr(
     E_D, E_W = float(e @ e), float(x @ x)
     F = beta * E_D + alpha * E_W
     history: dict[str, list[float]] = {k: [] for k in HISTORY_KEYS}
-    eye = np.eye(n_par)
     status, message = 0, "maximum number of epochs reached"
     nfev, njev = 1, 0
     for epoch in range(epochs):
@@ -158,9 +167,8 @@ def lmbr(
             break
         A = beta * JtJ
         while mu <= mu_max:
-            try:
-                step = -np.linalg.solve(A + (alpha + mu) * eye, grad)
-            except np.linalg.LinAlgError:
+            step = _damped_step(A, alpha + mu, grad)
+            if step is None:
                 mu *= mu_inc
                 continue
             x_new = x + step

@@ -153,14 +153,15 @@ class Network:
         k = h * d1
         JtJ = np.zeros((self.n_params, self.n_params))
         JtJ[:k, :k] = (Wrep.T @ Wrep) * (Z.T @ Z)
-        ZA = Z.T @ At
+        ZAE = Z.T @ np.hstack([At, E])  # one pass over Z for the cross block and the gradient
+        ZA, ZE = ZAE[:, :h + 1], ZAE[:, h + 1:]
         AA = At.T @ At
         for j in range(o):
             cols = slice(k + j * (h + 1), k + (j + 1) * (h + 1))
             JtJ[:k, cols] = Wrep[j][:, None] * ZA
             JtJ[cols, :k] = JtJ[:k, cols].T
             JtJ[cols, cols] = AA
-        Jtr = np.concatenate([((Z.T @ E) * Wrep.T).sum(axis=1), (E.T @ At).ravel()])
+        Jtr = np.concatenate([(ZE * Wrep.T).sum(axis=1), (E.T @ At).ravel()])
         return JtJ, Jtr, E.ravel()
 
     def nguyen_widrow(self, rng: np.random.Generator) -> FloatArray:
