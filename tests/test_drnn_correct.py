@@ -119,6 +119,14 @@ def test_train_and_correct_commands(tmp_path, capsys):
         np.testing.assert_allclose(poses[0], read_poses(gt_dir / f"{seq}.txt")[20], atol=1e-8)
     aff = load_corrector(model)
     np.testing.assert_allclose(np.diag(aff.coef_[:3]), 1 / 1.016, atol=0.01)  # undoes the gain
+    drift = tmp_path / "drift.npz"
+    assert main(["train", "--runs", str(runs), "--gt", str(gt_dir), "--split", str(split),
+                 "--corrector", "drnn_drift", "--epochs", "3", "--model", str(drift)]) == 0
+    info = load_corrector(drift).fit_info_
+    assert info["samples"] == 279 + 159 and info["epochs"] == 3
+    assert info["windows"] == (27 + 15) + (5 + 3)  # W = 10 and 50 tiles of the two segments
+    assert main(["correct", "--runs", str(runs), "--model", str(drift)]) == 0
+    assert read_poses(runs / "drnn_drift_poses" / "07.txt").shape == (280, 4, 4)
     model.write_bytes(b"not a model")
     capsys.readouterr()
     assert main(["correct", "--runs", str(runs), "--model", str(model)]) == 2

@@ -103,12 +103,12 @@ class Network:
 
     def hidden_layer(self, w: FloatArray, Xn: FloatArray) -> FloatArray:
         """Hidden activations (M, H) for normalised inputs Xn (M, D)."""
-        W1, W2 = self.unpack(w)
+        W1, _ = self.unpack(w)
         return self._act(Xn @ W1[:, :-1].T + W1[:, -1])
 
     def forward(self, w: FloatArray, Xn: FloatArray) -> FloatArray:
         """Normalised outputs (M, O)."""
-        W1, W2 = self.unpack(w)
+        _, W2 = self.unpack(w)
         out = np.empty((len(Xn), self.n_out))
         for i in range(0, len(Xn), _CHUNK):
             a = self.hidden_layer(w, Xn[i:i + _CHUNK])
@@ -125,7 +125,7 @@ class Network:
     def jacobian(self, w: FloatArray, Xn: FloatArray) -> FloatArray:
         """Analytic Jacobian (M, O, P) of the normalised outputs with respect to w."""
         Z, At = self._factors(w, Xn)
-        W1, W2 = self.unpack(w)
+        _, W2 = self.unpack(w)
         m, o = len(Xn), self.n_out
         J1 = W2[None, :, :-1, None] * Z[:, None, :, :]  # (M, O, H, D+1)
         J2 = np.zeros((m, o, o, self.hidden + 1))
@@ -143,7 +143,7 @@ class Network:
         instead of one of (G O x P): three times fewer flops for three outputs.
         """
         Z, At = self._factors(w, Xn)
-        W1, W2 = self.unpack(w)
+        _, W2 = self.unpack(w)
         m, h, d1, o = len(Xn), self.hidden, self.n_in + 1, self.n_out
         Z = Z.reshape(m, h * d1)
         E = At @ W2.T - Yn
