@@ -63,7 +63,7 @@ def speed_run(epochs: int) -> dict[str, float]:
     return {"epochs": done, "seconds": seconds, "s_per_epoch": seconds / done,
             "gflop_epoch": flops / 1e9, "floor_gflop_epoch": floor / 1e9,
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-            "gamma": model.fit_info_["gamma"]}
+            "gamma": model.fit_info_["gamma"], "message": model.fit_info_["message"]}
 
 
 def inference_rate() -> float:
@@ -88,9 +88,11 @@ def simulated_log(gt: np.ndarray, sequence: str, rng: np.random.Generator) -> VO
     scale = np.linalg.norm(t, axis=1)
     direction = np.einsum("kji,kj->ki", rel[:, :3, :3], t) / np.maximum(scale, 1e-9)[:, None]
     m = len(rel)
-    # Pixel motion: rotation shifts the image by about f * angle; forward motion spreads it.
-    mean_u = -FOCAL * xi_gt[:, 1] + rng.normal(0, 0.5, m)
-    mean_v = FOCAL * xi_gt[:, 0] + 2.0 * scale + rng.normal(0, 0.5, m)
+    # Pixel motion: rotation shifts the image by about f * angle; translation adds a flow
+    # that depends on the unknown scene depth (3 px per metre of travel, random), so the
+    # mean flow is a much noisier rotation measurement than the VO itself.
+    mean_u = -FOCAL * xi_gt[:, 1] + rng.normal(0, 3.0, m) * scale
+    mean_v = FOCAL * xi_gt[:, 0] + (2.0 + rng.normal(0, 3.0, m)) * scale
     var_u = (8.0 * scale) ** 2 * rng.lognormal(0, 0.3, m)
     var_v = (4.0 * scale) ** 2 * rng.lognormal(0, 0.3, m)
     skew_u, skew_v = rng.standard_t(3, m), rng.standard_t(3, m)  # heavy tails
@@ -171,7 +173,8 @@ def main() -> None:
             out = subprocess.run([sys.executable, __file__, "--child", str(args.epochs)], env=env,
                                  check=True, capture_output=True, text=True).stdout
             r = json.loads(out.strip().splitlines()[-1])
-            print(f"  OPENBLAS_NUM_THREADS={n}: {r['seconds']:.1f} s ({r['s_per_epoch'] * 1e3:.1f} ms/epoch), "
+            print(f"  OPENBLAS_NUM_THREADS={n}: {r['epochs']} epochs ({r['message']}) in {r['seconds']:.1f} s, "
+                  f"{r['s_per_epoch'] * 1e3:.1f} ms/epoch = {r['s_per_epoch'] * 1500:.0f} s per 1500 epochs; "
                   f"{r['gflop_epoch']:.2f} GFLOP/epoch done = {r['gflop_epoch'] / r['s_per_epoch']:.1f} GFLOP/s; "
                   f"naive J^T J floor {r['floor_gflop_epoch']:.2f} GFLOP/epoch -> "
                   f"{r['floor_gflop_epoch'] / r['s_per_epoch']:.1f} GFLOP/s equivalent; "
