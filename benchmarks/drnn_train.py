@@ -128,11 +128,16 @@ def accuracy(poses_dir: Path, epochs: int, seed: int) -> dict[str, dict[str, flo
                                  p.pair_mask(logs[p.sequence].frames, len(gts[p.sequence])))
                    for p in PAPER_SPLIT.train])
     results: dict[str, dict[str, float]] = {}
-    for name in ("vo", "affine", "drnn3", "drnn", "drnn_robust", "drnn_drift"):
+    # "drnn_lm" is the paper's DRNN trained by plain LM: does Bayesian regularisation help?
+    variants = {"affine": ("affine", {}), "drnn3": ("drnn3", {}), "drnn": ("drnn", {}),
+                "drnn_lm": ("drnn", {"regularise": False}), "drnn_robust": ("drnn_robust", {}),
+                "drnn_drift": ("drnn_drift", {})}
+    for name in ("vo", *variants):
         t0 = time.perf_counter()
         corrector = None
         if name != "vo":
-            corrector = make_corrector(name, epochs=epochs, seed=seed)
+            kind, options = variants[name]
+            corrector = make_corrector(kind, epochs=epochs, seed=seed, **options)
             corrector.fit(train.X, train.Y, groups=train.groups)
         inc_err, rot = [], []
         for part in PAPER_SPLIT.test:
