@@ -6,7 +6,9 @@ from pathlib import Path
 
 import pytest
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+# ../shared beside the repository (worktrees one level deeper find it one level up)
+SHARED = next((p / "shared" for p in Path(__file__).resolve().parents[1:4] if (p / "shared").is_dir()),
+              Path(__file__).resolve().parents[1].parent / "shared")
 
 
 def shared_path(*parts: str) -> Path:
@@ -33,3 +35,8 @@ def real_snippet() -> Path:
 def published_results() -> Path:
     """Folder of trajectories published by others on KITTI."""
     return shared_path("reference", "published_results")
+
+
+@pytest.fixture
+def snippet_root(real_snippet: Path) -> Path:
+    return real_snippet
