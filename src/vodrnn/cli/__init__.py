@@ -15,7 +15,7 @@ from vodrnn import __version__
 from vodrnn.errors import InputError
 
 #: Sub-command modules, in the order ``vodrnn --help`` lists them.
-COMMANDS = ["synth", "vo", "train", "correct", "eval"]
+COMMANDS = ["demo", "experiment", "synth", "vo", "train", "correct", "eval"]
 
 
 def build_parser() -> argparse.ArgumentParser:

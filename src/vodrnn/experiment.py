@@ -1,0 +1,211 @@
+"""The paper's protocol end to end: VO (cached), training, correction, evaluation, report.
+
+``run_experiment(root, config, out)`` works unchanged on the real KITTI odometry
+dataset and on synthetic KITTI.  Everything it writes under ``out`` is reused by a
+rerun with the same configuration, so an interrupted experiment resumes:
+
+``out/logs/NN.npz``, ``out/vo_poses/NN.txt``
+    VO logs and trajectories of every sequence the split needs (:mod:`vodrnn.vo.batch`).
+``out/models/<corrector>.npz`` and ``.json``
+    Trained correctors and their fingerprints (configuration and training data);
+    a model is retrained only when its fingerprint changes.
+``out/results.json``, ``out/report.md``, ``out/index.html``, ``out/figures/``
+    The report (:mod:`vodrnn.evaluation.report`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vodrnn import __version__
+from vodrnn.datasets.kitti import Sequence
+from vodrnn.drnn.correct import corrected_increments, part_pairs, part_trajectory
+from vodrnn.drnn.correctors import CORRECTORS, Corrector, load_corrector, make_corrector
+from vodrnn.drnn.inputs import TrainingSet
+from vodrnn.drnn.protocol import load_training_set
+from vodrnn.errors import InputError
+from vodrnn.evaluation.report import PartResult, write_report
+from vodrnn.fileio import write_text_atomic
+from vodrnn.splits import Split, get_split
+from vodrnn.vo.batch import run_many
+from vodrnn.vo.config import VOConfig
+from vodrnn.vo.log import VOLog
+
+PathLike = str | os.PathLike[str]
+#: ``progress(stage, item, done, total)``: stage is "vo", "train" or "report".
+StageProgress = Callable[[str, str, int, int], None]
+#: Configurations shipped with the package, by name.
+CONFIG_DIR = Path(__file__).parent / "configs"
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """What an experiment runs.
+
+    Attributes
+    ----------
+    name : a label for the report.
+    split : the train/test parts (:mod:`vodrnn.splits`).
+    vo : the VO configuration.
+    correctors : registry names (:data:`vodrnn.drnn.correctors.CORRECTORS`), reported in this order.
+    training : options of every network corrector (``epochs``, ``seed``, ...).
+    extra : the other tables of the file (e.g. ``demo``), kept for the tools that read them.
+    """
+
+    name: str
+    split: Split
+    vo: VOConfig
+    correctors: tuple[str, ...]
+    training: dict[str, Any] = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-compatible description (for results.json and fingerprints)."""
+        return {"name": self.name, "correctors": list(self.correctors), "training": self.training,
+                "vo": self.vo.to_dict(),
+                "split": {"name": self.split.name,
+                          "train": [vars(p) for p in self.split.train],
+                          "test": [vars(p) for p in self.split.test]},
+                **self.extra}
+
+
+def load_config(spec: PathLike) -> ExperimentConfig:
+    """Read an experiment configuration: a TOML file, or the name of a shipped one ("paper", "demo").
+
+    The ``split`` key is "paper" or a split file, relative to the configuration file.
+    """
+    path = Path(spec)
+    if not path.suffix and (CONFIG_DIR / f"{spec}.toml").is_file():
+        path = CONFIG_DIR / f"{spec}.toml"
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        shipped = ", ".join(p.stem for p in CONFIG_DIR.glob("*.toml") if "split" not in p.stem)
+        raise InputError(f"{path}: configuration not found (shipped ones: {shipped})") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise InputError(f"{path}: not a readable TOML configuration ({exc})") from None
+    split_spec = str(data.pop("split", "paper"))
+    split = get_split(split_spec if split_spec == "paper" else str(path.parent / split_spec))
+    correctors = tuple(data.pop("correctors", ["drnn"]))
+    unknown = [c for c in correctors if c not in CORRECTORS]
+    if unknown:
+        raise InputError(f"{path}: unknown corrector(s) {unknown}; choose from {sorted(CORRECTORS)}")
+    try:
+        vo = VOConfig.from_dict(data.pop("vo", {}))
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{path}: bad [vo] table ({exc})") from None
+    return ExperimentConfig(name=str(data.pop("name", path.stem)), split=split, vo=vo,
+                            correctors=correctors, training=dict(data.pop("training", {})), extra=data)
+
+
+def split_sequences(split: Split) -> list[str]:
+    """Every sequence a split touches, sorted."""
+    return sorted({p.sequence for p in (*split.train, *split.test)})
+
+
+def check_dataset(root: PathLike, split: Split) -> dict[str, Sequence]:
+    """Open every sequence the split needs; one error naming all that are missing, before any work."""
+    sequences, problems = {}, []
+    for name in split_sequences(split):
+        try:
+            seq = Sequence(root, name)
+        except InputError as exc:
+            problems.append(str(exc))
+            continue
+        if seq.poses is None:
+            problems.append(f"{Path(root) / 'poses' / f'{name}.txt'}: ground truth not found")
+        sequences[name] = seq
+    if problems:
+        raise InputError(f"dataset {root} lacks what split {split.name!r} needs: " + "; ".join(problems))
+    return sequences
+
+
+def _fingerprint(name: str, config: ExperimentConfig, data: TrainingSet) -> str:
+    h = hashlib.sha256(json.dumps({"corrector": name, "training": config.training,
+                                   "version": __version__}, sort_keys=True).encode())
+    for arr in (data.X, data.Y, data.groups):
+        h.update(np.ascontiguousarray(arr).tobytes())
+    return h.hexdigest()
+
+
+def _network_options(config: ExperimentConfig) -> dict[str, Any]:
+    return {k: v for k, v in config.training.items() if k in ("epochs", "seed", "hidden", "activation")}
+
+
+def train_correctors(out: Path, config: ExperimentConfig, data: TrainingSet,
+                     progress: StageProgress | None = None) -> tuple[dict[str, Corrector], dict[str, Any]]:
+    """Train (or reuse) every corrector of ``config``; returns the models and their training records."""
+    models, records = {}, {}
+    for name in config.correctors:
+        model_path, meta_path = out / "models" / f"{name}.npz", out / "models" / f"{name}.json"
+        fp = _fingerprint(name, config, data)
+        meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+        if meta.get("fingerprint") == fp and model_path.is_file():
+            models[name], records[name] = load_corrector(model_path), {**meta["record"], "reused": True}
+            continue
+        model = make_corrector(name, **_network_options(config))
+        report = None if progress is None else (lambda d, t, n=name: progress("train", n, d, t))
+        t0 = time.perf_counter()
+        model.fit(data.X, data.Y, groups=data.groups, progress=report)
+        record: dict[str, Any] = {"samples": len(data), "seconds": round(time.perf_counter() - t0, 2)}
+        info = getattr(model, "fit_info_", None)
+        if info:
+            record.update(info)
+        history = getattr(model, "history_", None)
+        if history:
+            record["history"] = {k: np.asarray(v).tolist() for k, v in history.items()}
+        model.save(model_path)
+        write_text_atomic(meta_path, json.dumps({"fingerprint": fp, "record": record}, default=float) + "\n")
+        models[name], records[name] = model, record
+    return models, records
+
+
+def build_test_parts(out: Path, split: Split, sequences: dict[str, Sequence],
+               models: dict[str, Corrector]) -> list[PartResult]:
+    """VO and corrected trajectories of every test part, each starting at the part's GT pose."""
+    parts = []
+    for part in split.test:
+        seq = sequences[part.sequence]
+        log = VOLog.load(out / "logs" / f"{part.sequence}.npz")
+        n_frames = len(seq.poses)
+        pairs = part_pairs(log, part, n_frames)
+        frames = np.asarray(log.frames[pairs.start: pairs.stop + 1])
+        gt = seq.poses[frames]
+        trajectories = {"vo": part_trajectory(log, pairs, gt[0])}
+        for name, model in models.items():
+            trajectories[name] = part_trajectory(log, pairs, gt[0], corrected_increments(log, model))
+        parts.append(PartResult(part.sequence, frames, gt, trajectories))
+    return parts
+
+
+def run_experiment(root: PathLike, config: ExperimentConfig, out: PathLike,
+                   progress: StageProgress | None = None, workers: int | None = None) -> dict[str, Any]:
+    """Run the whole protocol and write the report in ``out``; returns the results dict."""
+    out = Path(out)
+    sequences = check_dataset(root, config.split)
+    vo_report = None if progress is None else (lambda s, d, t: progress("vo", s, d, t))
+    run_many(root, list(sequences), config.vo, out, workers=workers, progress=vo_report)
+    data = load_training_set(out, Path(root) / "poses", config.split)
+    models, records = train_correctors(out, config, data, progress)
+    parts = build_test_parts(out, config.split, sequences, models)
+    if progress is not None:
+        progress("report", "figures", 0, 1)
+    results = write_report(out, parts, training=records,
+                           config={**config.to_dict(), "dataset": str(Path(root).resolve()),
+                                   "version": __version__},
+                           title=f"vodrnn experiment '{config.name}'",
+                           notes=[f"Dataset {Path(root).resolve()}; VO detector {config.vo.detector}; "
+                                  f"ground-truth scale (paper protocol); {len(data)} training frames."])
+    if progress is not None:
+        progress("report", "figures", 1, 1)
+    return results

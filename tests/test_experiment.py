@@ -1,0 +1,94 @@
+"""The experiment end to end on a tiny synthetic KITTI, its caching, and its input checks."""
+
+import json
+
+import pytest
+
+from vodrnn.cli import main
+from vodrnn.errors import InputError
+from vodrnn.experiment import check_dataset, load_config, split_sequences
+from vodrnn.splits import PAPER_SPLIT
+
+TINY = """
+name = "tiny"
+split = "tiny_split.toml"
+correctors = ["drnn", "affine"]
+[training]
+epochs = 5
+[vo]
+detector = "klt"
+[demo]
+seed = 3
+nuisance = "default"
+[[demo.stretch]]
+trajectory = "07"
+frames = [0, 40]
+[[demo.stretch]]
+trajectory = "10"
+frames = [500, 530]
+"""
+TINY_SPLIT = """
+[[train]]
+sequence = "07"
+stop = 0.6
+[[test]]
+sequence = "07"
+start = 0.6
+[[test]]
+sequence = "10"
+"""
+
+
+def test_shipped_configurations_load():
+    paper = load_config("paper")
+    assert paper.split == PAPER_SPLIT
+    assert paper.correctors[0] == "drnn" and paper.training["epochs"] == 1500
+    assert split_sequences(paper.split) == ["00", "02", "04", "05", "06", "07", "08", "09", "10"]
+    demo = load_config("demo")
+    assert {s["trajectory"] for s in demo.extra["demo"]["stretch"]} >= set(split_sequences(demo.split))
+
+
+def test_bad_configurations(tmp_path):
+    with pytest.raises(InputError, match="configuration not found"):
+        load_config(tmp_path / "nope.toml")
+    (tmp_path / "c.toml").write_text('correctors = ["drnn", "magic"]\n')
+    with pytest.raises(InputError, match="unknown corrector"):
+        load_config(tmp_path / "c.toml")
+
+
+def test_missing_sequences_fail_before_any_work(tmp_path):
+    (tmp_path / "sequences").mkdir()
+    with pytest.raises(InputError) as info:
+        check_dataset(tmp_path, PAPER_SPLIT)
+    message = str(info.value)
+    for seq in ("00", "04", "10"):
+        assert f"sequences/{seq}" in message
+    assert main(["experiment", "--dataset", str(tmp_path), "--out", str(tmp_path / "o")]) == 2
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+def test_demo_end_to_end_and_resume(tmp_path, capsys):
+    (tmp_path / "tiny.toml").write_text(TINY)
+    (tmp_path / "tiny_split.toml").write_text(TINY_SPLIT)
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--config", str(tmp_path / "tiny.toml"), "--workers", "1"]) == 0
+    printed = capsys.readouterr().out
+    assert "index.html" in printed and "drnn" in printed
+    results = json.loads((out / "results.json").read_text())
+    assert set(results["test_parts"]) == {"07", "10"}
+    part = results["test_parts"]["10"]
+    assert part["frames"] == 30 and set(part) >= {"vo", "drnn", "affine"}
+    for name in ("vo", "drnn", "affine"):
+        assert part[name]["rmse_rot_deg"] >= 0
+    assert results["training"]["drnn"]["samples"] > 15
+    assert (out / "figures" / "07_trajectory.png").is_file()
+    html = (out / "index.html").read_text()
+    assert "src='figures/10_increment_error.png'" in html and "src='/" not in html  # relative links
+
+    stamp = (out / "logs" / "07.npz").stat().st_mtime_ns
+    assert main(["demo", "--out", str(out), "--config", str(tmp_path / "tiny.toml"), "--workers", "1"]) == 0
+    assert (out / "logs" / "07.npz").stat().st_mtime_ns == stamp  # the VO log was reused
+    again = json.loads((out / "results.json").read_text())
+    assert again["training"]["drnn"]["reused"] is True
+    assert again["test_parts"] == results["test_parts"]
