@@ -32,12 +32,12 @@ from vodrnn.datasets.kitti import Sequence
 from vodrnn.drnn.correct import corrected_increments, part_pairs, part_trajectory
 from vodrnn.drnn.correctors import CORRECTORS, Corrector, load_corrector, make_corrector
 from vodrnn.drnn.inputs import TrainingSet
-from vodrnn.drnn.protocol import load_training_set
+from vodrnn.drnn.protocol import load_training_set, log_ground_truth
 from vodrnn.errors import InputError
 from vodrnn.evaluation.report import PartResult, write_report
 from vodrnn.fileio import write_text_atomic
 from vodrnn.splits import Split, get_split
-from vodrnn.vo.batch import run_many
+from vodrnn.vo.batch import log_path, run_many
 from vodrnn.vo.config import VOConfig
 from vodrnn.vo.log import VOLog
 
@@ -170,22 +170,44 @@ def train_correctors(out: Path, config: ExperimentConfig, data: TrainingSet,
     return models, records
 
 
-def build_test_parts(out: Path, split: Split, sequences: dict[str, Sequence],
-               models: dict[str, Corrector]) -> list[PartResult]:
+def build_test_parts(out: Path, split: Split, gt_dir: Path,
+                     models: dict[str, Corrector]) -> list[PartResult]:
     """VO and corrected trajectories of every test part, each starting at the part's GT pose."""
     parts = []
     for part in split.test:
-        seq = sequences[part.sequence]
-        log = VOLog.load(out / "logs" / f"{part.sequence}.npz")
-        n_frames = len(seq.poses)
+        log = VOLog.load(log_path(out, part.sequence))
+        gt_log, n_frames = log_ground_truth(log, gt_dir, part.sequence)
         pairs = part_pairs(log, part, n_frames)
         frames = np.asarray(log.frames[pairs.start: pairs.stop + 1])
-        gt = seq.poses[frames]
+        gt = gt_log[pairs.start: pairs.stop + 1]
         trajectories = {"vo": part_trajectory(log, pairs, gt[0])}
         for name, model in models.items():
             trajectories[name] = part_trajectory(log, pairs, gt[0], corrected_increments(log, model))
         parts.append(PartResult(part.sequence, frames, gt, trajectories))
     return parts
+
+
+def train_and_report(out: PathLike, config: ExperimentConfig, gt_dir: PathLike,
+                     progress: StageProgress | None = None, notes: list[str] | None = None,
+                     ) -> dict[str, Any]:
+    """Everything after the VO: train the correctors on ``out/logs``, correct, evaluate, report.
+
+    ``gt_dir`` holds the ground truth ``NN.txt`` of every sequence of the split.
+    """
+    out, gt_dir = Path(out), Path(gt_dir)
+    data = load_training_set(out, gt_dir, config.split)
+    models, records = train_correctors(out, config, data, progress)
+    parts = build_test_parts(out, config.split, gt_dir, models)
+    if progress is not None:
+        progress("report", "figures", 0, 1)
+    results = write_report(out, parts, training=records,
+                           config={**config.to_dict(), "version": __version__},
+                           title=f"vodrnn experiment '{config.name}'",
+                           notes=(notes or []) + [f"VO detector {config.vo.detector}; ground-truth scale "
+                                                  f"(paper protocol); {len(data)} training frames."])
+    if progress is not None:
+        progress("report", "figures", 1, 1)
+    return results
 
 
 def run_experiment(root: PathLike, config: ExperimentConfig, out: PathLike,
@@ -195,17 +217,5 @@ def run_experiment(root: PathLike, config: ExperimentConfig, out: PathLike,
     sequences = check_dataset(root, config.split)
     vo_report = None if progress is None else (lambda s, d, t: progress("vo", s, d, t))
     run_many(root, list(sequences), config.vo, out, workers=workers, progress=vo_report)
-    data = load_training_set(out, Path(root) / "poses", config.split)
-    models, records = train_correctors(out, config, data, progress)
-    parts = build_test_parts(out, config.split, sequences, models)
-    if progress is not None:
-        progress("report", "figures", 0, 1)
-    results = write_report(out, parts, training=records,
-                           config={**config.to_dict(), "dataset": str(Path(root).resolve()),
-                                   "version": __version__},
-                           title=f"vodrnn experiment '{config.name}'",
-                           notes=[f"Dataset {Path(root).resolve()}; VO detector {config.vo.detector}; "
-                                  f"ground-truth scale (paper protocol); {len(data)} training frames."])
-    if progress is not None:
-        progress("report", "figures", 1, 1)
-    return results
+    return train_and_report(out, config, Path(root) / "poses", progress,
+                            notes=[f"Dataset {Path(root).resolve()}."])

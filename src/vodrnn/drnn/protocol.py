@@ -21,14 +21,10 @@ from vodrnn.drnn.inputs import TrainingSet, stack, training_rows
 from vodrnn.drnn.lmbr import Progress
 from vodrnn.errors import InputError
 from vodrnn.splits import Split
+from vodrnn.vo.batch import log_path
 from vodrnn.vo.log import VOLog
 
 PathLike = str | os.PathLike[str]
-
-
-def log_path(runs: PathLike, sequence: str) -> Path:
-    """``runs/logs/<sequence>.npz``."""
-    return Path(runs) / "logs" / f"{sequence}.npz"
 
 
 def log_ground_truth(log: VOLog, gt_dir: PathLike, sequence: str) -> tuple[NDArray[np.float64], int]:

@@ -31,8 +31,9 @@ Memory stays flat: only the previous frame's features are kept.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 import cv2
 import numpy as np
@@ -97,7 +98,6 @@ class MonocularVO:
 
     def step(self, image: NDArray[np.uint8]) -> FrameResult | None:
         """Process the next frame (8-bit grayscale, or BGR converted here); None for the very first frame."""
-        c = self.config
         if image.ndim == 3:
             image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
         corr = self.tracker.process(image)
@@ -158,16 +158,39 @@ class MonocularVO:
         frames = range(len(sequence)) if frames is None else frames
         if len(frames) < 2 or frames.step != 1 or frames.start < 0 or frames.stop > len(sequence):
             raise ValueError(f"frames {frames} must be >= 2 consecutive frames of the {len(sequence)} available")
+        source = {"root": str(sequence.root.resolve()), "frames": [frames.start, frames.stop]}
+        return self.run_stream((sequence.image(i) for i in frames), frames, sequence.name, source,
+                               sequence.poses, progress, scale)
+
+    def run_stream(self, images: Iterable[NDArray[np.uint8]], frames: range, name: str,
+                   source: dict[str, Any], poses: NDArray[np.float64] | None = None,
+                   progress: ProgressCallback | None = None,
+                   scale: ScaleProvider | None = None) -> VOLog:
+        """Run over a stream of images (e.g. rendered on the fly) and return the VO log.
+
+        Parameters
+        ----------
+        images : grayscale images of ``frames``, in order; the time spent producing
+            each one (decoding, rendering) is logged as the "read" stage.
+        frames : their dataset frame indices (consecutive).
+        name : sequence name for the log header.
+        source : where the images come from, recorded in the header (the cache key).
+        poses : ground-truth T_wc indexed by dataset frame, or None.
+        progress, scale : as in :meth:`run`.
+        """
         if scale is None:
-            scale = GroundTruthScale(sequence.poses) if sequence.poses is not None else ConstantScale()
+            scale = GroundTruthScale(poses) if poses is not None else ConstantScale()
         m = len(frames) - 1
         rotvec, direction, moments = np.zeros((m, 3)), np.zeros((m, 3)), np.zeros((m, 8))
         counts = np.zeros((m, 4), dtype=np.int64)
         time_ms = np.zeros((m, len(STAGES)))
-        for i, index in enumerate(frames):
+        stream = iter(images)
+        image_size: list[int] = []
+        for i in range(len(frames)):
             t0 = time.perf_counter()
-            image = sequence.image(index)
+            image = next(stream)
             read_ms = 1e3 * (time.perf_counter() - t0)
+            image_size = [image.shape[1], image.shape[0]]
             result = self.step(image)
             if result is not None:
                 row = i - 1
@@ -177,14 +200,14 @@ class MonocularVO:
             if progress is not None:
                 progress(i + 1, len(frames))
         frame_idx = np.asarray(frames, dtype=np.int64)
-        start = sequence.poses[frames.start] if sequence.poses is not None else np.eye(4)
+        start = poses[frames.start] if poses is not None else np.eye(4)
         header = {
-            "sequence": sequence.name,
-            "source": {"root": str(sequence.root.resolve()), "frames": [frames.start, frames.stop]},
+            "sequence": name,
+            "source": source,
             "config": self.config.to_dict(),
             "versions": {"vodrnn": __version__, "numpy": np.__version__, "opencv": cv2.__version__},
             "K": self.calibration.K.tolist(),
-            "image_size": list(sequence.image_size),
+            "image_size": image_size,
             "start_pose": np.asarray(start).tolist(),
             "scale": getattr(scale, "name", type(scale).__name__),
             "stages": list(STAGES),
