@@ -36,6 +36,7 @@ from vodrnn.drnn.protocol import load_training_set, log_ground_truth
 from vodrnn.errors import InputError
 from vodrnn.evaluation.report import PartResult, write_report
 from vodrnn.fileio import write_text_atomic
+from vodrnn.parallel import run_jobs
 from vodrnn.splits import Split, get_split
 from vodrnn.vo.batch import log_path, run_many
 from vodrnn.vo.config import VOConfig
@@ -142,32 +143,45 @@ def _network_options(config: ExperimentConfig) -> dict[str, Any]:
     return {k: v for k, v in config.training.items() if k in ("epochs", "seed", "hidden", "activation")}
 
 
+def _fit_job(job: tuple, report: Callable[[int, int], None] | None) -> dict[str, Any]:
+    """Fit one corrector and save it; returns its training record (runs in a worker process)."""
+    name, options, X, Y, groups, model_path = job
+    model = make_corrector(name, **options)
+    t0 = time.perf_counter()
+    model.fit(X, Y, groups=groups, progress=report)
+    record: dict[str, Any] = {"samples": len(X), "seconds": round(time.perf_counter() - t0, 2)}
+    record.update(getattr(model, "fit_info_", None) or {})
+    history = getattr(model, "history_", None)
+    if history:
+        record["history"] = {k: np.asarray(v).tolist() for k, v in history.items()}
+    model.save(model_path)
+    return record
+
+
 def train_correctors(out: Path, config: ExperimentConfig, data: TrainingSet,
-                     progress: StageProgress | None = None) -> tuple[dict[str, Corrector], dict[str, Any]]:
-    """Train (or reuse) every corrector of ``config``; returns the models and their training records."""
-    models, records = {}, {}
+                     progress: StageProgress | None = None, workers: int | None = None,
+                     ) -> tuple[dict[str, Corrector], dict[str, Any]]:
+    """Train (or reuse) every corrector of ``config``, in parallel processes.
+
+    Returns the models (as saved in ``out/models``) and their training records.
+    """
+    records: dict[str, Any] = {}
+    jobs = {}
     for name in config.correctors:
         model_path, meta_path = out / "models" / f"{name}.npz", out / "models" / f"{name}.json"
-        fp = _fingerprint(name, config, data)
         meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
-        if meta.get("fingerprint") == fp and model_path.is_file():
-            models[name], records[name] = load_corrector(model_path), {**meta["record"], "reused": True}
-            continue
-        model = make_corrector(name, **_network_options(config))
-        report = None if progress is None else (lambda d, t, n=name: progress("train", n, d, t))
-        t0 = time.perf_counter()
-        model.fit(data.X, data.Y, groups=data.groups, progress=report)
-        record: dict[str, Any] = {"samples": len(data), "seconds": round(time.perf_counter() - t0, 2)}
-        info = getattr(model, "fit_info_", None)
-        if info:
-            record.update(info)
-        history = getattr(model, "history_", None)
-        if history:
-            record["history"] = {k: np.asarray(v).tolist() for k, v in history.items()}
-        model.save(model_path)
-        write_text_atomic(meta_path, json.dumps({"fingerprint": fp, "record": record}, default=float) + "\n")
-        models[name], records[name] = model, record
-    return models, records
+        if meta.get("fingerprint") == _fingerprint(name, config, data) and model_path.is_file():
+            records[name] = {**meta["record"], "reused": True}
+        else:
+            jobs[name] = (name, _network_options(config), data.X, data.Y, data.groups, model_path)
+    report = None if progress is None else (lambda n, d, t: progress("train", n, d, t))
+    for name, record in run_jobs(_fit_job, jobs, workers, report).items():
+        write_text_atomic(out / "models" / f"{name}.json",
+                          json.dumps({"fingerprint": _fingerprint(name, config, data), "record": record},
+                                     default=float) + "\n")
+        records[name] = record
+    models = {name: load_corrector(out / "models" / f"{name}.npz") for name in config.correctors}
+    return models, {name: records[name] for name in config.correctors}
 
 
 def build_test_parts(out: Path, split: Split, gt_dir: Path,
@@ -189,14 +203,14 @@ def build_test_parts(out: Path, split: Split, gt_dir: Path,
 
 def train_and_report(out: PathLike, config: ExperimentConfig, gt_dir: PathLike,
                      progress: StageProgress | None = None, notes: list[str] | None = None,
-                     ) -> dict[str, Any]:
+                     workers: int | None = None) -> dict[str, Any]:
     """Everything after the VO: train the correctors on ``out/logs``, correct, evaluate, report.
 
     ``gt_dir`` holds the ground truth ``NN.txt`` of every sequence of the split.
     """
     out, gt_dir = Path(out), Path(gt_dir)
     data = load_training_set(out, gt_dir, config.split)
-    models, records = train_correctors(out, config, data, progress)
+    models, records = train_correctors(out, config, data, progress, workers)
     parts = build_test_parts(out, config.split, gt_dir, models)
     if progress is not None:
         progress("report", "figures", 0, 1)
@@ -218,4 +232,4 @@ def run_experiment(root: PathLike, config: ExperimentConfig, out: PathLike,
     vo_report = None if progress is None else (lambda s, d, t: progress("vo", s, d, t))
     run_many(root, list(sequences), config.vo, out, workers=workers, progress=vo_report)
     return train_and_report(out, config, Path(root) / "poses", progress,
-                            notes=[f"Dataset {Path(root).resolve()}."])
+                            notes=[f"Dataset {Path(root).resolve()}."], workers=workers)

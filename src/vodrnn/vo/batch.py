@@ -9,14 +9,13 @@ frame range match the request.
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 from collections.abc import Callable, Sequence as Seq
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
 from vodrnn.datasets.kitti import Sequence, write_poses
 from vodrnn.errors import InputError
+from vodrnn.parallel import run_jobs
 from vodrnn.vo.config import VOConfig
 from vodrnn.vo.log import VOLog
 from vodrnn.vo.pipeline import MonocularVO
@@ -100,11 +99,8 @@ def run_vo(dataset_root: PathLike, seq: str, config: VOConfig, out_dir: PathLike
     return log
 
 
-def _worker(args: tuple) -> str:
-    root, seq, config_dict, out_dir, frames, queue = args
-    import cv2
-    cv2.setNumThreads(1)  # one process per core already
-    report = None if queue is None else (lambda done, total: queue.put((seq, done, total)))
+def _vo_job(job: tuple, report: Callable[[int, int], None] | None) -> str:
+    root, seq, config_dict, out_dir, frames = job
     run_vo(root, seq, VOConfig.from_dict(config_dict), out_dir, frames, report)
     return seq
 
@@ -116,32 +112,9 @@ def run_many(dataset_root: PathLike, seqs: Seq[str], config: VOConfig, out_dir: 
 
     Sequences are checked up front so that a missing one fails before any work.
     ``progress(seq, done, total)`` is called in this process as frames complete.
-    Returns the sequence names in completion order.
+    Returns the sequence names.
     """
     for seq in seqs:
         resolve_frames(Sequence(dataset_root, seq), frames)
-    workers = min(len(seqs), workers or os.cpu_count() or 1)
-    if workers <= 1:
-        for seq in seqs:
-            report = None if progress is None else (lambda d, t, s=seq: progress(s, d, t))
-            run_vo(dataset_root, seq, config, out_dir, frames, report)
-        return list(seqs)
-    ctx = multiprocessing.get_context("spawn")
-    with ctx.Manager() as manager:
-        queue = manager.Queue() if progress is not None else None
-        jobs = [(os.fspath(dataset_root), seq, config.to_dict(), os.fspath(out_dir), frames, queue)
-                for seq in seqs]
-        done: list[str] = []
-
-        def drain() -> None:
-            while queue is not None and not queue.empty():
-                progress(*queue.get())
-
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            pending = {pool.submit(_worker, job) for job in jobs}
-            while pending:
-                finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
-                drain()
-                done.extend(f.result() for f in finished)
-        drain()
-        return done
+    jobs = {seq: (os.fspath(dataset_root), seq, config.to_dict(), os.fspath(out_dir), frames) for seq in seqs}
+    return list(run_jobs(_vo_job, jobs, workers, progress))
