@@ -8,7 +8,8 @@ import pytest
 from vodrnn.cli import main
 from vodrnn.datasets.kitti import Sequence, read_poses
 from vodrnn.errors import InputError
-from vodrnn.vo.batch import log_path, parse_frames, poses_path, run_many, run_vo
+from vodrnn.cli._args import parse_frames
+from vodrnn.vo.batch import log_path, poses_path, run_many, run_vo
 from vodrnn.vo.config import PRESETS, VOConfig
 from vodrnn.vo.log import VOLog
 from vodrnn.vo.pipeline import MonocularVO

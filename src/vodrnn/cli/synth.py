@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from vodrnn.cli._args import parse_frames
 from vodrnn.cli._progress import progress_bar
 from vodrnn.datasets.kitti import KITTI_CAMERAS, Calibration, kitti_camera, read_poses
 from vodrnn.datasets.synthetic import (KITTI_TRAJECTORIES, load_kitti_trajectory, load_nuisances,
@@ -11,17 +12,10 @@ from vodrnn.datasets.synthetic import (KITTI_TRAJECTORIES, load_kitti_trajectory
 from vodrnn.errors import InputError
 
 
-def _frames(text: str | None, n: int) -> range:
-    if text is None:
-        return range(n)
-    start, sep, stop = text.partition(":")
-    try:
-        a = int(start) if start else 0
-        b = int(stop) if stop else n
-    except ValueError:
-        raise InputError(f"--frames {text!r}: expected A:B with integers (e.g. 0:200)") from None
-    if not sep or not (0 <= a < b <= n):
-        raise InputError(f"--frames {text!r}: need 0 <= A < B <= {n} (the trajectory has {n} poses)")
+def _frame_range(frames: tuple[int, int | None] | None, n: int) -> range:
+    a, b = (0, n) if frames is None else (frames[0], n if frames[1] is None else frames[1])
+    if not 0 <= a < b <= n:
+        raise InputError(f"--frames {a}:{b}: need 0 <= A < B <= {n} (the trajectory has {n} poses)")
     return range(a, b)
 
 
@@ -48,7 +42,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seq", required=True, metavar="NN",
                    help="sequence name to write; sets image size and nominal calibration (KITTI 00-10)")
     p.add_argument("--out", required=True, metavar="ROOT", help="dataset root to write into")
-    p.add_argument("--frames", metavar="A:B", help="render poses A..B-1 only (default: all)")
+    p.add_argument("--frames", type=parse_frames, metavar="A:B", help="render poses A..B-1 only (default: all)")
     p.add_argument("--seed", type=int, default=0, help="world and noise seed (default 0)")
     p.add_argument("--nuisance", default="default", metavar="default|none|FILE",
                    help="imaging nuisances: realistic 'default', clean 'none', or a TOML file")
@@ -63,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
         poses, source = load_kitti_trajectory(args.kitti_trajectory), f"KITTI ground truth {args.kitti_trajectory}"
     else:
         poses, source = read_poses(args.poses), f"pose file {args.poses}"
-    frames = _frames(args.frames, len(poses))
+    frames = _frame_range(args.frames, len(poses))
     calibration, size = kitti_camera(args.seq) if args.seq in KITTI_CAMERAS else (None, None)
     if args.size:
         w, h = _numbers(args.size, 2, "--size", "WxH, e.g. 640x192")

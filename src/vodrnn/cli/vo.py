@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 
 from vodrnn.cli._progress import progress_bar
-from vodrnn.vo.batch import log_path, parse_frames, poses_path, run_many
+from vodrnn.cli._args import parse_frames
+from vodrnn.vo.batch import log_path, poses_path, run_many
 from vodrnn.vo.config import DETECTORS, VOConfig, detector_preset
 
 

@@ -35,17 +35,6 @@ def poses_path(out_dir: PathLike, seq: str) -> Path:
     return Path(out_dir) / "vo_poses" / f"{seq}.txt"
 
 
-def parse_frames(text: str) -> tuple[int, int | None]:
-    """Parse ``"A:B"`` (frames A .. B-1, either side may be empty) into (A, B or None)."""
-    start, sep, stop = text.partition(":")
-    try:
-        if not sep:
-            raise ValueError
-        return int(start) if start else 0, int(stop) if stop else None
-    except ValueError:
-        raise InputError(f"--frames {text!r}: expected A:B (frames A to B-1)") from None
-
-
 def resolve_frames(sequence: Sequence, frames: tuple[int, int | None] | None) -> range:
     """The frame range (A, B) of ``sequence``; B defaults to the end, and B is clipped to it."""
     start, stop = (0, None) if frames is None else frames
