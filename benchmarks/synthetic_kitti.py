@@ -76,9 +76,10 @@ def run_seed(seed: int, config: ExperimentConfig, out: Path, nuisance: str, leng
     bars: dict[tuple[str, str], tqdm] = {}
 
     def progress(stage: str, item: str, done: int, total: int) -> None:
-        bar = bars.setdefault((stage, item), tqdm(desc=f"seed {seed} {stage} {item}", total=total,
-                                                  unit="frame" if stage == "vo" else "epoch", leave=False))
-        bar.update(done - bar.n)
+        if (stage, item) not in bars:
+            bars[(stage, item)] = tqdm(desc=f"seed {seed} {stage} {item}", total=total,
+                                       unit="frame" if stage == "vo" else "epoch", leave=False)
+        bars[(stage, item)].update(done - bars[(stage, item)].n)
 
     t0 = time.perf_counter()
     run_jobs(_stream_vo, jobs, workers, lambda s, d, t: progress("vo", s, d, t))
