@@ -128,3 +128,23 @@ def test_other_configurations_track_the_start_of_the_snippet(seq, config):
     rot_deg, trans_m = trajectory_rmse(log.trajectory(), seq.poses[:8])
     assert np.all(log.status == FrameStatus.OK)
     assert rot_deg < 0.5 and trans_m < 0.2
+
+
+def test_a_jump_of_the_turn_rate_is_replaced_by_the_fallback(seq):
+    """Frame 2 re-rendered as if the camera had turned 4 deg more: far beyond what a car can do."""
+    K = seq.calibration.K
+    extra_yaw = cv2.Rodrigues(np.array([0.0, np.radians(4.0), 0.0]))[0]
+    H = K @ extra_yaw @ np.linalg.inv(K)
+    image2 = seq.image(2)
+    jumped = cv2.warpPerspective(image2, H, (image2.shape[1], image2.shape[0]))
+    vo = MonocularVO(seq.calibration, VOConfig())
+    r1 = [vo.step(seq.image(i)) for i in range(2)][1]
+    r2 = vo.step(jumped)
+    assert r1.status == FrameStatus.OK
+    assert r2.status == FrameStatus.FALLBACK and np.array_equal(r2.rotvec, r1.rotvec)
+    relaxed = MonocularVO(seq.calibration, VOConfig(max_rotation_change_deg=10.0))
+    for i in range(2):
+        relaxed.step(seq.image(i))
+    r2_relaxed = relaxed.step(jumped)
+    assert r2_relaxed.status == FrameStatus.OK
+    assert np.degrees(np.linalg.norm(r2_relaxed.rotvec - r1.rotvec)) > 3.0

@@ -48,6 +48,9 @@ class VOConfig:
         agrees with the pure-rotation fit within ``max_rotation_disagreement_deg``,
         else the pair is DEGENERATE with the pure-rotation fit.
     max_rotation_disagreement_deg : see ``low_parallax`` [deg].
+    max_rotation_change_deg : an increment differing from the previous one by more
+        than this is rejected (FALLBACK) [deg]; KITTI's ground truth changes by at
+        most 2.5 deg from one frame to the next.
     seed : seed of the MSAC sampler (runs are deterministic).
     """
 
@@ -71,6 +74,7 @@ class VOConfig:
     max_rotation_deg: float = 10.0
     low_parallax: float = 3.0
     max_rotation_disagreement_deg: float = 0.5
+    max_rotation_change_deg: float = 3.0
     seed: int = 0
 
     def __post_init__(self) -> None:

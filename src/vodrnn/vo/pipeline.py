@@ -20,7 +20,12 @@ Hard frames never stop the pipeline.  Checks, in order:
    ill-conditioned (short baseline, e.g. pulling away while turning), and a
    rotation that disagrees with the pure-rotation fit by more than
    ``max_rotation_disagreement_deg``: DEGENERATE with the pure-rotation fit and
-   the previous direction (the symptom of a wrong decomposition).
+   the previous direction (the symptom of a wrong decomposition);
+6. an increment (from any check above but the first) that differs from the
+   previous one by more than ``max_rotation_change_deg``: FALLBACK, the previous
+   increment is repeated.  A car cannot change its turn rate that fast: the
+   frame-to-frame change of the KITTI ground-truth increments (00-10, 10 Hz) is at
+   most 2.5 deg, while gross essential-matrix failures jump by several degrees.
 
 "Previous increment" is the last one reported (constant-velocity model); before
 any, it is zero rotation and a zero (unknown) direction.  Moments are taken on
@@ -119,6 +124,16 @@ class MonocularVO:
     def _motion(self, prev: NDArray[np.float32], cur: NDArray[np.float32]
                 ) -> tuple[FrameStatus, NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_] | None]:
         """Status, rotation increment, direction and inlier mask (None unless OK) of one pair."""
+        status, rotvec, direction, inliers = self._estimate(prev, cur)
+        # |xi_k - xi_k-1| approximates the angle between the two increments (both are small)
+        change = np.degrees(np.linalg.norm(rotvec - self._last_rotvec))
+        if self.n_frames > 2 and change > self.config.max_rotation_change_deg:
+            return FrameStatus.FALLBACK, self._last_rotvec, self._last_direction, None
+        return status, rotvec, direction, inliers
+
+    def _estimate(self, prev: NDArray[np.float32], cur: NDArray[np.float32]
+                  ) -> tuple[FrameStatus, NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_] | None]:
+        """Checks 1-5 of the module docstring."""
         c = self.config
         fallback = (self._last_rotvec, self._last_direction, None)
         if len(prev) < c.min_matches:
