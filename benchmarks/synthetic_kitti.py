@@ -89,9 +89,9 @@ def run_seed(seed: int, config: ExperimentConfig, out: Path, nuisance: str, leng
                                workers=workers)
     for bar in bars.values():
         bar.close()
-    frames = sum(lengths.values())
-    print(f"seed {seed}: {frames} frames rendered + VO in {t1 - t0:.0f} s"
-          f" ({frames / max(t1 - t0, 1e-9):.1f} frames/s; 0 s when cached), training and report in "
+    frames = sum(job[-1] for job in jobs.values())
+    rate = f" ({frames / (t1 - t0):.1f} frames/s)" if frames else " (all cached)"
+    print(f"seed {seed}: {frames} frames rendered + VO in {t1 - t0:.0f} s{rate}, training and report in "
           f"{time.perf_counter() - t1:.0f} s")
     return results
 
