@@ -57,6 +57,23 @@ def test_affine_recovers_a_known_gain_and_offset(tmp_path):
     np.testing.assert_array_equal(back.predict(X), aff.predict(X))
 
 
+def test_robust_affine_ignores_rare_gross_failures(tmp_path):
+    """1 % of increments off by degrees (failed essential matrices) spoil least squares, not the robust fit."""
+    rng = np.random.default_rng(3)
+    X = rng.normal(0, 0.02, (3000, 11))
+    Y = X[:, :3] / 1.016 + [-2e-4, 0, 0] + rng.normal(0, 1e-4, (3000, 3))
+    bad = rng.choice(3000, 30, replace=False)
+    X[bad, :3] += rng.normal(0, 0.08, (30, 3))  # the VO's failures: its increment is wrong
+    plain = make_corrector("affine").fit(X, Y)
+    robust = make_corrector("affine_robust").fit(X, Y)
+    true = np.vstack([np.eye(3) / 1.016, [-2e-4, 0, 0]])
+    assert np.abs(plain.coef_ - true).max() > 10 * np.abs(robust.coef_ - true).max()
+    assert np.abs(robust.coef_ - true).max() < 5e-4
+    robust.save(tmp_path / "r.npz")
+    back = load_corrector(tmp_path / "r.npz")
+    assert back.loss == "cauchy" and np.array_equal(back.predict(X), robust.predict(X))
+
+
 def test_registry_builds_each_corrector_and_round_trips(tmp_path):
     rng = np.random.default_rng(2)
     X, Y = rng.normal(size=(120, 11)), rng.normal(size=(120, 3))

@@ -18,6 +18,9 @@ Registry (:data:`CORRECTORS`, build one with :func:`make_corrector`):
     sums over W = 10 and 50 frames (:mod:`vodrnn.drnn.model`).
 ``affine``
     Least-squares affine map of the 3-vector, xi = A xi_vo + b: the baseline.
+``affine_robust``
+    The same map fitted with a Cauchy loss, so that rare gross VO failures in the
+    training data do not decide it.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import least_squares
 
 from vodrnn.drnn import _store
 from vodrnn.drnn.lmbr import Progress
@@ -55,12 +59,23 @@ class Corrector(Protocol):
 class AffineCorrector:
     """Least-squares affine correction ``y = A x_sel + b`` of chosen input columns.
 
+    ``loss="linear"`` is ordinary least squares.  ``loss="cauchy"`` fits the same map
+    with scipy's Cauchy loss, whose scale is 1.4826 x the median absolute residual,
+    taken first from the ordinary fit and then once more from the robust one: a few
+    gross VO failures (degrees, against hundredths of a degree for the rest) otherwise
+    decide the whole fit.  (Huber's loss, whose influence does not fall off, left
+    three times the gain error in the test.)
+
     Attributes after :meth:`fit`: ``coef_`` (D_sel + 1, O), the stacked ``[A^T; b]``.
     """
 
-    def __init__(self, input_columns: tuple[int, ...] = ROTATION_COLUMNS, name: str = "affine") -> None:
+    def __init__(self, input_columns: tuple[int, ...] = ROTATION_COLUMNS, name: str = "affine",
+                 loss: str = "linear") -> None:
+        if loss not in ("linear", "cauchy"):
+            raise ValueError(f"loss must be 'linear' or 'cauchy', got {loss!r}")
         self.input_columns = tuple(int(c) for c in input_columns)
         self.name = name
+        self.loss = loss
 
     def _design(self, X: ArrayLike) -> FloatArray:
         Xs = np.asarray(X, dtype=np.float64)[:, list(self.input_columns)]
@@ -68,8 +83,17 @@ class AffineCorrector:
 
     def fit(self, X: ArrayLike, Y: ArrayLike, groups: ArrayLike | None = None,
             progress: Progress | None = None) -> "AffineCorrector":
-        """Solve the linear least-squares problem (``groups`` is not used: no windows here)."""
-        self.coef_ = np.linalg.lstsq(self._design(X), np.asarray(Y, dtype=np.float64), rcond=None)[0]
+        """Solve the (robust) linear least-squares problem (``groups`` is not used: no windows here)."""
+        D, Y = self._design(X), np.asarray(Y, dtype=np.float64)
+        coef = np.linalg.lstsq(D, Y, rcond=None)[0]
+        if self.loss == "cauchy":
+            shape = coef.shape
+            jac = np.kron(D, np.eye(shape[1]))  # d(D C - Y).ravel() / d C.ravel()
+            for _ in range(2):  # the second pass takes its scale from the robust residuals
+                scale = 1.4826 * float(np.median(np.abs(D @ coef - Y)))
+                coef = least_squares(lambda c: (D @ c.reshape(shape) - Y).ravel(), coef.ravel(),
+                                     jac=lambda c: jac, loss="cauchy", f_scale=max(scale, 1e-12)).x.reshape(shape)
+        self.coef_ = coef
         if progress is not None:
             progress(1, 1)
         return self
@@ -79,14 +103,14 @@ class AffineCorrector:
 
     def save(self, path: str | os.PathLike[str]) -> None:
         header = {"kind": AFFINE_KIND, "name": self.name, "input_columns": list(self.input_columns),
-                  "n_out": int(self.coef_.shape[1])}
+                  "n_out": int(self.coef_.shape[1]), "loss": self.loss}
         _store.save_model(path, header, {"coef": self.coef_})
 
     @classmethod
     def from_arrays(cls, path: str | os.PathLike[str], header: dict[str, Any],
                     arrays: dict[str, FloatArray]) -> "AffineCorrector":
         try:
-            model = cls(tuple(header["input_columns"]), str(header["name"]))
+            model = cls(tuple(header["input_columns"]), str(header["name"]), str(header.get("loss", "linear")))
             n_out = int(header["n_out"])
         except (KeyError, TypeError, ValueError) as exc:
             raise InputError(f"{path}: bad affine-corrector header ({exc})") from None
@@ -101,6 +125,7 @@ CORRECTORS: dict[str, Callable[..., Corrector]] = {
     "drnn3": lambda **kw: DRNN(name="drnn3", input_columns=ROTATION_COLUMNS, **kw),
     "drnn_drift": lambda **kw: DRNN(name="drnn_drift", normalisation="robust", windows=(10, 50), **kw),
     "affine": lambda **kw: AffineCorrector(name="affine"),
+    "affine_robust": lambda **kw: AffineCorrector(name="affine_robust", loss="cauchy"),
 }
 
 
