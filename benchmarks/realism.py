@@ -46,6 +46,11 @@ from vodrnn.vo.pipeline import MonocularVO
 SNIPPET = next((p / "shared" / "kitti" / "real_snippet" for p in Path(__file__).resolve().parents[1:4]
                 if (p / "shared" / "kitti" / "real_snippet").is_dir()), Path("../shared/kitti/real_snippet"))
 
+#: In the real ground truth of 06 the first 12 relative rotations are identical (-0.039 deg yaw
+#: each: the pose at the start is interpolated, not measured); the VO's yaw "errors" there
+#: (up to 0.14 deg) are ground-truth errors, so the real rows are also given from frame 12 on.
+FIRST_MOVING_GT = 12
+
 
 @dataclass
 class Run:
@@ -137,8 +142,9 @@ def main() -> None:
     t0 = time.perf_counter()
     if not args.no_real:
         seq = Sequence(SNIPPET, "06")
-        real = run_vo((seq.image(i) for i in range(len(seq))), seq.poses, seq.calibration, 0)
-        print(row("real 06 0:51", real), flush=True)
+        for a in (0, FIRST_MOVING_GT):
+            real = run_vo((seq.image(i) for i in range(a, len(seq))), seq.poses[a:], seq.calibration, a)
+            print(row(f"real 06 {a}:{len(seq)}", real), flush=True)
     runs: list[tuple[str, Run]] = []
     for s in args.seeds:
         runs.append((f"synth 06 0:51 seed {s}", synthetic("06", range(0, 51), nz, s)))

@@ -82,11 +82,14 @@ def kerb(rng: np.random.Generator) -> Tex:
 
 
 def grass(rng: np.random.Generator) -> Tex:
-    return 0.40 + 0.10 * _noise(rng, 8) + 0.12 * _noise(rng, 128, 2) + 0.06 * _speckle(rng, 0.05, 1)
+    # Mown verge grass (6 m a tile): patches at metre scale, tufts and their shadows at 5-10 cm
+    # and bright blades; in real KITTI frames the near verge is dense with strong corners.
+    return (0.40 + 0.10 * _noise(rng, 8) + 0.16 * _noise(rng, 48, 2) + 0.12 * _noise(rng, 128, 2)
+            + 0.14 * _speckle(rng, 0.10, 2))
 
 
 def gravel(rng: np.random.Generator) -> Tex:
-    return 0.5 + 0.08 * _noise(rng, 4) + 0.18 * _speckle(rng, 0.08, 3)
+    return 0.5 + 0.08 * _noise(rng, 4) + 0.08 * _noise(rng, 64, 2) + 0.22 * _speckle(rng, 0.10, 3)
 
 
 def _windows(img: Tex, rng: np.random.Generator, cols: int, rows: int, y0: int, wall: float) -> None:
