@@ -11,7 +11,9 @@ with its physical cause:
 - ``noise_read_dn``, ``noise_shot``: sensor read noise [DN] and photon shot noise
   (variance ``noise_shot * I`` for intensity I [DN]) -> feature-detection noise.
 - ``exposure_time_s``, ``blur_taps``: motion blur from the camera's translation and
-  rotation during the exposure (KITTI's Flea2 cameras expose a few ms at 10 Hz).
+  rotation during the exposure (KITTI's Flea2 shutter time was adjusted dynamically up to
+  2 ms, Geiger et al. 2013); ``blur_taps`` is the most samples along a pixel's path, the
+  renderer takes one per pixel of blur, so sub-pixel blur costs one sample.
 - ``gain_log_sigma``, ``gain_correlation_frames``: auto-exposure/gain changing with
   scene brightness (sun and shade), an AR(1) process on the log gain.
 - ``vignetting``: relative light fall-off at the image corners (lens optics).
@@ -96,7 +98,7 @@ DEFAULT = Nuisances(
     radial_k2=0.002,
     noise_read_dn=1.5,
     noise_shot=0.04,
-    exposure_time_s=0.004,
+    exposure_time_s=0.002,
     blur_taps=3,
     gain_log_sigma=0.08,
     gain_correlation_frames=20.0,

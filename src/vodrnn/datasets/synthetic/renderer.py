@@ -26,6 +26,10 @@ from vodrnn.geometry import inverse_pose
 #: The Debian/Ubuntu packages that provide headless EGL rendering with Mesa.
 INSTALL_COMMAND = "apt-get install -y libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri"
 
+#: Largest spacing of the motion-blur samples along a pixel's image path [px]; below it one
+#: bilinear sample stands for the whole (sub-pixel) blur.
+TAP_SPACING_PX = 1.0
+
 
 class RendererUnavailableError(InputError):
     """No EGL/OpenGL library: the message is one line with the install command."""
@@ -82,7 +86,7 @@ void main() { gl_Position = vec4(in_xy, 0.0, 1.0); }
 """
 _POST_FS = """
 #version 330
-// Compiled per camera with DISTORT (0/1), MAX_TAPS (>= 1) and NOISE (0/1) defined before this.
+// Compiled per camera with DISTORT (0/1), MAX_TAPS (>= 1), NOISE (0/1) and TAP_SPACING [px] defined first.
 uniform sampler2D scene;
 uniform sampler2D depth;
 uniform sampler2D ideal;    // normalised pinhole coordinates of each output pixel (undistorted)
@@ -123,10 +127,16 @@ void main() {
     vec3 dX = -vel - cross(omega, X);
     vec3 Xa = X - 0.5 * t_exp * dX, Xb = X + 0.5 * t_exp * dX;
     vec2 pa = Xa.xy / Xa.z * intr.xy + intr.zw, pb = Xb.xy / Xb.z * intr.xy + intr.zw;
-    // MAX_TAPS samples at the midpoints of equal parts of the path (a box filter over the exposure).
+    // Samples at the midpoints of equal parts of the path (a box filter over the exposure), at most
+    // TAP_SPACING px apart: one bilinear tap where the blur is under that (most of the image), up to
+    // MAX_TAPS on the fastest-moving near objects.
+    int taps = clamp(int(ceil(distance(pa, pb) / TAP_SPACING)), 1, MAX_TAPS);
     float c = 0.0;
-    for (int i = 0; i < MAX_TAPS; i++) c += texture(scene, tc(mix(pa, pb, (float(i) + 0.5) / float(MAX_TAPS)))).r;
-    c /= float(MAX_TAPS);
+    for (int i = 0; i < MAX_TAPS; i++) {
+        if (i == taps) break;
+        c += texture(scene, tc(mix(pa, pb, (float(i) + 0.5) / float(taps)))).r;
+    }
+    c /= float(taps);
 #else
     float c = texture(scene, tc(pu)).r;
 #endif
@@ -232,7 +242,7 @@ class Mesh:
             self.vbo = ctx.buffer(data)
         self.vao = ctx.vertex_array(program, [(self.vbo, "3f 2f 1f 1f", "in_pos", "in_uv",
                                                "in_layer", "in_shade")])
-        self.count = len(data)
+        self.count = len(data) // (4 * VERTEX_FLOATS)  # vertices
 
     def release(self) -> None:
         self.vao.release()
@@ -277,7 +287,7 @@ class Renderer:
             "#version 330\n", f"#version 330\n#define CUTOUT {int(cut)}\n", 1)) for cut in (False, True)}
         distort = camera.k1 != 0.0 or camera.k2 != 0.0
         defines = f"#define DISTORT {int(distort)}\n#define MAX_TAPS {max(int(max_taps), 1)}\n" \
-                  f"#define NOISE {int(noise)}\n"
+                  f"#define NOISE {int(noise)}\n#define TAP_SPACING {TAP_SPACING_PX:.6f}\n"
         self.post_prog = ctx.program(vertex_shader=_POST_VS,
                                      fragment_shader=_POST_FS.replace("#version 330\n", "#version 330\n" + defines, 1))
         n_layers, size = textures.shape[0], textures.shape[1]
