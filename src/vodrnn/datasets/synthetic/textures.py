@@ -47,8 +47,8 @@ def _speckle(rng: np.random.Generator, density: float, size: int = 2) -> Tex:
 def asphalt(rng: np.random.Generator) -> Tex:
     # Stains at metre scale, aggregate grain at centimetre scale (the near road is where real
     # KITTI frames get many of their large-flow features).
-    base = 0.36 + 0.06 * _noise(rng, 4) + 0.08 * _noise(rng, 96, 2)
-    base += 0.14 * _speckle(rng, 0.03, 2)
+    base = 0.36 + 0.06 * _noise(rng, 4) + 0.10 * _noise(rng, 96, 2)
+    base += 0.18 * _speckle(rng, 0.05, 2)
     # Wear: patched repairs and cracks.
     for _ in range(rng.integers(2, 5)):
         x, y, w, h = rng.integers(0, N, 2).tolist() + rng.integers(40, 160, 2).tolist()
@@ -64,13 +64,15 @@ def marking(rng: np.random.Generator) -> Tex:
 
 
 def pavement(rng: np.random.Generator) -> Tex:
-    img = 0.55 + 0.04 * _noise(rng, 8) + 0.04 * _noise(rng, 64, 2)
-    step = N // 8
-    shades = rng.uniform(-0.08, 0.08, (8, 8)).astype(np.float32)
+    """Concrete pavers, 25 cm a side (the texture spans 4 m), each its own shade, dark joints."""
+    img = 0.55 + 0.04 * _noise(rng, 8) + 0.05 * _noise(rng, 64, 2)
+    pavers = 16
+    step = N // pavers
+    shades = rng.uniform(-0.1, 0.1, (pavers, pavers)).astype(np.float32)
     img += np.kron(shades, np.ones((step, step), np.float32))
     for i in range(0, N, step):
-        img[i:i + 3, :] -= 0.12
-        img[:, i:i + 3] -= 0.12
+        img[i:i + 2, :] -= 0.14
+        img[:, i:i + 2] -= 0.14
     return img
 
 
@@ -117,7 +119,8 @@ def facade(rng: np.random.Generator) -> Tex:
     wall = float(rng.uniform(0.35, 0.85))
     # Weathered plaster: stains at metre scale and grain at centimetre scale, so that a wall
     # seen from a few metres still has texture to track.
-    img = wall + 0.06 * _noise(rng, 8) + 0.05 * _noise(rng, 96, 2) + 0.04 * _speckle(rng, 0.01, 2)
+    img = wall + 0.06 * _noise(rng, 8) + 0.07 * _noise(rng, 96, 2) + 0.06 * _speckle(rng, 0.02, 2)
+    img += 0.2 * _speckle(rng, 0.003, 4)  # dirt, chipped plaster, wall plugs: sparse strong spots
     if rng.random() < 0.3:  # brick courses (kept rare: their regular corners make ambiguous matches)
         bh = 8
         for i, y in enumerate(range(0, N, bh)):
@@ -193,9 +196,13 @@ def metal(rng: np.random.Generator) -> Tex:
 def car_body(rng: np.random.Generator) -> Tex:
     """Car side/front: paint with door seams, dark wheels in the bottom third, lights."""
     paint = float(rng.choice([0.1, 0.25, 0.5, 0.75, 0.9]))
-    img = paint + 0.03 * _noise(rng, 8)
+    # Glossy paint mirrors the street: smeared bright (sky) and dark (ground, trees) bands.
+    reflection = cv2.resize(_noise(rng, 6, 2)[:: N // 8], (N, N), interpolation=cv2.INTER_LINEAR)
+    img = paint + 0.03 * _noise(rng, 8) + 0.25 * reflection * (1.0 - 0.5 * paint)
     for x in (N // 3, 2 * N // 3):
         img[:, x:x + 3] = paint * 0.5
+        cv2.rectangle(img, (x - 60, 150), (x - 25, 165), 0.5 * paint + 0.4, -1)  # door handle
+    img[120:128, :] = paint * 0.6 + 0.3  # trim strip
     for x in (N // 6, 5 * N // 6):
         cv2.circle(img, (x, N), N // 6, 0.05, -1)
         cv2.circle(img, (x, N), N // 12, 0.6, -1)
@@ -207,6 +214,11 @@ def car_body(rng: np.random.Generator) -> Tex:
 def car_glass(rng: np.random.Generator) -> Tex:
     # Dark glass with the sky reflected in its upper part, and pillars.
     img = 0.12 + 0.25 * np.linspace(1.0, 0.0, N, dtype=np.float32)[:, None] + 0.05 * _noise(rng, 4)
+    # Reflected street (trees, facades): vertical streaks, and head rests behind the glass.
+    streaks = cv2.resize(rng.uniform(-1, 1, (1, 48)).astype(np.float32), (N, N), interpolation=cv2.INTER_NEAREST)
+    img += 0.12 * streaks * np.linspace(1.0, 0.2, N, dtype=np.float32)[:, None]
+    for x in (N // 6, N // 2, 5 * N // 6):
+        cv2.ellipse(img, (x, N), (40, 150), 0, 180, 360, 0.06, -1)
     for x in range(0, N, N // 3):
         img[:, x:x + 16] = 0.45  # pillars
     return img

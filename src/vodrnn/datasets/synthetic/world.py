@@ -32,6 +32,8 @@ ONCOMING_LANE = -3.75
 KERB_HEIGHT = 0.12
 PAVEMENT_WIDTH = 3.0
 GROUND_WIDTH = 25.0
+#: Fraction of chunk sides whose kerb-side strip is grass rather than paving.
+GRASS_STRIP_FRACTION = 0.35
 #: Buildings may not come closer than this to any road centre point [m].
 BUILDING_CLEARANCE = 5.8
 #: Chunks kept around the camera: this far behind and ahead [m].
@@ -44,6 +46,7 @@ def world_parameters() -> dict[str, object]:
     """The fixed layout of the street world [m], for the record in synth.json."""
     return {"road_lateral_m": list(ROAD), "centre_line_m": CENTRE_LINE, "oncoming_lane_m": ONCOMING_LANE,
             "kerb_height_m": KERB_HEIGHT, "pavement_width_m": PAVEMENT_WIDTH, "verge_width_m": GROUND_WIDTH,
+            "grass_strip_fraction": GRASS_STRIP_FRACTION,
             "building_clearance_m": BUILDING_CLEARANCE, "chunk_length_m": CHUNK_STATIONS,
             "view_behind_m": VIEW_BEHIND, "view_ahead_m": VIEW_AHEAD}
 
@@ -227,9 +230,11 @@ class World:
             far = edge + side * np.maximum(np.minimum(PAVEMENT_WIDTH + GROUND_WIDTH, limit),
                                            np.abs(walk - edge))
             verge = LAYER["grass" if rng.random() < 0.6 else "gravel"]
+            # Suburban streets often have a grass strip along the kerb instead of a paved walk.
+            walk_layer = LAYER["grass" if rng.random() < GRASS_STRIP_FRACTION else "pavement"]
             lo_w, hi_w = (edge, walk) if side > 0 else (walk, edge)
             lo_g, hi_g = (walk, far) if side > 0 else (far, walk)
-            parts.append(self._strip(j0, j1, lo_w, hi_w, KERB_HEIGHT, LAYER["pavement"], 4.0))
+            parts.append(self._strip(j0, j1, lo_w, hi_w, KERB_HEIGHT, walk_layer, 4.0))
             parts.append(self._strip(j0, j1, lo_g, hi_g, KERB_HEIGHT, verge, 6.0))
         return parts
 
@@ -252,7 +257,7 @@ class World:
                 continue
             length = int(rng.uniform(10, 25) if urban else rng.uniform(8, 14))
             jb = min(j + length, j1)
-            setback = rng.uniform(0.0, 1.5) if urban else rng.uniform(3.0, 9.0)
+            setback = rng.uniform(0.0, 1.5) if urban else rng.uniform(2.0, 6.0)
             height = rng.uniform(9.0, 20.0) if urban else rng.uniform(5.0, 9.0)
             front = walk_edge + side * setback
             back = front + side * 10.0
@@ -305,7 +310,7 @@ class World:
         # Parked cars half on the pavement, in gaps of random length.
         s = p.s[j0] + rng.uniform(0, 6)
         while s < p.s[j1] - 2.5:
-            if rng.random() < (0.6 if urban else 0.3):
+            if rng.random() < (0.6 if urban else 0.45):
                 lat = kerb + side * 1.0
                 centre = p.point(s, lat, KERB_HEIGHT * 0.5)
                 f = p.heading(s)
