@@ -12,8 +12,7 @@ with its physical cause:
   (variance ``noise_shot * I`` for intensity I [DN]) -> feature-detection noise.
 - ``exposure_time_s``, ``blur_taps``: motion blur from the camera's translation and
   rotation during the exposure (KITTI's Flea2 shutter time was adjusted dynamically up to
-  2 ms, Geiger et al. 2013); ``blur_taps`` is the most samples along a pixel's path, the
-  renderer takes one per pixel of blur, so sub-pixel blur costs one sample.
+  2 ms, Geiger et al. 2013); ``blur_taps`` samples along each pixel's path.
 - ``gain_log_sigma``, ``gain_correlation_frames``: auto-exposure/gain changing with
   scene brightness (sun and shade), an AR(1) process on the log gain.
 - ``vignetting``: relative light fall-off at the image corners (lens optics).

@@ -4,7 +4,8 @@ Two passes.  The scene pass draws textured triangles with an ideal pinhole camer
 (the TRUE intrinsics) into a float image slightly larger than the output, so that
 lens distortion and blur can look beyond the frame edge.  The post pass maps each
 output pixel through the radial distortion, averages the scene along the image
-motion during the exposure (from the depth buffer and the camera's velocity),
+motion during the exposure (from the camera depth that the scene pass stores next
+to the luminance, and the camera's velocity),
 applies gain and vignetting, adds sensor noise (a counter-based hash of seed,
 frame and pixel, so it is reproducible) and quantises to 8 bits.
 
@@ -25,10 +26,6 @@ from vodrnn.geometry import inverse_pose
 
 #: The Debian/Ubuntu packages that provide headless EGL rendering with Mesa.
 INSTALL_COMMAND = "apt-get install -y libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri"
-
-#: Largest spacing of the motion-blur samples along a pixel's image path [px]; below it one
-#: bilinear sample stands for the whole (sub-pixel) blur.
-TAP_SPACING_PX = 1.0
 
 
 class RendererUnavailableError(InputError):
@@ -70,13 +67,13 @@ uniform float lod_bias;     // sharpen distant/grazing textures (anisotropic fil
 uniform float haze_per_m;   // extinction of aerial perspective [1/m] (0 = clear air)
 uniform float sky;          // luminance of the sky, which the haze tends to
 in vec2 uv; flat in float layer; in float shade; in float depth_m;
-layout(location = 0) out float lum;
+layout(location = 0) out vec2 lum_depth;  // luminance, camera depth Z [m] (for the motion blur)
 void main() {
     vec2 t = texture(tex, vec3(uv, layer), lod_bias).rg;
 #if CUTOUT
     if (t.g < 0.5) discard;
 #endif
-    lum = mix(sky, t.r * shade, exp(-haze_per_m * depth_m));
+    lum_depth = vec2(mix(sky, t.r * shade, exp(-haze_per_m * depth_m)), depth_m);
 }
 """
 _POST_VS = """
@@ -86,14 +83,12 @@ void main() { gl_Position = vec4(in_xy, 0.0, 1.0); }
 """
 _POST_FS = """
 #version 330
-// Compiled per camera with DISTORT (0/1), MAX_TAPS (>= 1), NOISE (0/1) and TAP_SPACING [px] defined first.
+// Compiled per camera with DISTORT (0/1), MAX_TAPS (>= 1) and NOISE (0/1) defined before this.
 uniform sampler2D scene;
-uniform sampler2D depth;
 uniform sampler2D ideal;    // normalised pinhole coordinates of each output pixel (undistorted)
 uniform vec4 intr;          // fx, fy, cx, cy of the true camera (output pixels)
 uniform vec2 pad;           // scene image margin [px]
 uniform vec2 scene_size;    // scene image size [px]
-uniform vec2 clip;          // near, far [m]
 uniform vec3 vel;           // camera linear velocity in the camera frame [m/s]
 uniform vec3 omega;         // camera angular velocity in the camera frame [rad/s]
 uniform float t_exp;        // exposure time [s]
@@ -121,22 +116,15 @@ void main() {
     vec2 pu = xu * intr.xy + intr.zw;
 #if MAX_TAPS > 1
     // Average the scene along the image path of this pixel's point during the exposure.
-    float zn = 2.0 * texelFetch(depth, ivec2(pu + pad + 0.5), 0).r - 1.0;
-    float Z = 2.0 * clip.x * clip.y / ((clip.y + clip.x) - zn * (clip.y - clip.x));
+    float Z = texelFetch(scene, ivec2(pu + pad + 0.5), 0).g;
     vec3 X = vec3(xu * Z, Z);
     vec3 dX = -vel - cross(omega, X);
     vec3 Xa = X - 0.5 * t_exp * dX, Xb = X + 0.5 * t_exp * dX;
     vec2 pa = Xa.xy / Xa.z * intr.xy + intr.zw, pb = Xb.xy / Xb.z * intr.xy + intr.zw;
-    // Samples at the midpoints of equal parts of the path (a box filter over the exposure), at most
-    // TAP_SPACING px apart: one bilinear tap where the blur is under that (most of the image), up to
-    // MAX_TAPS on the fastest-moving near objects.
-    int taps = clamp(int(ceil(distance(pa, pb) / TAP_SPACING)), 1, MAX_TAPS);
+    // MAX_TAPS samples at the midpoints of equal parts of the path (a box filter over the exposure).
     float c = 0.0;
-    for (int i = 0; i < MAX_TAPS; i++) {
-        if (i == taps) break;
-        c += texture(scene, tc(mix(pa, pb, (float(i) + 0.5) / float(taps)))).r;
-    }
-    c /= float(taps);
+    for (int i = 0; i < MAX_TAPS; i++) c += texture(scene, tc(mix(pa, pb, (float(i) + 0.5) / float(MAX_TAPS)))).r;
+    c /= float(MAX_TAPS);
 #else
     float c = texture(scene, tc(pu)).r;
 #endif
@@ -287,7 +275,7 @@ class Renderer:
             "#version 330\n", f"#version 330\n#define CUTOUT {int(cut)}\n", 1)) for cut in (False, True)}
         distort = camera.k1 != 0.0 or camera.k2 != 0.0
         defines = f"#define DISTORT {int(distort)}\n#define MAX_TAPS {max(int(max_taps), 1)}\n" \
-                  f"#define NOISE {int(noise)}\n#define TAP_SPACING {TAP_SPACING_PX:.6f}\n"
+                  f"#define NOISE {int(noise)}\n"
         self.post_prog = ctx.program(vertex_shader=_POST_VS,
                                      fragment_shader=_POST_FS.replace("#version 330\n", "#version 330\n" + defines, 1))
         n_layers, size = textures.shape[0], textures.shape[1]
@@ -295,13 +283,9 @@ class Renderer:
                                           np.ascontiguousarray(textures).tobytes())
         self.textures.build_mipmaps()
         self.textures.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
-        self.color = ctx.texture(self.scene_size, 1, dtype="f2")
+        self.color = ctx.texture(self.scene_size, 2, dtype="f2")
         self.color.repeat_x = self.color.repeat_y = False
-        self.depth = ctx.depth_texture(self.scene_size)
-        self.depth.compare_func = ""
-        self.depth.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        self.depth.repeat_x = self.depth.repeat_y = False
-        self.scene_fbo = ctx.framebuffer([self.color], self.depth)
+        self.scene_fbo = ctx.framebuffer([self.color], ctx.depth_renderbuffer(self.scene_size))
         self.out = ctx.renderbuffer((camera.width, camera.height), 1, dtype="f1")
         self.out_fbo = ctx.framebuffer([self.out])
         tri = np.array([[-1, -1], [3, -1], [-1, 3]], np.float32)
@@ -317,8 +301,8 @@ class Renderer:
             camera.K, camera.width, camera.height, camera.k1, camera.k2).tobytes(), dtype="f4")
         self.ideal.filter = (moderngl.NEAREST, moderngl.NEAREST)
         K = camera.K
-        uniforms = {"scene": 0, "depth": 1, "ideal": 2, "intr": (K[0, 0], K[1, 1], K[0, 2], K[1, 2]),
-                    "pad": (self.pad, self.pad), "scene_size": self.scene_size, "clip": (near, far),
+        uniforms = {"scene": 0, "ideal": 2, "intr": (K[0, 0], K[1, 1], K[0, 2], K[1, 2]),
+                    "pad": (self.pad, self.pad), "scene_size": self.scene_size,
                     "corner2": float(np.max(np.sum((corners - K[:2, 2]) ** 2, axis=1)))}
         for name, value in uniforms.items():
             self._set(name, value)
@@ -351,7 +335,7 @@ class Renderer:
         mvp = self.projection @ inverse_pose(T_wc)
         self.scene_fbo.use()
         ctx.enable(moderngl.DEPTH_TEST)
-        self.scene_fbo.clear(self.sky, 0.0, 0.0, 1.0, depth=1.0)
+        self.scene_fbo.clear(self.sky, self.far, 0.0, 1.0, depth=1.0)
         mvp_bytes = mvp.T.astype(np.float32).tobytes()
         for prog in self.scene_progs.values():
             prog["mvp"].write(mvp_bytes)
@@ -363,7 +347,6 @@ class Renderer:
         ctx.disable(moderngl.DEPTH_TEST)
         self.out_fbo.use()
         self.color.use(0)
-        self.depth.use(1)
         self.ideal.use(2)
         for name, value in (("vel", tuple(map(float, exposure.velocity))),
                             ("omega", tuple(map(float, exposure.omega))),
