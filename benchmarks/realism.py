@@ -18,7 +18,7 @@ Columns (per-frame figures are over the pairs (k-1, k)):
 - rot err med/p90/max: angle of ``R_gt_rel^T R_vo_rel`` [deg];
 - yaw/pitch/roll bias: mean signed error per frame, components of the rotation
   vector of ``R_gt_rel^T R_vo_rel`` about the camera y (down), x (right) and z
-  (forward) axes [deg/frame];
+  (forward) axes [deg/frame]; sd y/p/r: their standard deviations [deg];
 - kp, match, inl%: keypoints in frame k, matches, inliers / matches (means);
 - motion: median over frames of the median displacement of the matched features [px];
 - rotRMSE, trRMSE: the integrated trajectory with ground-truth scale, started at
@@ -101,15 +101,16 @@ def run_vo(images: Iterable[NDArray[np.uint8]], poses: NDArray[np.float64], cali
 
 
 HEADER = (f"{'source':24s} {'rot err med':>11s} {'p90':>6s} {'max':>6s}  {'yaw':>7s} {'pitch':>7s} "
-          f"{'roll':>7s}  {'kp':>5s} {'match':>5s} {'inl%':>5s} {'motion':>6s}  {'rotRMSE':>7s} {'trRMSE':>6s}")
+          f"{'roll':>7s}  {'sd y/p/r':>17s}  {'kp':>5s} {'match':>5s} {'inl%':>5s} {'motion':>6s}  {'rotRMSE':>7s} {'trRMSE':>6s}")
 
 
 def row(label: str, r: Run) -> str:
     e = r.rot_err_deg
-    bias = r.signed_err_deg.mean(axis=0)
+    bias, sd = r.signed_err_deg.mean(axis=0), r.signed_err_deg.std(axis=0)
     inl = 100 * np.sum(r.n_inliers) / max(np.sum(r.n_matches), 1)
     return (f"{label:24s} {np.median(e):11.3f} {np.percentile(e, 90):6.3f} {e.max():6.3f}  "
-            f"{bias[1]:+7.4f} {bias[0]:+7.4f} {bias[2]:+7.4f}  {r.n_keypoints.mean():5.0f} "
+            f"{bias[1]:+7.4f} {bias[0]:+7.4f} {bias[2]:+7.4f}  {sd[1]:.3f}/{sd[0]:.3f}/{sd[2]:.3f}  "
+            f"{r.n_keypoints.mean():5.0f} "
             f"{r.n_matches.mean():5.0f} {inl:5.1f} {np.median(r.motion_px):6.1f}  "
             f"{r.rot_rmse_deg:7.3f} {r.trans_rmse_m:6.3f}")
 
