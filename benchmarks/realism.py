@@ -19,7 +19,9 @@ Columns (per-frame figures are over the pairs (k-1, k)):
 - yaw/pitch/roll bias: mean signed error per frame, components of the rotation
   vector of ``R_gt_rel^T R_vo_rel`` about the camera y (down), x (right) and z
   (forward) axes [deg/frame]; sd y/p/r: their standard deviations [deg];
-- kp, match, inl%: keypoints in frame k, matches, inliers / matches (means);
+- FAST: corners FAST finds at the VO's threshold before bucketing (the VO keeps at most
+  ``n_features`` of them, so its keypoint count alone says little); kp, match, inl%:
+  keypoints in frame k, matches, inliers / matches (means);
 - motion: median over frames of the median displacement of the matched features [px];
 - rotRMSE, trRMSE: the integrated trajectory with ground-truth scale, started at
   the ground-truth first pose, against ground truth (no alignment) [deg, m].
@@ -34,6 +36,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -58,6 +61,7 @@ class Run:
 
     rot_err_deg: NDArray[np.float64]     # (M,)
     signed_err_deg: NDArray[np.float64]  # (M, 3) rotation vector of R_gt^T R_vo, camera axes x, y, z
+    n_corners: NDArray[np.float64]
     n_keypoints: NDArray[np.float64]
     n_matches: NDArray[np.float64]
     n_inliers: NDArray[np.float64]
@@ -73,9 +77,12 @@ def run_vo(images: Iterable[NDArray[np.uint8]], poses: NDArray[np.float64], cali
     vo = MonocularVO(calibration)
     track = vo.tracker.process
     motions: list[float] = []
+    corners: list[int] = []
+    fast = cv2.FastFeatureDetector_create(vo.config.fast_threshold)
 
-    def process(image):  # record the matches' displacement as the VO sees them
+    def process(image):  # record the matches' displacement as the VO sees them, and the corners
         corr = track(image)
+        corners.append(len(fast.detect(image)))
         if len(corr):
             motions.append(float(np.median(np.linalg.norm(corr.cur - corr.prev, axis=1))))
         elif vo.n_frames > 0:
@@ -92,6 +99,7 @@ def run_vo(images: Iterable[NDArray[np.uint8]], poses: NDArray[np.float64], cali
     ang = np.degrees(rotation_angle(np.swapaxes(poses[:, :3, :3], 1, 2) @ est[:, :3, :3]))
     pos = np.linalg.norm(poses[:, :3, 3] - est[:, :3, 3], axis=1)
     return Run(rot_err_deg=np.degrees(rotation_angle(err)), signed_err_deg=np.degrees(matrix_to_rotvec(err)),
+               n_corners=np.array(corners[-len(results):], float),
                n_keypoints=np.array([r.n_keypoints for r in results], float),
                n_matches=np.array([r.n_matches for r in results], float),
                n_inliers=np.array([r.n_inliers for r in results], float),
@@ -101,7 +109,7 @@ def run_vo(images: Iterable[NDArray[np.uint8]], poses: NDArray[np.float64], cali
 
 
 HEADER = (f"{'source':24s} {'rot err med':>11s} {'p90':>6s} {'max':>6s}  {'yaw':>7s} {'pitch':>7s} "
-          f"{'roll':>7s}  {'sd y/p/r':>17s}  {'kp':>5s} {'match':>5s} {'inl%':>5s} {'motion':>6s}  {'rotRMSE':>7s} {'trRMSE':>6s}")
+          f"{'roll':>7s}  {'sd y/p/r':>17s}  {'FAST':>5s} {'kp':>5s} {'match':>5s} {'inl%':>5s} {'motion':>6s}  {'rotRMSE':>7s} {'trRMSE':>6s}")
 
 
 def row(label: str, r: Run) -> str:
@@ -110,7 +118,7 @@ def row(label: str, r: Run) -> str:
     inl = 100 * np.sum(r.n_inliers) / max(np.sum(r.n_matches), 1)
     return (f"{label:24s} {np.median(e):11.3f} {np.percentile(e, 90):6.3f} {e.max():6.3f}  "
             f"{bias[1]:+7.4f} {bias[0]:+7.4f} {bias[2]:+7.4f}  {sd[1]:.3f}/{sd[0]:.3f}/{sd[2]:.3f}  "
-            f"{r.n_keypoints.mean():5.0f} "
+            f"{r.n_corners.mean():5.0f} {r.n_keypoints.mean():5.0f} "
             f"{r.n_matches.mean():5.0f} {inl:5.1f} {np.median(r.motion_px):6.1f}  "
             f"{r.rot_rmse_deg:7.3f} {r.trans_rmse_m:6.3f}")
 
