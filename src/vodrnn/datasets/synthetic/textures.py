@@ -226,7 +226,7 @@ def car_glass(rng: np.random.Generator) -> Tex:
 
 def detail(rng: np.random.Generator) -> Tex:
     """Fine surface detail, mean 0.5 (the renderer multiplies surfaces by twice its value)."""
-    return 0.5 + 0.10 * _noise(rng, 32, 3) + 0.08 * _speckle(rng, 0.05, 2)
+    return 0.5 + 0.20 * _noise(rng, 32, 3) + 0.16 * _speckle(rng, 0.05, 2)
 
 
 #: Texture layers, in the order of the texture array.
