@@ -81,8 +81,12 @@ void main() {
     float lum = t.r * shade;
     if (detail_layer >= 0.0) {
         // Texture below the texel size of the surface's own texture (grain, cracks, dirt), seen
-        // up close; far away the mipmaps average it to 1 and it changes nothing.
-        lum *= 2.0 * texture(tex, vec3(uv * DETAIL_REPEAT, detail_layer), lod_bias).r;
+        // up close; far away the mipmaps average it to 1 and it changes nothing.  Two samples at
+        // incommensurate scales and angles, so that the sum never repeats (a periodic detail
+        // would make wrong descriptor matches).
+        vec2 a = uv * DETAIL_REPEAT;
+        vec2 b = mat2(0.8, 0.6, -0.6, 0.8) * uv * (DETAIL_REPEAT * 1.618);
+        lum *= texture(tex, vec3(a, detail_layer), lod_bias).r + texture(tex, vec3(b, detail_layer), lod_bias).r;
     }
     lum_depth = vec2(mix(sky, lum, exp(-haze_per_m * depth_m)), depth_m);
 }

@@ -32,6 +32,8 @@ ONCOMING_LANE = -3.75
 KERB_HEIGHT = 0.12
 PAVEMENT_WIDTH = 3.0
 GROUND_WIDTH = 25.0
+#: Parked cars only where the road bends less tightly than this radius [m].
+NO_PARKING_RADIUS = 30.0
 #: Fraction of chunk sides whose kerb-side strip is grass rather than paving.
 GRASS_STRIP_FRACTION = 0.35
 #: Buildings may not come closer than this to any road centre point [m].
@@ -47,6 +49,7 @@ def world_parameters() -> dict[str, object]:
     return {"road_lateral_m": list(ROAD), "centre_line_m": CENTRE_LINE, "oncoming_lane_m": ONCOMING_LANE,
             "kerb_height_m": KERB_HEIGHT, "pavement_width_m": PAVEMENT_WIDTH, "verge_width_m": GROUND_WIDTH,
             "grass_strip_fraction": GRASS_STRIP_FRACTION,
+            "no_parking_radius_m": NO_PARKING_RADIUS,
             "building_clearance_m": BUILDING_CLEARANCE, "chunk_length_m": CHUNK_STATIONS,
             "view_behind_m": VIEW_BEHIND, "view_ahead_m": VIEW_AHEAD}
 
@@ -238,8 +241,20 @@ class World:
             parts.append(self._strip(j0, j1, lo_g, hi_g, KERB_HEIGHT, verge, 6.0))
         return parts
 
-    def _clear_of_road(self, points: NDArray[np.float64]) -> bool:
-        d, _ = self._centre_tree.query(points)
+    def _footprint(self, j: int, jb: int, side: int, front: float, back: float
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Ground corners (4, 3) of a block along stations j..jb between laterals ``front`` and
+        ``back`` [m], ordered so that face 0 (the front) reads left to right from the road; and up."""
+        p = self.path
+        ja, jz = (jb, j) if side > 0 else (j, jb)
+        bottom = np.array([p.centre[ja] + front * p.right[ja], p.centre[jz] + front * p.right[jz],
+                           p.centre[jz] + back * p.right[jz], p.centre[ja] + back * p.right[ja]])
+        return bottom, p.up[(j + jb) // 2]
+
+    def _clear_of_road(self, bottom: NDArray[np.float64]) -> bool:
+        """Whether a footprint (4, 3) (its corners, front midpoint and centre) keeps clear of the road."""
+        probe = np.vstack([bottom, (bottom[0] + bottom[1]) / 2, bottom.mean(axis=0)])
+        d, _ = self._centre_tree.query(probe)
         return bool(np.all(d >= BUILDING_CLEARANCE))
 
     def _roadside(self, rng: np.random.Generator, j0: int, j1: int, side: int) -> list[Quads]:
@@ -260,17 +275,11 @@ class World:
             setback = rng.uniform(0.0, 1.5) if urban else rng.uniform(2.0, 6.0)
             height = rng.uniform(9.0, 20.0) if urban else rng.uniform(5.0, 9.0)
             front = walk_edge + side * setback
-            back = front + side * 10.0
-            up = p.up[(j + jb) // 2]
-            # Corners in the order that makes face 0 (the front) read left to right from the road.
-            ja, jz = (jb, j) if side > 0 else (j, jb)
-            bottom = np.array([p.centre[ja] + front * p.right[ja], p.centre[jz] + front * p.right[jz],
-                               p.centre[jz] + back * p.right[jz], p.centre[ja] + back * p.right[ja]])
-            probe = np.vstack([bottom, (bottom[0] + bottom[1]) / 2, bottom.mean(axis=0)])
+            bottom, up = self._footprint(j, jb, side, front, front + side * 10.0)
             facade = LAYER[f"facade{rng.integers(8)}"]
             shop = LAYER[f"shop{rng.integers(4)}"] if urban and rng.random() < 0.6 else None
             offset = (float(rng.uniform(0, 1)), float(rng.uniform(0, 1)))
-            if self._clear_of_road(probe):
+            if self._clear_of_road(bottom):
                 # Face 0 (front) faces the road, faces 1 and 3 are the ends; the back is never seen.
                 z_shop = 4.0 if shop is not None else -0.5
                 parts.append(box_quads(bottom, up, z_shop, height, facade, (12.0, 12.0), (0, 1, 3), offset))
@@ -310,7 +319,10 @@ class World:
         # Parked cars half on the pavement, in gaps of random length.
         s = p.s[j0] + rng.uniform(0, 6)
         while s < p.s[j1] - 2.5:
-            if rng.random() < (0.6 if urban else 0.45):
+            # No parking at junction corners (German StVO: not within 5 m of a junction): none where
+            # the road bends tighter than NO_PARKING_RADIUS within a car length.
+            bend = np.abs(p.curvature[p.index(s - 5.0):p.index(s + 5.0) + 1]).max()
+            if rng.random() < (0.6 if urban else 0.45) and bend < 1.0 / NO_PARKING_RADIUS:
                 lat = kerb + side * 1.0
                 centre = p.point(s, lat, KERB_HEIGHT * 0.5)
                 f = p.heading(s)
