@@ -14,7 +14,7 @@ from vodrnn.datasets.synthetic import (DEFAULT, INSTALL_COMMAND, KITTI_TRAJECTOR
                                        RendererUnavailableError, StreetRenderer, load_kitti_trajectory,
                                        load_nuisances, render_sequence, write_sequence)
 from vodrnn.datasets.synthetic.path import CAMERA_HEIGHT, STATION_SPACING, road_path
-from vodrnn.datasets.synthetic.textures import LAYER, make_textures
+from vodrnn.datasets.synthetic.textures import LAYER
 from vodrnn.datasets.synthetic.world import World, mesh_from_quads
 from vodrnn.errors import InputError
 
@@ -273,10 +273,3 @@ def test_meshes_draw_exactly_their_vertices() -> None:
         mesh = street.renderer.mesh(opaque)
         assert mesh.count == len(opaque) and mesh.vbo.size == opaque.nbytes
         assert street.renderer.mesh(cutout[:0]).count == 0
-
-
-def test_detail_texture_leaves_distant_brightness_unchanged() -> None:
-    detail = make_textures(3)[LAYER["detail"], ..., 0].astype(float)
-    # The renderer multiplies surfaces by twice the detail: its mean (what the coarsest mipmap
-    # holds, i.e. far away) must be 0.5, while up close it varies.
-    assert abs(detail.mean() / 255.0 - 0.5) < 0.01 and detail.std() / 255.0 > 0.02

@@ -28,10 +28,6 @@ from vodrnn.geometry import inverse_pose
 INSTALL_COMMAND = "apt-get install -y libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri"
 
 
-#: Repeats of the detail texture per repeat of a surface's own texture.
-DETAIL_REPEAT = 16.0
-
-
 class RendererUnavailableError(InputError):
     """No EGL/OpenGL library: the message is one line with the install command."""
 
@@ -70,7 +66,6 @@ uniform sampler2DArray tex;
 uniform float lod_bias;     // sharpen distant/grazing textures (anisotropic filtering is too slow on llvmpipe)
 uniform float haze_per_m;   // extinction of aerial perspective [1/m] (0 = clear air)
 uniform float sky;          // luminance of the sky, which the haze tends to
-uniform float detail_layer; // layer of the fine detail texture (negative = none)
 in vec2 uv; flat in float layer; in float shade; in float depth_m;
 layout(location = 0) out vec2 lum_depth;  // luminance, camera depth Z [m] (for the motion blur)
 void main() {
@@ -78,17 +73,7 @@ void main() {
 #if CUTOUT
     if (t.g < 0.5) discard;
 #endif
-    float lum = t.r * shade;
-    if (detail_layer >= 0.0) {
-        // Texture below the texel size of the surface's own texture (grain, cracks, dirt), seen
-        // up close; far away the mipmaps average it to 1 and it changes nothing.  Two samples at
-        // incommensurate scales and angles, so that the sum never repeats (a periodic detail
-        // would make wrong descriptor matches).
-        vec2 a = uv * DETAIL_REPEAT;
-        vec2 b = mat2(0.8, 0.6, -0.6, 0.8) * uv * (DETAIL_REPEAT * 1.618);
-        lum *= texture(tex, vec3(a, detail_layer), lod_bias).r + texture(tex, vec3(b, detail_layer), lod_bias).r;
-    }
-    lum_depth = vec2(mix(sky, lum, exp(-haze_per_m * depth_m)), depth_m);
+    lum_depth = vec2(mix(sky, t.r * shade, exp(-haze_per_m * depth_m)), depth_m);
 }
 """
 _POST_VS = """
@@ -265,14 +250,11 @@ class Renderer:
     max_taps : most samples along the motion-blur path (1 = no blur).
     noise : compile the sensor-noise code.
     haze_m : distance [m] over which haze lowers contrast by 1/e (0 = clear air).
-    detail_layer : texture layer of fine detail (mean luminance 0.5) that modulates every
-        surface, repeated ``DETAIL_REPEAT`` times per repeat of the surface's texture; None = off.
     """
 
     def __init__(self, camera: TrueCamera, textures: NDArray[np.uint8], near: float = 0.3,
                  far: float = 400.0, sky: float = 0.85, lod_bias: float = -0.5,
-                 max_taps: int = 1, noise: bool = False, haze_m: float = 0.0,
-                 detail_layer: int | None = None) -> None:
+                 max_taps: int = 1, noise: bool = False, haze_m: float = 0.0) -> None:
         import moderngl
 
         self.camera, self.near, self.far, self.sky = camera, near, far, sky
@@ -290,8 +272,7 @@ class Renderer:
         self.projection = gl_projection(Kp, *self.scene_size, near, far)
 
         self.scene_progs = {cut: ctx.program(vertex_shader=_SCENE_VS, fragment_shader=_SCENE_FS.replace(
-            "#version 330\n", f"#version 330\n#define CUTOUT {int(cut)}\n#define DETAIL_REPEAT {DETAIL_REPEAT:.1f}\n",
-            1)) for cut in (False, True)}
+            "#version 330\n", f"#version 330\n#define CUTOUT {int(cut)}\n", 1)) for cut in (False, True)}
         distort = camera.k1 != 0.0 or camera.k2 != 0.0
         defines = f"#define DISTORT {int(distort)}\n#define MAX_TAPS {max(int(max_taps), 1)}\n" \
                   f"#define NOISE {int(noise)}\n"
@@ -316,7 +297,6 @@ class Renderer:
             prog["lod_bias"].value = lod_bias
             prog["sky"].value = sky
             prog["haze_per_m"].value = 1.0 / haze_m if haze_m > 0 else 0.0
-            prog["detail_layer"].value = -1.0 if detail_layer is None else float(detail_layer)
         self.ideal = ctx.texture((camera.width, camera.height), 2, undistorted_coordinates(
             camera.K, camera.width, camera.height, camera.k1, camera.k2).tobytes(), dtype="f4")
         self.ideal.filter = (moderngl.NEAREST, moderngl.NEAREST)

@@ -11,7 +11,7 @@ from vodrnn.datasets.kitti import Calibration
 from vodrnn.datasets.synthetic.nuisances import DEFAULT, Nuisances
 from vodrnn.datasets.synthetic.path import CAMERA_HEIGHT, road_path
 from vodrnn.datasets.synthetic.renderer import Exposure, Mesh, Renderer, TrueCamera
-from vodrnn.datasets.synthetic.textures import LAYER, make_textures
+from vodrnn.datasets.synthetic.textures import make_textures
 from vodrnn.datasets.synthetic.world import CHUNK_STATIONS, VERTEX_FLOATS, World
 from vodrnn.geometry import inverse_pose, matrix_to_rotvec
 
@@ -50,7 +50,7 @@ class StreetRenderer:
         self.renderer = Renderer(self.camera, make_textures(seed),
                                  max_taps=nuisances.blur_taps if nuisances.exposure_time_s > 0 else 1,
                                  noise=nuisances.noise_read_dn > 0 or nuisances.noise_shot > 0,
-                                 haze_m=nuisances.haze_distance_m, detail_layer=LAYER["detail"])
+                                 haze_m=nuisances.haze_distance_m)
         self.gains = nuisances.gains(len(self.poses), seed)
         self._chunks: dict[int, tuple[Mesh, Mesh]] = {}
         self._traffic = self.renderer.mesh(np.zeros((0, VERTEX_FLOATS), np.float32), reserve=1 << 16)

@@ -224,11 +224,6 @@ def car_glass(rng: np.random.Generator) -> Tex:
     return img
 
 
-def detail(rng: np.random.Generator) -> Tex:
-    """Fine surface detail, mean 0.5 (the renderer multiplies surfaces by twice its value)."""
-    return 0.5 + 0.20 * _noise(rng, 32, 3) + 0.16 * _speckle(rng, 0.05, 2)
-
-
 #: Texture layers, in the order of the texture array.
 TEXTURES: dict[str, Callable[[np.random.Generator], NDArray[np.float32]]] = {
     "asphalt": asphalt, "asphalt_worn": asphalt, "marking": marking, "pavement": pavement,
@@ -238,7 +233,7 @@ TEXTURES: dict[str, Callable[[np.random.Generator], NDArray[np.float32]]] = {
     **{f"sign{i}": sign for i in range(3)},
     "foliage": foliage, "hedge": hedge, "bark": bark, "metal": metal,
     **{f"car{i}": car_body for i in range(4)},
-    "car_glass": car_glass, "detail": detail,
+    "car_glass": car_glass,
 }
 LAYER: dict[str, int] = {name: i for i, name in enumerate(TEXTURES)}
 
