@@ -263,3 +263,13 @@ def test_a_frame_does_not_depend_on_the_rendered_range() -> None:
         street.frame(0)  # a different history of loaded chunks
         late = street.frame(121)
     assert np.array_equal(short[1], late)
+
+
+def test_meshes_draw_exactly_their_vertices() -> None:
+    T = load_kitti_trajectory("07")
+    with StreetRenderer(T, SMALL_CAL, SMALL_SIZE, NONE, 0) as street:
+        street.frame(0)
+        opaque, cutout = street.world.chunk_mesh(0)
+        mesh = street.renderer.mesh(opaque)
+        assert mesh.count == len(opaque) and mesh.vbo.size == opaque.nbytes
+        assert street.renderer.mesh(cutout[:0]).count == 0
