@@ -18,7 +18,7 @@ from vodrnn.fileio import atomic_path  # noqa: E402
 PathLike = str | os.PathLike[str]
 
 #: Colours per trajectory name, so that a figure set reads the same everywhere.
-_GT_STYLE = {"color": "black", "linestyle": "--", "linewidth": 1.2}
+_GT_STYLE = {"color": "black", "linestyle": "--", "linewidth": 1.2, "zorder": 10}  # on top
 
 
 def _save(fig: plt.Figure, path: PathLike) -> None:

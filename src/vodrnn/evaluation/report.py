@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.ndimage import uniform_filter1d
 
 from vodrnn.evaluation.metrics import evaluate
 from vodrnn.fileio import write_text_atomic
@@ -102,10 +103,14 @@ def _figures(folder: Path, part: PartResult) -> dict[str, str]:
     plots.plot_error_over_frames(folder / rel["translation_error"], part.frames,
                                  {n: translation_errors_m(part.gt, T) for n, T in part.trajectories.items()},
                                  ylabel="translation error [m]", title=f"sequence {part.name}")
+    # 25-frame running means: six raw per-frame curves on one axis are unreadable
+    errors = {n: increment_errors_deg(part.gt, T) for n, T in part.trajectories.items()}
     plots.plot_error_over_frames(folder / rel["increment_error"], part.frames[1:],
-                                 {n: increment_errors_deg(part.gt, T) for n, T in part.trajectories.items()},
+                                 {f"{n} (mean {e.mean():.4f})": uniform_filter1d(e, 25, mode="nearest")
+                                  for n, e in errors.items()},
                                  ylabel="incremental orientation error [deg]",
-                                 title=f"sequence {part.name}", log=True)
+                                 title=f"sequence {part.name}: per-frame error, 25-frame running mean",
+                                 log=True)
     return rel
 
 
