@@ -167,17 +167,18 @@ def train_correctors(out: Path, config: ExperimentConfig, data: TrainingSet,
     """
     records: dict[str, Any] = {}
     jobs = {}
+    fingerprints = {name: _fingerprint(name, config, data) for name in config.correctors}
     for name in config.correctors:
         model_path, meta_path = out / "models" / f"{name}.npz", out / "models" / f"{name}.json"
         meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
-        if meta.get("fingerprint") == _fingerprint(name, config, data) and model_path.is_file():
+        if meta.get("fingerprint") == fingerprints[name] and model_path.is_file():
             records[name] = {**meta["record"], "reused": True}
         else:
             jobs[name] = (name, _network_options(config), data.X, data.Y, data.groups, model_path)
     report = None if progress is None else (lambda n, d, t: progress("train", n, d, t))
     for name, record in run_jobs(_fit_job, jobs, workers, report).items():
         write_text_atomic(out / "models" / f"{name}.json",
-                          json.dumps({"fingerprint": _fingerprint(name, config, data), "record": record},
+                          json.dumps({"fingerprint": fingerprints[name], "record": record},
                                      default=float) + "\n")
         records[name] = record
     models = {name: load_corrector(out / "models" / f"{name}.npz") for name in config.correctors}
