@@ -1,39 +1,44 @@
 """Time `vodrnn eval` work on one long sequence: reading files and every metric.
 
-Usage: python benchmarks/eval_speed.py [GT_FILE EST_FILE]
+Usage: python benchmarks/eval_speed.py [--gt GT_FILE --est EST_FILE] [--json FILE]
 Default: KITTI 00 ground truth against the published ORB-SLAM2 result in ../shared.
+Each figure is the best of 5 repetitions.
 """
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
+
+from _harness import Bench
 
 from vodrnn.datasets.kitti import read_pose_file, read_poses
 from vodrnn.evaluation.metrics import Alignment, evaluate
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+SHARED = next((p / "shared" for p in Path(__file__).resolve().parents[1:4] if (p / "shared").is_dir()),
+              Path("../shared"))
 
 
 def main() -> None:
-    if len(sys.argv) == 3:
-        gt_path, est_path = Path(sys.argv[1]), Path(sys.argv[2])
-    else:
-        gt_path = SHARED / "kitti/poses/00.txt"
-        est_path = SHARED / "reference/published_results/orb_kitti00/00.txt"
+    bench = Bench("eval_speed", __doc__)
+    bench.parser.add_argument("--gt", type=Path, default=SHARED / "kitti/poses/00.txt")
+    bench.parser.add_argument("--est", type=Path,
+                              default=SHARED / "reference/published_results/orb_kitti00/00.txt")
+    args = bench.parse()
     for alignment in Alignment:
         best_read, best_eval = float("inf"), float("inf")
         for _ in range(5):
             t0 = time.perf_counter()
-            gt = read_poses(gt_path)
-            est = read_pose_file(est_path)
+            gt = read_poses(args.gt)
+            est = read_pose_file(args.est)
             t1 = time.perf_counter()
             evaluate(gt, est.poses, est.frames, alignment)
             t2 = time.perf_counter()
             best_read, best_eval = min(best_read, t1 - t0), min(best_eval, t2 - t1)
-        print(f"{len(est.frames)} frames, align={alignment.value:<10} read {1000 * best_read:7.1f} ms"
-              f"   metrics {1000 * best_eval:7.1f} ms   total {1000 * (best_read + best_eval):7.1f} ms")
+        bench.record(f"align={alignment.value}", {"frames": len(est.frames), "read_ms": 1000 * best_read,
+                                                  "metrics_ms": 1000 * best_eval,
+                                                  "total_ms": 1000 * (best_read + best_eval)})
+    bench.finish()
 
 
 if __name__ == "__main__":
