@@ -153,11 +153,11 @@ def test_train_and_correct_commands(tmp_path, capsys):
 
 
 def test_training_ground_truth_must_cover_the_log(tmp_path):
-    from vodrnn.drnn.protocol import load_training_set
+    from vodrnn.run.sources import PoseFolder
+    from vodrnn.run.train import training_set
     from vodrnn.splits import Split
     rng = np.random.default_rng(6)
     gt = _gt(50, rng)
     write_poses(tmp_path / "poses" / "00.txt", gt[:30])
-    synthetic_log(gt, rng).save(tmp_path / "logs" / "00.npz")
-    with pytest.raises(InputError, match="30 poses"):
-        load_training_set(tmp_path, tmp_path / "poses", Split("s", (Part("00"),), ()))
+    with pytest.raises(InputError, match="30 ground-truth poses"):
+        training_set({"00": synthetic_log(gt, rng)}, PoseFolder(tmp_path / "poses"), Split("s", (Part("00"),), ()))

@@ -6,7 +6,8 @@ import pytest
 
 from vodrnn.cli import main
 from vodrnn.errors import InputError
-from vodrnn.experiment import check_dataset, load_config, split_sequences
+from vodrnn.experiment import load_config, split_sequences
+from vodrnn.run.sources import KittiSource
 from vodrnn.splits import PAPER_SPLIT
 
 TINY = """
@@ -42,10 +43,10 @@ sequence = "10"
 def test_shipped_configurations_load():
     paper = load_config("paper")
     assert paper.split == PAPER_SPLIT
-    assert paper.correctors[0] == "drnn" and paper.training["epochs"] == 1500
+    assert paper.correctors[0] == "drnn" and paper.training.epochs == 1500
     assert split_sequences(paper.split) == ["00", "02", "04", "05", "06", "07", "08", "09", "10"]
     demo = load_config("demo")
-    assert {s["trajectory"] for s in demo.extra["demo"]["stretch"]} >= set(split_sequences(demo.split))
+    assert {s.trajectory for s in demo.demo.stretches} >= set(split_sequences(demo.split))
 
 
 def test_bad_configurations(tmp_path):
@@ -59,7 +60,7 @@ def test_bad_configurations(tmp_path):
 def test_missing_sequences_fail_before_any_work(tmp_path):
     (tmp_path / "sequences").mkdir()
     with pytest.raises(InputError) as info:
-        check_dataset(tmp_path, PAPER_SPLIT)
+        KittiSource(tmp_path, split_sequences(PAPER_SPLIT))
     message = str(info.value)
     for seq in ("00", "04", "10"):
         assert f"sequences/{seq}" in message

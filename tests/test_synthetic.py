@@ -89,10 +89,13 @@ def test_nuisances_presets_and_toml(tmp_path: Path) -> None:
     assert n.radial_k1 == -0.02 and n.principal_offset_px == (1.0, 2.0) and n.blur_taps == 3
     assert n.noise_read_dn == DEFAULT.noise_read_dn
     f.write_text("radial_k3 = 0.1\n")
-    with pytest.raises(InputError, match="unknown nuisance parameter 'radial_k3'"):
+    with pytest.raises(InputError, match="unknown key 'radial_k3' \\(did you mean 'radial_k2'\\?\\)"):
         load_nuisances(f)
     f.write_text('noise_shot = "a lot"\n')
-    with pytest.raises(InputError, match="noise_shot must be a finite number"):
+    with pytest.raises(InputError, match="noise_shot must be a number, got 'a lot'"):
+        load_nuisances(f)
+    f.write_text("vignetting = -0.5\n")
+    with pytest.raises(InputError, match="n.toml: vignetting must be >= 0"):
         load_nuisances(f)
     with pytest.raises(InputError, match="not found"):
         load_nuisances(tmp_path / "missing.toml")

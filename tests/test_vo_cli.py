@@ -1,4 +1,4 @@
-"""``vodrnn vo`` and the cached batch runner on a few frames of the real snippet."""
+"""``vodrnn vo`` and the VO stage of the run layer on a few frames of the real snippet."""
 
 import shutil
 
@@ -8,11 +8,27 @@ import pytest
 from vodrnn.cli import main
 from vodrnn.datasets.kitti import Sequence, read_poses
 from vodrnn.errors import InputError
-from vodrnn.cli._args import parse_frames
-from vodrnn.vo.batch import log_path, poses_path, run_many, run_vo
+from vodrnn.frames import FrameRange
+from vodrnn.run.layout import RunFolder
+from vodrnn.run.sources import KittiSource
+from vodrnn.run.vo import run_vo as run_stage
 from vodrnn.vo.config import PRESETS, VOConfig
 from vodrnn.vo.log import VOLog
 from vodrnn.vo.pipeline import MonocularVO
+
+
+def log_path(out, seq):
+    return RunFolder(out).log(seq)
+
+
+def poses_path(out, seq):
+    return RunFolder(out).vo_poses(seq)
+
+
+def run_vo(root, seq, config, out, frames=None, progress=None):
+    """One sequence through the VO stage, in this process."""
+    report = None if progress is None else (lambda s, d, t: progress(d, t))
+    return run_stage(KittiSource(root, [seq]), {seq: frames}, config, RunFolder(out), 1, report)[seq]
 
 
 @pytest.fixture()
@@ -64,23 +80,24 @@ def test_cli_detector_and_config_file(small_root, tmp_path):
 def test_existing_log_with_same_config_is_reused(small_root, tmp_path):
     out = tmp_path / "out"
     calls = []
-    first = run_vo(small_root, "06", VOConfig(), out, frames=(0, 4), progress=lambda d, t: calls.append(d))
+    first = run_vo(small_root, "06", VOConfig(), out, frames=FrameRange(0, 4), progress=lambda d, t: calls.append(d))
     assert calls == [1, 2, 3, 4]
     mtime = log_path(out, "06").stat().st_mtime_ns
-    again = run_vo(small_root, "06", VOConfig(), out, frames=(0, 4), progress=lambda d, t: calls.append(d))
+    again = run_vo(small_root, "06", VOConfig(), out, frames=FrameRange(0, 4), progress=lambda d, t: calls.append(d))
     assert calls == [1, 2, 3, 4] and log_path(out, "06").stat().st_mtime_ns == mtime
     assert np.array_equal(again.rotvec, first.rotvec)
-    other = run_vo(small_root, "06", VOConfig(n_features=400), out, frames=(0, 4))
+    other = run_vo(small_root, "06", VOConfig(n_features=400), out, frames=FrameRange(0, 4))
     assert other.header["config"]["n_features"] == 400
-    assert len(run_vo(small_root, "06", VOConfig(n_features=400), out, frames=(0, 3))) == 2
+    assert len(run_vo(small_root, "06", VOConfig(n_features=400), out, frames=FrameRange(0, 3))) == 2
 
 
 def test_parallel_runs_match_serial_ones(small_root, tmp_path):
     seen = set()
-    done = run_many(small_root, ["06", "16"], VOConfig(), tmp_path / "par", frames=(0, 4), workers=2,
-                    progress=lambda seq, d, t: seen.add((seq, d, t)))
+    done = run_stage(KittiSource(small_root, ["06", "16"]), {"06": FrameRange(0, 4), "16": FrameRange(0, 4)},
+                     VOConfig(), RunFolder(tmp_path / "par"), workers=2,
+                     progress=lambda seq, d, t: seen.add((seq, d, t)))
     assert sorted(done) == ["06", "16"] and ("06", 4, 4) in seen and ("16", 4, 4) in seen
-    serial = run_vo(small_root, "06", VOConfig(), tmp_path / "ser", frames=(0, 4))
+    serial = run_vo(small_root, "06", VOConfig(), tmp_path / "ser", frames=FrameRange(0, 4))
     parallel = VOLog.load(log_path(tmp_path / "par", "06"))
     assert np.allclose(parallel.rotvec, serial.rotvec, atol=1e-9)
     assert np.array_equal(parallel.status, serial.status)
@@ -103,13 +120,13 @@ def test_missing_image_after_listing_is_reported(small_root, tmp_path):
 
 def test_bad_frames_and_config_are_input_errors(small_root, tmp_path):
     with pytest.raises(InputError, match="--frames"):
-        parse_frames("3")
-    with pytest.raises(InputError, match="fewer than 2"):
-        run_vo(small_root, "06", VOConfig(), tmp_path, frames=(5, 9))
+        FrameRange.parse("3")
+    with pytest.raises(InputError, match=r"frames 5:9 ask for frames outside the 6 there are \(frames 0:6\)"):
+        run_vo(small_root, "06", VOConfig(), tmp_path, frames=FrameRange(5, 9))
     bad = tmp_path / "bad.toml"
     bad.write_text('detector = "surf"\n')
     with pytest.raises(InputError, match="bad.toml"):
         VOConfig.from_toml(bad)
     bad.write_text("n_feature = 3\n")
-    with pytest.raises(InputError, match="unknown VO option"):
+    with pytest.raises(InputError, match="unknown key 'n_feature' \\(did you mean 'n_features'\\?\\)"):
         VOConfig.from_toml(bad)

@@ -14,6 +14,8 @@ from collections.abc import Callable, Mapping
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any, TypeVar
 
+from vodrnn.errors import InputError
+
 R = TypeVar("R")
 #: ``report(done, total)`` handed to a job.
 Report = Callable[[int, int], None]
@@ -36,7 +38,8 @@ def _run_job(worker: Callable[[Any, Report | None], R], name: str, job: Any, que
 
 
 def run_jobs(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, Any],
-             workers: int | None = None, progress: NamedProgress | None = None) -> dict[str, R]:
+             workers: int | None = None, progress: NamedProgress | None = None,
+             cluster: str | None = None) -> dict[str, R]:
     """Run ``worker(job, report)`` for every named job; returns name -> result.
 
     Parameters
@@ -45,7 +48,12 @@ def run_jobs(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, Any],
     jobs : name -> picklable job description.
     workers : processes (default: one per core); 1 runs in this process.
     progress : ``progress(name, done, total)``, called in this process.
+    cluster : None, the local process pool (the only backend of this build).
     """
+    if cluster is not None:
+        raise InputError(f"--cluster {cluster!r}: not available in this build (only the local process pool)")
+    if not jobs:
+        return {}
     workers = min(len(jobs), workers or os.cpu_count() or 1)
     if workers <= 1:
         return {name: worker(job, None if progress is None else

@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vodrnn.errors import InputError
+from vodrnn.tables import check_keys, from_table
 
 
 @dataclass(frozen=True)
@@ -47,6 +48,10 @@ class Part:
     sequence: str
     start: float = 0.0
     stop: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.start < self.stop <= 1.0:
+            raise ValueError(f"part {self.sequence} needs 0 <= start < stop <= 1, got {self.start}, {self.stop}")
 
     def frame_range(self, n_frames: int) -> tuple[int, int]:
         """(first, stop) dataset frame indices of the part, stop exclusive."""
@@ -81,17 +86,17 @@ PAPER_SPLIT = Split(
 
 def _parts(path: os.PathLike[str] | str, items: Any, key: str) -> tuple[Part, ...]:
     if not isinstance(items, list) or not items:
-        raise InputError(f"{path}: split needs a non-empty list {key!r}")
-    parts = []
-    for i, item in enumerate(items):
-        try:
-            part = Part(str(item["sequence"]), float(item.get("start", 0.0)), float(item.get("stop", 1.0)))
-        except (TypeError, KeyError, ValueError, AttributeError) as exc:
-            raise InputError(f"{path}: {key}[{i}] is not a part with sequence/start/stop ({exc})") from None
-        if not 0.0 <= part.start < part.stop <= 1.0:
-            raise InputError(f"{path}: {key}[{i}] needs 0 <= start < stop <= 1")
-        parts.append(part)
-    return tuple(parts)
+        raise InputError(f"{path}: split needs a non-empty list of [[{key}]] tables")
+    return tuple(from_table(Part, item, str(path), f"{key}[{i}]") for i, item in enumerate(items))
+
+
+def split_from_table(data: Any, where: str, default_name: str) -> Split:
+    """A split from its table (keys ``name``, ``train``, ``test``); errors name ``where``."""
+    check_keys(data, ("name", "train", "test"), f"{where}:")
+    name = data.get("name", default_name)
+    if not isinstance(name, str):
+        raise InputError(f"{where}: name must be a string, got {name!r}")
+    return Split(name, _parts(where, data.get("train"), "train"), _parts(where, data.get("test"), "test"))
 
 
 def load_split(path: str | os.PathLike[str]) -> Split:
@@ -104,10 +109,7 @@ def load_split(path: str | os.PathLike[str]) -> Split:
         raise InputError(f"{path}: cannot read split file ({exc.strerror})") from None
     except (ValueError, UnicodeDecodeError) as exc:  # JSONDecodeError and TOMLDecodeError
         raise InputError(f"{path}: not a valid split file ({exc})") from None
-    if not isinstance(data, dict):
-        raise InputError(f"{path}: split file must hold a table")
-    return Split(str(data.get("name", p.stem)), _parts(path, data.get("train"), "train"),
-                 _parts(path, data.get("test"), "test"))
+    return split_from_table(data, str(path), p.stem)
 
 
 def get_split(spec: str) -> Split:

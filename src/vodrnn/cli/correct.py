@@ -4,10 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-from vodrnn.cli._progress import progress_bar
-from vodrnn.drnn.correctors import load_corrector
-from vodrnn.drnn.protocol import correct_runs
-
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("correct", help="write corrected trajectories of a run folder",
@@ -21,8 +17,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from vodrnn.cli._progress import progress_bar
+    from vodrnn.drnn.correctors import load_corrector
+    from vodrnn.errors import InputError
+    from vodrnn.run.correct import correct_logs, load_logs
+    from vodrnn.run.layout import RunFolder
+    from vodrnn.run.sources import PoseFolder
+
     corrector = load_corrector(args.model)
+    if args.gt is not None and not Path(args.gt).is_dir():
+        raise InputError(f"{args.gt}: ground-truth folder not found (--gt needs a folder of NN.txt)")
+    folder = RunFolder(args.runs)
+    logs = load_logs(folder)
     with progress_bar(f"correct {corrector.name}", unit="sequence") as progress:
-        written = correct_runs(args.runs, corrector, args.gt, progress)
+        written = correct_logs(folder, logs, corrector, None if args.gt is None else PoseFolder(Path(args.gt)),
+                               progress=progress)
     print(f"wrote {len(written)} trajectories to {written[0].parent}")
     return 0

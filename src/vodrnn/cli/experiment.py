@@ -3,11 +3,8 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from vodrnn.cli._stages import stage_bars
-from vodrnn.evaluation.report import format_table
-from vodrnn.experiment import load_config, run_experiment
+from vodrnn.cli._args import add_parallel
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -22,14 +19,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="experiment configuration: a TOML file or a shipped name, 'paper' or 'demo' "
                         "(default: paper)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    p.add_argument("--workers", type=int, metavar="N", help="VO processes (default: one per core)")
+    add_parallel(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from vodrnn.cli._args import notice_printer
+    from vodrnn.cli._stages import stage_bars
+    from vodrnn.evaluation.report import format_table
+    from vodrnn.experiment import load_config, run_experiment, split_sequences
+    from vodrnn.run.sources import KittiSource
+
     config = load_config(args.config)
+    source = KittiSource(args.dataset, split_sequences(config.split))
     with stage_bars() as progress:
-        results = run_experiment(args.dataset, config, args.out, progress, args.workers)
+        results = run_experiment(source, config, args.out, progress, args.workers, notice_printer("experiment"),
+                                 args.cluster)
     print(format_table(results))
     print(f"report: {Path(args.out).resolve() / 'index.html'}")
     return 0

@@ -4,19 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from vodrnn.cli._args import parse_frames
-from vodrnn.cli._progress import progress_bar
-from vodrnn.datasets.kitti import KITTI_CAMERAS, Calibration, kitti_camera, read_poses
-from vodrnn.datasets.synthetic import (KITTI_TRAJECTORIES, load_kitti_trajectory, load_nuisances,
-                                       require_renderer, write_sequence)
+from vodrnn.cli._args import non_negative_int, parse_frames
 from vodrnn.errors import InputError
-
-
-def _frame_range(frames: tuple[int, int | None] | None, n: int) -> range:
-    a, b = (0, n) if frames is None else (frames[0], n if frames[1] is None else frames[1])
-    if not 0 <= a < b <= n:
-        raise InputError(f"--frames {a}:{b}: need 0 <= A < B <= {n} (the trajectory has {n} poses)")
-    return range(a, b)
+from vodrnn.frames import FrameRange
 
 
 def _numbers(text: str, count: int, option: str, example: str) -> list[float]:
@@ -36,14 +26,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Render a procedural street world along a trajectory and write it in KITTI "
                     "odometry layout (image_0/, calib.txt, times.txt, synth.json, poses/NN.txt).")
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--kitti-trajectory", metavar="NN", choices=KITTI_TRAJECTORIES,
+    src.add_argument("--kitti-trajectory", metavar="NN",
                      help="drive the shipped KITTI ground-truth trajectory NN (00-10)")
     src.add_argument("--poses", metavar="FILE", help="drive the trajectory in a KITTI pose file")
     p.add_argument("--seq", required=True, metavar="NN",
                    help="sequence name to write; sets image size and nominal calibration (KITTI 00-10)")
     p.add_argument("--out", required=True, metavar="ROOT", help="dataset root to write into")
     p.add_argument("--frames", type=parse_frames, metavar="A:B", help="render poses A..B-1 only (default: all)")
-    p.add_argument("--seed", type=int, default=0, help="world and noise seed (default 0)")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="world and noise seed (default 0)")
     p.add_argument("--nuisance", default="default", metavar="default|none|FILE",
                    help="imaging nuisances: realistic 'default', clean 'none', or a TOML file")
     p.add_argument("--size", metavar="WxH", help="override the image size [px]")
@@ -52,12 +42,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from vodrnn.cli._progress import progress_bar
+    from vodrnn.datasets.kitti import KITTI_CAMERAS, Calibration, kitti_camera, read_poses
+    from vodrnn.datasets.synthetic import load_kitti_trajectory, load_nuisances, require_renderer, write_sequence
+
     nuisances = load_nuisances(args.nuisance)
     if args.kitti_trajectory:
         poses, source = load_kitti_trajectory(args.kitti_trajectory), f"KITTI ground truth {args.kitti_trajectory}"
     else:
         poses, source = read_poses(args.poses), f"pose file {args.poses}"
-    frames = _frame_range(args.frames, len(poses))
+    frames = (args.frames or FrameRange()).resolve(len(poses), "--frames",
+                                                   minimum=1)
     calibration, size = kitti_camera(args.seq) if args.seq in KITTI_CAMERAS else (None, None)
     if args.size:
         w, h = _numbers(args.size, 2, "--size", "WxH, e.g. 640x192")

@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
-from vodrnn.cli._progress import progress_bar
-from vodrnn.drnn.correctors import CORRECTORS, make_corrector
-from vodrnn.drnn.protocol import train
-from vodrnn.splits import get_split
+from vodrnn.cli._args import non_negative_int, positive_int
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -17,21 +15,47 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--runs", required=True, metavar="OUT", help="run folder holding logs/NN.npz")
     p.add_argument("--gt", required=True, metavar="POSES_DIR", help="folder of ground-truth NN.txt")
     p.add_argument("--split", default="paper", help="'paper' or a TOML/JSON split file")
-    p.add_argument("--corrector", default="drnn", choices=sorted(CORRECTORS))
-    p.add_argument("--epochs", type=int, default=1500, help="maximum LM epochs (DRNNs)")
-    p.add_argument("--seed", type=int, default=0, help="initialisation seed (DRNNs)")
-    p.add_argument("--model", required=True, help="output model file (.npz)")
+    p.add_argument("--corrector", default="drnn", help="registry name (drnn, drnn3, affine, ...; default drnn)")
+    p.add_argument("--epochs", type=positive_int, default=1500, help="maximum LM epochs (DRNNs)")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="initialisation seed (DRNNs)")
+    p.add_argument("--model", required=True, metavar="FILE", help="output model file (.npz)")
     p.set_defaults(func=run)
 
 
+def check_output_file(path: Path, what: str) -> None:
+    """Fail early (one line) when ``path`` cannot be written as a file."""
+    from vodrnn.errors import InputError
+
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder; give the {what} file name, e.g. {path / 'drnn.npz'}")
+    if path.parent.exists() and not path.parent.is_dir():
+        raise InputError(f"{path.parent}: is not a folder")
+
+
 def run(args: argparse.Namespace) -> int:
+    from vodrnn.cli._progress import progress_bar
+    from vodrnn.drnn.correctors import CORRECTORS
+    from vodrnn.errors import InputError
+    from vodrnn.run.config import TrainingOptions
+    from vodrnn.run.correct import load_logs
+    from vodrnn.run.layout import RunFolder
+    from vodrnn.run.sources import PoseFolder
+    from vodrnn.run.train import fit_worker, training_set
+    from vodrnn.splits import get_split
+    from vodrnn.tables import unknown_key_message
+
+    if args.corrector not in CORRECTORS:
+        raise InputError(f"--corrector: {unknown_key_message(args.corrector, CORRECTORS)}"
+                         .replace("unknown key", "unknown corrector"))
+    model_path = Path(args.model)
+    check_output_file(model_path, "model")
+    if not Path(args.gt).is_dir():
+        raise InputError(f"{args.gt}: ground-truth folder not found (--gt needs a folder of NN.txt)")
     split = get_split(args.split)
-    corrector = make_corrector(args.corrector, epochs=args.epochs, seed=args.seed)
+    options = TrainingOptions(epochs=args.epochs, seed=args.seed)
+    data = training_set(load_logs(RunFolder(args.runs)), PoseFolder(Path(args.gt)), split)
     with progress_bar(f"train {args.corrector}", unit="epoch") as progress:
-        data = train(args.runs, args.gt, split, corrector, progress)
-    corrector.save(args.model)
-    info = getattr(corrector, "fit_info_", None)
-    detail = "" if info is None else (f" ({info['epochs']} epochs, {info['message']}, "
-                                      f"effective parameters {info['gamma']:.0f})")
-    print(f"trained {corrector.name} on {len(data)} frames of split {split.name!r}{detail}: {args.model}")
+        corrector, record = fit_worker((args.corrector, options.to_dict(), data.X, data.Y, data.groups), progress)
+    corrector.save(model_path)
+    print(f"trained {corrector.name} on {len(data)} frames of split {split.name!r} ({record['stop']}): {model_path}")
     return 0

@@ -4,10 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from vodrnn.cli._progress import progress_bar
-from vodrnn.cli._args import parse_frames
-from vodrnn.vo.batch import log_path, poses_path, run_many
-from vodrnn.vo.config import DETECTORS, VOConfig, detector_preset
+from vodrnn.cli._args import add_parallel, notice_printer, parse_frames
+from vodrnn.vo.config import DETECTORS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -16,32 +14,42 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "vo", help="run the monocular VO on sequences",
         description="Run the monocular VO and write OUT/logs/NN.npz and OUT/vo_poses/NN.txt "
                     "(ground-truth scale, first pose = ground-truth pose of the first frame). "
-                    "Logs made with the same configuration and frames are reused.")
+                    "Logs made from the same images, frames and configuration are reused.")
     p.add_argument("--dataset", required=True, metavar="ROOT", help="KITTI odometry root")
     p.add_argument("--seq", required=True, nargs="+", metavar="NN", help="sequence names")
     p.add_argument("--frames", type=parse_frames, metavar="A:B", help="frames A to B-1 (default: all)")
     p.add_argument("--detector", choices=DETECTORS,
                    help="feature back end: its preset configuration, or with --config only the detector")
     p.add_argument("--config", metavar="FILE", help="VO options in TOML (flat or under [vo])")
-    p.add_argument("--workers", type=int, metavar="N", help="parallel processes (default: one per core)")
+    add_parallel(p)
     p.add_argument("--out", required=True, metavar="OUT", help="output folder")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the VO on every requested sequence; returns the exit code."""
+    from vodrnn.cli._progress import progress_bar
+    from vodrnn.run.layout import RunFolder
+    from vodrnn.run.sources import KittiSource
+    from vodrnn.run.vo import run_vo
+    from vodrnn.vo.config import VOConfig, detector_preset
+
     if args.config:
         config = VOConfig.from_toml(args.config)
         config = config.replace(detector=args.detector) if args.detector else config
     else:
         config = detector_preset(args.detector or "klt")
+    source = KittiSource(args.dataset, args.seq, need_poses=False)
+    folder = RunFolder(args.out)
+    folder.check_writable()
     frames_done: dict[str, tuple[int, int]] = {}
     with progress_bar("vo") as bar:
         def report(seq: str, done: int, total: int) -> None:
             frames_done[seq] = (done, total)
             bar(sum(d for d, _ in frames_done.values()), sum(t for _, t in frames_done.values()))
 
-        run_many(args.dataset, args.seq, config, args.out, args.frames, args.workers, report)
+        run_vo(source, {seq: args.frames for seq in args.seq}, config, folder, args.workers, report,
+               notice_printer("vo"), args.cluster)
     for seq in args.seq:
-        print(f"{seq}: {log_path(args.out, seq)}  {poses_path(args.out, seq)}")
+        print(f"{seq}: {folder.log(seq)}  {folder.vo_poses(seq)}")
     return 0

@@ -18,7 +18,6 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -184,7 +183,7 @@ def read_pose_file(path: PathLike) -> PoseFile:
             raise located(path, lineno, f"{values.size} columns, earlier lines have {ncols}")
         if ncols == 13:
             if values[0] != int(values[0]) or values[0] < 0:
-                raise located(path, lineno, f"frame index {values[0]!r} is not a non-negative integer")
+                raise located(path, lineno, f"frame index {float(values[0]):g} is not a non-negative integer")
             frame = int(values[0])
             if frames and frame <= frames[-1]:
                 raise located(path, lineno, f"frame index {frame} does not increase")
@@ -224,6 +223,8 @@ def write_poses(path: PathLike, poses: NDArray[np.float64]) -> None:
 
 def read_image(path: PathLike) -> NDArray[np.uint8]:
     """Read one image as 8-bit grayscale; a missing or unreadable file is an InputError."""
+    import cv2  # here, so that reading poses and calibrations does not load OpenCV
+
     if not os.path.isfile(path):
         raise InputError(f"{path}: image not found")
     img = cv2.imread(os.fspath(path), cv2.IMREAD_GRAYSCALE)

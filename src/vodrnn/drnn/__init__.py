@@ -3,7 +3,7 @@
 Modules: :mod:`~vodrnn.drnn.inputs` (inputs and targets from a VO log and ground
 truth), :mod:`~vodrnn.drnn.lmbr` (Levenberg-Marquardt with Bayesian
 regularisation), :mod:`~vodrnn.drnn.model` (the MLP, :class:`DRNN`),
-:mod:`~vodrnn.drnn.correctors` (the corrector family and its registry),
-:mod:`~vodrnn.drnn.correct` (corrected trajectories) and
-:mod:`~vodrnn.drnn.protocol` (run folders: what ``vodrnn train`` / ``correct`` do).
+:mod:`~vodrnn.drnn.correctors` (the corrector family and its registry) and
+:mod:`~vodrnn.drnn.correct` (corrected trajectories).  Training and correction over
+a run folder are stages of :mod:`vodrnn.run`.
 """

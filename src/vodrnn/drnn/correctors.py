@@ -1,9 +1,13 @@
 """The family of rotation-increment correctors: one interface, one training path.
 
 Every corrector maps the per-frame DRNN inputs X (M, 11) = [xi_vo (3), moments (8)]
-(:mod:`vodrnn.drnn.inputs`) to a corrected increment (M, 3) [rad] and has
-``name``, ``fit(X, Y, groups=None, progress=None) -> self``, ``predict(X)``,
-``save(path)`` and is read back by :func:`load_corrector`.
+(:mod:`vodrnn.drnn.inputs`) to a corrected increment (M, 3) [rad] and has the
+:class:`Corrector` protocol: ``name`` (its registry key, set by :func:`make_corrector`
+and nowhere else), ``get_params()`` (hyper-parameters, JSON-serialisable, with
+``input_columns``: the columns of X it reads, None = all), ``fit(X, Y, groups=None,
+progress=None) -> self`` setting ``fit_info_`` (a dict with at least ``status``,
+``message`` and ``epochs``), ``predict(X)``, ``save(path)``; it is read back by
+:func:`load_corrector`.
 
 Registry (:data:`CORRECTORS`, build one with :func:`make_corrector`):
 
@@ -41,12 +45,17 @@ from vodrnn.errors import InputError
 FloatArray = NDArray[np.float64]
 AFFINE_KIND = "affine"
 ROTATION_COLUMNS = (0, 1, 2)
+#: Hyper-parameters a run may set for every network (``[training]``); the others belong to the name.
+TRAINING_PARAMS = ("epochs", "seed", "hidden", "activation")
 
 
 class Corrector(Protocol):
     """What every corrector offers."""
 
     name: str
+    fit_info_: dict[str, Any]
+
+    def get_params(self) -> dict[str, Any]: ...
 
     def fit(self, X: ArrayLike, Y: ArrayLike, groups: ArrayLike | None = None,
             progress: Progress | None = None) -> "Corrector": ...
@@ -77,6 +86,10 @@ class AffineCorrector:
         self.name = name
         self.loss = loss
 
+    def get_params(self) -> dict[str, Any]:
+        """Hyper-parameters as given to ``__init__`` (JSON-serialisable)."""
+        return {"input_columns": list(self.input_columns), "name": self.name, "loss": self.loss}
+
     def _design(self, X: ArrayLike) -> FloatArray:
         Xs = np.asarray(X, dtype=np.float64)[:, list(self.input_columns)]
         return np.hstack([Xs, np.ones((len(Xs), 1))])
@@ -94,6 +107,8 @@ class AffineCorrector:
                 coef = least_squares(lambda c: (D @ c.reshape(shape) - Y).ravel(), coef.ravel(),
                                      jac=lambda c: jac, loss="cauchy", f_scale=max(scale, 1e-12)).x.reshape(shape)
         self.coef_ = coef
+        self.fit_info_ = {"status": 0, "message": f"{self.loss} least squares solved", "epochs": 1,
+                          "samples": len(D)}
         if progress is not None:
             progress(1, 1)
         return self
@@ -116,34 +131,71 @@ class AffineCorrector:
             raise InputError(f"{path}: bad affine-corrector header ({exc})") from None
         _store.require(path, arrays, {"coef": (len(model.input_columns) + 1, n_out)})
         model.coef_ = arrays["coef"]
+        model.fit_info_ = {"status": 0, "message": "loaded", "epochs": 1, "samples": 0}
         return model
 
 
+#: Registry: name -> factory of a fresh corrector; :func:`make_corrector` gives it its name.
 CORRECTORS: dict[str, Callable[..., Corrector]] = {
-    "drnn": lambda **kw: DRNN(name="drnn", **kw),
-    "drnn_robust": lambda **kw: DRNN(name="drnn_robust", normalisation="robust", **kw),
-    "drnn3": lambda **kw: DRNN(name="drnn3", input_columns=ROTATION_COLUMNS, **kw),
-    "drnn_drift": lambda **kw: DRNN(name="drnn_drift", normalisation="robust", windows=(10, 50), **kw),
-    "affine": lambda **kw: AffineCorrector(name="affine"),
-    "affine_robust": lambda **kw: AffineCorrector(name="affine_robust", loss="cauchy"),
+    "drnn": lambda **kw: DRNN(**kw),
+    "drnn_robust": lambda **kw: DRNN(normalisation="robust", **kw),
+    "drnn3": lambda **kw: DRNN(input_columns=ROTATION_COLUMNS, **kw),
+    "drnn_drift": lambda **kw: DRNN(normalisation="robust", windows=(10, 50), **kw),
+    "affine": lambda name, **kw: AffineCorrector(name=name),
+    "affine_robust": lambda name, **kw: AffineCorrector(name=name, loss="cauchy"),
 }
 
 
 def make_corrector(name: str, **options: Any) -> Corrector:
-    """A fresh corrector from the registry; ``options`` (e.g. ``epochs``, ``seed``) go to DRNNs."""
+    """A fresh corrector from the registry, named by its key; ``options`` (e.g. ``epochs``) go to DRNNs."""
     try:
         factory = CORRECTORS[name]
     except KeyError:
         raise ValueError(f"unknown corrector {name!r}; choose from {', '.join(CORRECTORS)}") from None
-    return factory(**options)
+    return factory(name=name, **options)
 
 
-def load_corrector(path: str | os.PathLike[str]) -> Corrector:
-    """Read any corrector written by its ``save``; a wrong or corrupted file is an :class:`InputError`."""
+def uses_moments(corrector: Corrector) -> bool:
+    """Whether ``corrector`` reads the feature moments (columns beyond the rotation increment)."""
+    columns = corrector.get_params().get("input_columns")
+    return columns is None or not set(columns) <= set(ROTATION_COLUMNS)
+
+
+def describe_fit(fit_info: dict[str, Any]) -> str:
+    """Why a fit stopped, in words for people: ``converged: mu above 1e10 at epoch 1094``."""
+    status, epochs = fit_info.get("status"), fit_info.get("epochs")
+    message = str(fit_info.get("message", "fitted"))
+    if status == 2:  # lmbr's mu_max, which DRNN keeps at its default
+        return f"converged: mu above 1e10 at epoch {epochs}"
+    if status == 1:
+        return f"converged: gradient below min_grad at epoch {epochs}"
+    if status == 0 and message.startswith("maximum"):
+        return f"ran all {epochs} epochs"
+    return message
+
+
+def load_corrector(path: str | os.PathLike[str], expected: str | None = None) -> Corrector:
+    """Read any corrector written by its ``save``; a wrong or corrupted file is an :class:`InputError`.
+
+    The name stored in the file must be a registry key and the model must be what
+    that key builds (same class and hyper-parameters but for the training options
+    ``epochs``, ``seed``, ``hidden``, ``activation``); with ``expected``, the name
+    must also be that one.
+    """
     header, arrays = _store.load_model(path)
     kind = header.get("kind")
     if kind == MLP_KIND:
-        return DRNN.from_arrays(path, header, arrays)
-    if kind == AFFINE_KIND:
-        return AffineCorrector.from_arrays(path, header, arrays)
-    raise InputError(f"{path}: unknown model kind {kind!r}")
+        model: Corrector = DRNN.from_arrays(path, header, arrays)
+    elif kind == AFFINE_KIND:
+        model = AffineCorrector.from_arrays(path, header, arrays)
+    else:
+        raise InputError(f"{path}: unknown model kind {kind!r}")
+    if model.name not in CORRECTORS:
+        raise InputError(f"{path}: model named {model.name!r}, not a known corrector ({', '.join(CORRECTORS)})")
+    if expected is not None and model.name != expected:
+        raise InputError(f"{path}: holds a {model.name!r} model, expected {expected!r}")
+    params = model.get_params()
+    fresh = make_corrector(model.name, **{k: params[k] for k in TRAINING_PARAMS if k in params})
+    if type(fresh) is not type(model) or fresh.get_params() != params:
+        raise InputError(f"{path}: model named {model.name!r} is not what that corrector builds")
+    return model

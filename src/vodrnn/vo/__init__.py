@@ -9,8 +9,9 @@ Modules, in data-flow order:
 * :mod:`~vodrnn.vo.motion` -- five-point essential matrix with MSAC, ``recoverPose``;
 * :mod:`~vodrnn.vo.scale` -- scale providers (ground truth in the paper protocol);
 * :mod:`~vodrnn.vo.pipeline` -- :class:`MonocularVO` (``step`` online, ``run`` on a sequence);
-* :mod:`~vodrnn.vo.log` -- :class:`VOLog`, the per-sequence result on disk;
-* :mod:`~vodrnn.vo.batch` -- ``run_vo`` / ``run_many``: cached runs writing logs and poses.
+* :mod:`~vodrnn.vo.log` -- :class:`VOLog`, the per-sequence result on disk.
+
+Runs over whole sequences, cached in a run folder, are the VO stage of :mod:`vodrnn.run.vo`.
 
 Nothing is imported here so that reading a log does not load OpenCV.
 """

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from vodrnn.errors import InputError
+from vodrnn.tables import from_table, to_table
 
 #: Feature back ends (see :mod:`vodrnn.vo.features`).
 DETECTORS = ("klt", "orb", "sift", "akaze")
@@ -78,33 +79,34 @@ class VOConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "grid", tuple(int(g) for g in self.grid))
         if self.detector not in DETECTORS:
-            raise ValueError(f"detector {self.detector!r} is not one of {DETECTORS}")
+            raise ValueError(f"detector {self.detector!r} is not one of {', '.join(DETECTORS)}")
         if self.corner not in ("fast", "shi-tomasi"):
             raise ValueError(f"corner {self.corner!r} is not 'fast' or 'shi-tomasi'")
         if not 0.0 < self.detect_scale <= 1.0:
             raise ValueError(f"detect_scale {self.detect_scale} must be in (0, 1]")
-        if self.n_features < 8 or min(self.grid) < 1:
+        if self.n_features < 8 or len(self.grid) != 2 or min(self.grid) < 1:
             raise ValueError("n_features must be >= 8 and the grid at least 1x1")
-        object.__setattr__(self, "grid", tuple(int(g) for g in self.grid))
+        if not 0.0 < self.ransac_confidence < 1.0 or not 0.0 <= self.ratio < 1.0:
+            raise ValueError("ransac_confidence must be in (0, 1) and ratio in [0, 1)")
+        positive = ("fast_threshold", "klt_window", "fb_threshold", "ransac_threshold", "ransac_max_iters",
+                    "max_rotation_deg", "max_rotation_change_deg")
+        not_negative = ("min_corner_distance", "klt_levels", "min_matches", "min_inliers", "min_parallax",
+                        "low_parallax", "max_rotation_disagreement_deg", "seed")
+        bad = [k for k in positive if getattr(self, k) <= 0] + [k for k in not_negative if getattr(self, k) < 0]
+        if bad:
+            raise ValueError(f"{', '.join(bad)} must be {'positive' if bad[0] in positive else '>= 0'}")
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON/TOML-compatible dict (the grid as a list)."""
-        d = dataclasses.asdict(self)
-        d["grid"] = list(self.grid)
-        return d
+        return to_table(self)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "VOConfig":
-        """Build from a dict; unknown keys or bad values raise ValueError."""
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(data) - names
-        if unknown:
-            raise ValueError(f"unknown VO option(s): {', '.join(sorted(unknown))}")
-        values = dict(data)
-        if "grid" in values:
-            values["grid"] = tuple(values["grid"])
-        return cls(**values)
+    def from_dict(cls, data: dict[str, Any], where: str = "VO configuration", section: str = "") -> "VOConfig":
+        """Build from a table; unknown keys (with a close-match hint), wrong types or bad values
+        raise :class:`InputError` naming ``where`` and ``section``."""
+        return from_table(cls, data, where, section)
 
     def replace(self, **changes: Any) -> "VOConfig":
         """A copy with some fields changed."""
@@ -132,11 +134,9 @@ class VOConfig:
             raise InputError(f"{path}: configuration file not found") from None
         except (OSError, tomllib.TOMLDecodeError) as exc:
             raise InputError(f"{path}: cannot read configuration ({exc})") from None
-        data = data.get("vo", data)
-        try:
-            return cls.from_dict(data)
-        except (TypeError, ValueError) as exc:
-            raise InputError(f"{path}: {exc}") from None
+        if "vo" in data:
+            return cls.from_dict(data["vo"], str(path), "vo")
+        return cls.from_dict(data, str(path))
 
 
 #: Named configurations measured in benchmarks/vo_speed.py.

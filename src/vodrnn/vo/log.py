@@ -1,9 +1,8 @@
 """The VO log: everything the VO measured on one sequence, saved once and reused.
 
 A :class:`VOLog` holds one row per frame pair (k-1, k), k = 1 .. N-1 of the N
-frames the VO ran on, plus a JSON header.  On disk it is one ``.npz`` file
-(numpy's zip of ``.npy`` arrays) whose header is stored as a UTF-8 byte array, so
-that it loads with ``allow_pickle=False`` and is safe to open from strangers.
+frames the VO ran on, plus a JSON header.  On disk it is one file of the
+npz+JSON store (:mod:`vodrnn.store`, format ``LOG_FORMAT``): safe to load from strangers.
 
 Per-pair arrays (M = N - 1 rows):
 
@@ -33,9 +32,7 @@ Header keys: ``format`` (= LOG_FORMAT), ``sequence``, ``source``, ``config``,
 from __future__ import annotations
 
 import enum
-import json
 import os
-import zipfile
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -43,8 +40,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vodrnn.errors import InputError
-from vodrnn.fileio import atomic_path
 from vodrnn.geometry import integrate
+from vodrnn.store import load_npz, save_npz
 
 LOG_FORMAT = "vodrnn.volog/1"
 MOMENT_NAMES = ("mean_u", "mean_v", "var_u", "var_v", "skew_u", "skew_v", "rms_u", "rms_v")
@@ -127,24 +124,16 @@ class VOLog:
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write the log to ``path`` (``.npz``) atomically."""
         arrays = {name: np.asarray(getattr(self, name)) for name in (*PAIR_ARRAYS, "frames", "time_ms")}
-        header = json.dumps({**self.header, "format": LOG_FORMAT}).encode("utf-8")
-        with atomic_path(path) as tmp:
-            np.savez_compressed(tmp, header=np.frombuffer(header, dtype=np.uint8), **arrays)
+        save_npz(path, LOG_FORMAT, self.header, arrays, compress=True)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> "VOLog":
         """Read a log written by :meth:`save`; anything else is an :class:`InputError`."""
+        header, arrays = load_npz(path, LOG_FORMAT, "VO log")
+        missing = [name for name in (*PAIR_ARRAYS, "frames", "time_ms") if name not in arrays]
+        if missing:
+            raise InputError(f"{path}: not a complete VO log (no {', '.join(missing)})")
         try:
-            with np.load(path, allow_pickle=False) as data:
-                header = json.loads(bytes(data["header"]).decode("utf-8"))
-                arrays = {name: data[name] for name in (*PAIR_ARRAYS, "frames", "time_ms")}
-        except FileNotFoundError:
-            raise InputError(f"{path}: VO log not found") from None
-        except (OSError, KeyError, ValueError, zipfile.BadZipFile, UnicodeDecodeError) as exc:
-            raise InputError(f"{path}: not a readable VO log ({exc})") from None
-        if header.get("format") != LOG_FORMAT:
-            raise InputError(f"{path}: VO log format {header.get('format')!r}, expected {LOG_FORMAT!r}")
-        try:
-            return cls(header=header, **arrays)
+            return cls(header=header, **{name: arrays[name] for name in (*PAIR_ARRAYS, "frames", "time_ms")})
         except ValueError as exc:
             raise InputError(f"{path}: inconsistent VO log ({exc})") from None

@@ -40,6 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vodrnn.errors import InputError
+from vodrnn.tables import from_table, to_table
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,18 @@ class Nuisances:
     vignetting: float = 0.0
     haze_distance_m: float = 0.0
     moving_cars_per_km: float = 0.0
+
+    def __post_init__(self) -> None:
+        values = [getattr(self, f.name) for f in dataclasses.fields(self)]
+        if not np.all(np.isfinite(np.hstack(values).astype(float))):
+            raise ValueError("nuisance parameters must be finite")
+        if self.focal_scale <= 0 or self.blur_taps < 1:
+            raise ValueError("focal_scale must be > 0 and blur_taps >= 1")
+        negative = [k for k in ("noise_read_dn", "noise_shot", "exposure_time_s", "gain_log_sigma",
+                                "gain_correlation_frames", "vignetting", "haze_distance_m",
+                                "moving_cars_per_km") if getattr(self, k) < 0]
+        if negative:
+            raise ValueError(f"{', '.join(negative)} must be >= 0")
 
     def true_intrinsics(self, K: NDArray[np.float64]) -> NDArray[np.float64]:
         """The rendering (true) camera matrix from the nominal ``K`` (3, 3) [px]."""
@@ -127,30 +140,4 @@ def load_nuisances(spec: str | os.PathLike[str]) -> Nuisances:
     base_name = data.pop("base", "none")
     if base_name not in PRESETS:
         raise InputError(f"{path}: base = {base_name!r}, expected 'default' or 'none'")
-    base = PRESETS[base_name]
-    fields = {f.name: f for f in dataclasses.fields(Nuisances)}
-    changes: dict[str, object] = {}
-    for key, value in data.items():
-        if key not in fields:
-            raise InputError(f"{path}: unknown nuisance parameter {key!r} (known: {', '.join(fields)})")
-        current = getattr(base, key)
-        if isinstance(current, tuple):
-            if not (isinstance(value, list) and len(value) == len(current)
-                    and all(isinstance(x, (int, float)) for x in value)):
-                raise InputError(f"{path}: {key} must be a list of {len(current)} numbers")
-            changes[key] = tuple(float(x) for x in value)
-        elif fields[key].type == "int":
-            if not isinstance(value, int) or value < 1:
-                raise InputError(f"{path}: {key} must be a positive integer")
-            changes[key] = value
-        else:
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or not np.isfinite(value):
-                raise InputError(f"{path}: {key} must be a finite number")
-            changes[key] = float(value)
-    result = dataclasses.replace(base, **changes)
-    if result.focal_scale <= 0 or min(result.noise_read_dn, result.noise_shot, result.exposure_time_s,
-                                      result.gain_log_sigma, result.vignetting,
-                                      result.haze_distance_m, result.moving_cars_per_km) < 0:
-        raise InputError(f"{path}: focal_scale must be > 0 and noise, exposure, gain, vignetting, "
-                         "haze and car density >= 0")
-    return result
+    return from_table(Nuisances, {**to_table(PRESETS[base_name]), **data}, str(path))

@@ -1,0 +1,57 @@
+"""The one cache rule of a run folder: an artefact is reused when its fingerprint matches.
+
+A fingerprint is the SHA-256 of what an artefact depends on, written as canonical
+JSON (sorted keys) plus the bytes of any arrays: the source's identity (the
+sequence name, the frame range and a digest of the inputs' content, never an
+absolute path), the configuration and the vodrnn version.  So a run folder that is
+copied or moved, or a dataset that is moved, is reused as it is; a changed
+configuration, frame range or input file is rebuilt.
+
+A VO log keeps its fingerprint in its header; a model keeps it in its record
+``models/NAME.json`` together with the SHA-256 of the model file, so that a model
+file replaced by another (another corrector's, a truncated one) is noticed.  An
+artefact that cannot be read, is of another kind, or has another fingerprint is
+rebuilt, and a notice line says so: the library reports notices through a
+callback (``notice(text)``) and never prints.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from vodrnn import __version__
+
+#: ``notice(text)``: one line for people, e.g. "logs/07.npz: ...; running the VO again".
+Notice = Callable[[str], None]
+
+
+def fingerprint(description: dict[str, Any], *arrays: np.ndarray) -> str:
+    """SHA-256 (hex) of ``description`` (JSON, the vodrnn version added) and of ``arrays``."""
+    h = hashlib.sha256(json.dumps({**description, "vodrnn": __version__}, sort_keys=True,
+                                  default=float).encode("utf-8"))
+    for arr in arrays:
+        a = np.ascontiguousarray(arr)
+        h.update(f"{a.dtype.str}{a.shape}".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def file_digest(path: str | os.PathLike[str]) -> str:
+    """SHA-256 (hex) of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def tell(notice: Notice | None, text: str) -> None:
+    """Send ``text`` to ``notice`` if there is one."""
+    if notice is not None:
+        notice(text)

@@ -1,0 +1,312 @@
+"""Image sources: where a run's sequences come from, opened and checked once.
+
+A source answers, for each of its sequences: how many frames there are, the
+ground truth (or None), its identity for the cache (content, never an absolute
+path) and a *VO job*, a small picklable description of the work that turns its
+frames into a :class:`~vodrnn.vo.log.VOLog` in any worker process (or on a Ray
+node).  Stages ask a source what it offers instead of assuming it:
+``has_moments`` says whether its logs carry the feature moments (a source of
+another VO's trajectories has rotation increments only, so correctors that read
+moments cannot train on it).
+
+Sources here:
+
+:class:`KittiSource`
+    A KITTI odometry folder (``sequences/NN/image_0``, ``calib.txt``, ``poses/NN.txt``):
+    every sequence is opened and checked when the source is made (missing folders,
+    counts, image sizes), and what was checked is what the jobs use.
+:class:`SyntheticSource`
+    Stretches of the shipped KITTI trajectories rendered on the fly and streamed
+    straight into the VO: no image is written or read back.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vodrnn.datasets.kitti import Calibration, Sequence as KittiSequence, read_image, read_poses
+from vodrnn.errors import InputError
+from vodrnn.run.cache import file_digest, fingerprint
+
+PathLike = str | os.PathLike[str]
+FloatArray = NDArray[np.float64]
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+class VOJob(Protocol):
+    """A picklable description of one sequence's VO work (what a worker process receives)."""
+
+    name: str
+    frames: range
+    config: dict[str, Any]
+
+    def calibration(self) -> Calibration: ...
+
+    def images(self) -> Iterator[NDArray[np.uint8]]: ...
+
+    def poses(self) -> FloatArray | None: ...
+
+    def source(self) -> dict[str, Any]: ...
+
+
+class GroundTruth(Protocol):
+    """Ground-truth poses by sequence (every source is one; so is a folder of pose files)."""
+
+    def ground_truth(self, seq: str) -> FloatArray | None: ...
+
+
+class Source(GroundTruth, Protocol):
+    """What the stages need from a source of sequences."""
+
+    #: One line for the report (e.g. "KITTI folder data/kitti").
+    description: str
+    #: Whether its VO logs carry the feature moments (inputs 4-11 of the DRNN).
+    has_moments: bool
+
+    def sequences(self) -> tuple[str, ...]: ...
+
+    def n_frames(self, seq: str) -> int: ...
+
+    def identity(self, seq: str, frames: range) -> dict[str, Any]: ...
+
+    def vo_job(self, seq: str, frames: range, config: dict[str, Any]) -> VOJob: ...
+
+
+@dataclass(frozen=True)
+class PoseFolder:
+    """Ground truth from a folder of KITTI pose files ``DIR/NN.txt``."""
+
+    folder: Path
+
+    def ground_truth(self, seq: str) -> FloatArray:
+        return read_poses(Path(self.folder) / f"{seq}.txt")
+
+
+def png_size(path: Path) -> tuple[int, int] | None:
+    """(width, height) [px] from a PNG file's header, or None if it is not a PNG."""
+    with open(path, "rb") as fh:
+        head = fh.read(24)
+    if len(head) < 24 or head[:8] != _PNG_SIGNATURE or head[12:16] != b"IHDR":
+        return None
+    return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+
+
+def _check_sizes(seq: KittiSequence) -> None:
+    """All images of ``seq`` have the size of the first (read from the PNG headers: no decoding)."""
+    first = None
+    for path in seq.image_paths:
+        size = png_size(path)
+        if size is None:
+            continue  # not a PNG: decoding will say so, naming the file
+        if first is None:
+            first = (path, size)
+        elif size != first[1]:
+            raise InputError(f"{path}: image of {size[0]}x{size[1]} px, but {first[0].name} and the ones "
+                             f"before are {first[1][0]}x{first[1][1]} px (all images of a sequence must "
+                             "have one size)")
+
+
+@dataclass(frozen=True)
+class KittiVOJob:
+    """VO work on frames of a checked KITTI sequence (image paths already listed)."""
+
+    name: str
+    frames: range
+    config: dict[str, Any]
+    image_paths: tuple[str, ...]
+    camera: Calibration
+    gt: FloatArray | None
+    identity: dict[str, Any]
+
+    def calibration(self) -> Calibration:
+        return self.camera
+
+    def images(self) -> Iterator[NDArray[np.uint8]]:
+        for path in self.image_paths:
+            yield read_image(path)
+
+    def poses(self) -> FloatArray | None:
+        return self.gt
+
+    def source(self) -> dict[str, Any]:
+        return self.identity
+
+
+class KittiSource:
+    """A KITTI odometry folder, each wanted sequence opened and checked once.
+
+    Parameters
+    ----------
+    root : the dataset root (``sequences/``, ``poses/``).
+    sequences : the sequences to open (default: every folder under ``sequences/``).
+    need_poses : ground truth required for every sequence (the paper protocol).
+
+    Raises
+    ------
+    InputError
+        One line naming everything that is missing or inconsistent.
+    """
+
+    has_moments = True
+
+    def __init__(self, root: PathLike, sequences: Iterable[str] | None = None, need_poses: bool = True) -> None:
+        self.root = Path(root)
+        self.description = f"KITTI folder {root}"
+        if sequences is None:
+            from vodrnn.datasets.kitti import list_sequences
+
+            sequences = list_sequences(self.root)
+        self._seqs: dict[str, KittiSequence] = {}
+        problems = []
+        for name in sequences:
+            try:
+                seq = KittiSequence(self.root, name)
+                _check_sizes(seq)
+            except InputError as exc:
+                problems.append(str(exc))
+                continue
+            if need_poses and seq.poses is None:
+                problems.append(f"{self.root / 'poses' / f'{name}.txt'}: ground truth not found")
+            self._seqs[name] = seq
+        if problems:
+            raise InputError(f"dataset {root}: " + "; ".join(problems))
+
+    def sequences(self) -> tuple[str, ...]:
+        return tuple(self._seqs)
+
+    def sequence(self, seq: str) -> KittiSequence:
+        """The opened sequence ``seq``."""
+        try:
+            return self._seqs[seq]
+        except KeyError:
+            raise InputError(f"dataset {self.root}: sequence {seq!r} was not opened "
+                             f"(opened: {', '.join(self._seqs)})") from None
+
+    def n_frames(self, seq: str) -> int:
+        return len(self.sequence(seq))
+
+    def ground_truth(self, seq: str) -> FloatArray | None:
+        return self.sequence(seq).poses
+
+    def identity(self, seq: str, frames: range) -> dict[str, Any]:
+        """Sequence name, frames and digests of calib.txt, the pose file and the images' names and sizes."""
+        s = self.sequence(seq)
+        listing = [(p.name, p.stat().st_size) for p in s.image_paths[frames.start:frames.stop]]
+        return {"kind": "kitti", "sequence": seq, "frames": [frames.start, frames.stop],
+                "calib": file_digest(s.path / "calib.txt"),
+                "poses": None if s.pose_path is None else file_digest(s.pose_path),
+                "images": fingerprint({"listing": listing})}
+
+    def vo_job(self, seq: str, frames: range, config: dict[str, Any]) -> KittiVOJob:
+        s = self.sequence(seq)
+        return KittiVOJob(seq, frames, config, tuple(os.fspath(p) for p in s.image_paths[frames.start:frames.stop]),
+                          s.calibration, s.poses, self.identity(seq, frames))
+
+
+@dataclass(frozen=True)
+class SyntheticVOJob:
+    """VO work on frames of a synthetic stretch, rendered in the worker and streamed into the VO."""
+
+    name: str
+    frames: range
+    config: dict[str, Any]
+    stretch: range
+    seed: int
+    nuisances: Any  # vodrnn.datasets.synthetic.Nuisances
+    identity: dict[str, Any]
+
+    def calibration(self) -> Calibration:
+        from vodrnn.datasets.kitti import kitti_camera
+
+        return kitti_camera(self.name)[0]
+
+    def images(self) -> Iterator[NDArray[np.uint8]]:
+        from vodrnn.datasets.kitti import kitti_camera
+        from vodrnn.datasets.synthetic import load_kitti_trajectory, render_sequence
+
+        calibration, size = kitti_camera(self.name)
+        first = self.stretch.start + self.frames.start
+        wanted = range(first, first + len(self.frames))
+        for image, _ in render_sequence(load_kitti_trajectory(self.name), calibration, size,
+                                        self.nuisances, self.seed, wanted):
+            yield image
+
+    def poses(self) -> FloatArray:
+        return _stretch_poses(self.name, self.stretch)
+
+    def source(self) -> dict[str, Any]:
+        return self.identity
+
+
+def _stretch_poses(trajectory: str, stretch: range) -> FloatArray:
+    from vodrnn.datasets.synthetic import load_kitti_trajectory
+    from vodrnn.geometry import rebase
+
+    return rebase(load_kitti_trajectory(trajectory)[stretch.start:stretch.stop])
+
+
+class SyntheticSource:
+    """Stretches of the shipped KITTI trajectories, rendered on the fly (synthetic KITTI).
+
+    Each stretch is the sequence named after its trajectory (so it gets that
+    sequence's KITTI calibration and image size); its frames are numbered from 0
+    and its ground truth starts at the identity, as :func:`~vodrnn.datasets.synthetic.write_sequence`
+    writes them.
+
+    Parameters
+    ----------
+    stretches : trajectory name -> frames of that trajectory.
+    seed : world and noise seed.
+    nuisances : imaging nuisances (:class:`~vodrnn.datasets.synthetic.Nuisances`).
+    """
+
+    has_moments = True
+
+    def __init__(self, stretches: dict[str, range], seed: int, nuisances: Any) -> None:
+        from vodrnn.datasets.synthetic import require_renderer
+
+        require_renderer()
+        self.stretches, self.seed, self.nuisances = dict(stretches), seed, nuisances
+        self.description = f"synthetic KITTI (world seed {seed}, rendered on the fly): " + ", ".join(
+            f"{name} = KITTI {name} frames {r.start}-{r.stop - 1}" for name, r in self.stretches.items())
+
+    def sequences(self) -> tuple[str, ...]:
+        return tuple(self.stretches)
+
+    def _stretch(self, seq: str) -> range:
+        try:
+            return self.stretches[seq]
+        except KeyError:
+            raise InputError(f"synthetic source has no sequence {seq!r} (it has {', '.join(self.stretches)})") from None
+
+    def n_frames(self, seq: str) -> int:
+        return len(self._stretch(seq))
+
+    def ground_truth(self, seq: str) -> FloatArray:
+        return _stretch_poses(seq, self._stretch(seq))
+
+    def identity(self, seq: str, frames: range) -> dict[str, Any]:
+        from vodrnn.datasets.synthetic.world import world_parameters
+
+        stretch = self._stretch(seq)
+        return {"kind": "synthetic", "trajectory": seq, "stretch": [stretch.start, stretch.stop],
+                "frames": [frames.start, frames.stop], "seed": self.seed,
+                "nuisances": self.nuisances.to_dict(), "world": world_parameters()}
+
+    def vo_job(self, seq: str, frames: range, config: dict[str, Any]) -> SyntheticVOJob:
+        return SyntheticVOJob(seq, frames, config, self._stretch(seq), self.seed, self.nuisances,
+                              self.identity(seq, frames))
+
+
+def require_sequences(source: Source, names: Sequence[str]) -> None:
+    """Fail (one line) when ``source`` lacks one of the sequences ``names``."""
+    missing = [s for s in names if s not in source.sequences()]
+    if missing:
+        raise InputError(f"{source.description} lacks sequence(s) {', '.join(missing)} that the split needs")

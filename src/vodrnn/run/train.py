@@ -1,0 +1,133 @@
+"""The training stage: training rows from the VO logs and ground truth, correctors trained or reused.
+
+Ground truth comes from the source (or a :class:`~vodrnn.run.sources.PoseFolder`),
+indexed by the dataset frames of each log.  A model in ``models/NAME.npz`` is reused
+when its record ``models/NAME.json`` holds the fingerprint of the corrector's
+hyper-parameters and the training rows, and the SHA-256 of the model file, and the
+file loads as that corrector; anything else (no record, a garbage record, another
+corrector's model copied over it, a truncated file) is retrained with a notice.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vodrnn.drnn.correctors import Corrector, describe_fit, load_corrector, make_corrector
+from vodrnn.drnn.inputs import TrainingSet, stack, training_rows
+from vodrnn.errors import InputError
+from vodrnn.fileio import write_text_atomic
+from vodrnn.parallel import run_jobs
+from vodrnn.run.cache import Notice, file_digest, fingerprint, tell
+from vodrnn.run.layout import RunFolder
+from vodrnn.run.sources import GroundTruth
+from vodrnn.splits import Split
+from vodrnn.vo.log import VOLog
+
+#: ``progress(corrector, done, total)``: epochs done.
+TrainProgress = Callable[[str, int, int], None]
+
+
+def log_ground_truth(log: VOLog, gt: GroundTruth, seq: str) -> tuple[NDArray[np.float64], int]:
+    """Ground-truth poses (M+1, 4, 4) of the log's frames and the sequence length N."""
+    poses = gt.ground_truth(seq)
+    if poses is None:
+        raise InputError(f"sequence {seq}: no ground truth, which training and evaluation need")
+    frames = np.asarray(log.frames)
+    if frames.size and (frames.min() < 0 or frames.max() >= len(poses)):
+        raise InputError(f"sequence {seq}: {len(poses)} ground-truth poses, but the VO log covers frames "
+                         f"{frames.min()}..{frames.max()}")
+    return poses[frames], len(poses)
+
+
+def part_log(logs: Mapping[str, VOLog], seq: str, split: Split) -> VOLog:
+    """The log of ``seq``, which ``split`` needs; an :class:`InputError` if there is none."""
+    if seq not in logs:
+        raise InputError(f"no VO log of sequence {seq}, which split {split.name!r} needs")
+    return logs[seq]
+
+
+def training_set(logs: Mapping[str, VOLog], gt: GroundTruth, split: Split) -> TrainingSet:
+    """The usable training rows of every training part of ``split``, stacked."""
+    sets = []
+    for part in split.train:
+        log = part_log(logs, part.sequence, split)
+        poses, n_frames = log_ground_truth(log, gt, part.sequence)
+        sets.append(training_rows(log, poses, part.pair_mask(log.frames, n_frames)))
+    data = stack(sets)
+    if len(data) == 0:
+        raise InputError(f"no usable training frames for split {split.name!r}: the VO lost every frame "
+                         "of the training parts, or the logs do not cover them")
+    return data
+
+
+def fit_worker(job: tuple, report: Callable[[int, int], None] | None) -> tuple[Corrector, dict[str, Any]]:
+    """Fit one corrector (in a worker process); returns it and its training record."""
+    name, options, X, Y, groups = job
+    model = make_corrector(name, **options)
+    t0 = time.perf_counter()
+    model.fit(X, Y, groups=groups, progress=report)
+    record = {"samples": len(X), "seconds": round(time.perf_counter() - t0, 2), **model.fit_info_,
+              "stop": describe_fit(model.fit_info_)}
+    return model, record
+
+
+def _cached(folder: RunFolder, name: str, key: str, params: dict[str, Any],
+            notice: Notice | None) -> tuple[Corrector, dict[str, Any]] | None:
+    model_path, record_path = folder.model(name), folder.model_record(name)
+    if not model_path.exists() and not record_path.exists():
+        return None
+    redo = f"; training {name} again"
+    try:
+        saved = json.loads(record_path.read_text(encoding="utf-8"))
+        if not (isinstance(saved, dict) and isinstance(saved.get("record"), dict)):
+            raise ValueError
+    except FileNotFoundError:
+        tell(notice, f"{record_path}: missing{redo}")
+        return None
+    except (OSError, ValueError, UnicodeDecodeError):
+        tell(notice, f"{record_path}: not a training record{redo}")
+        return None
+    if saved.get("fingerprint") != key:
+        tell(notice, f"{model_path}: trained on other data or with other options{redo}")
+        return None
+    if not model_path.is_file() or file_digest(model_path) != saved.get("sha256"):
+        tell(notice, f"{model_path}: missing or changed since it was trained (another model copied over "
+                     f"it, or a truncated file){redo}")
+        return None
+    try:
+        model = load_corrector(model_path, expected=name)
+    except InputError as exc:
+        tell(notice, f"{exc}{redo}")
+        return None
+    if model.get_params() != params:
+        tell(notice, f"{model_path}: holds a {name} of other hyper-parameters{redo}")
+        return None
+    return model, {**saved["record"], "reused": True}
+
+
+def train_correctors(folder: RunFolder, names: tuple[str, ...], options: dict[str, Any], data: TrainingSet,
+                     workers: int | None = None, progress: TrainProgress | None = None,
+                     notice: Notice | None = None, cluster: str | None = None,
+                     ) -> tuple[dict[str, Corrector], dict[str, dict[str, Any]]]:
+    """Train (or reuse) the correctors ``names`` with ``options`` on ``data``; saves them in ``folder``.
+
+    Returns the models and their training records (``stop`` says in words why each fit stopped).
+    """
+    params = {name: make_corrector(name, **options).get_params() for name in names}
+    keys = {name: fingerprint({"corrector": name, "params": params[name]}, data.X, data.Y, data.groups)
+            for name in names}
+    done = {name: _cached(folder, name, keys[name], params[name], notice) for name in names}
+    jobs = {name: (name, options, data.X, data.Y, data.groups) for name in names if done[name] is None}
+    for name, (model, record) in run_jobs(fit_worker, jobs, workers, progress, cluster=cluster).items():
+        model.save(folder.model(name))
+        write_text_atomic(folder.model_record(name), json.dumps(
+            {"fingerprint": keys[name], "sha256": file_digest(folder.model(name)), "record": record},
+            default=float) + "\n")
+        done[name] = (model, record)
+    return {n: done[n][0] for n in names}, {n: done[n][1] for n in names}

@@ -1,0 +1,101 @@
+"""The VO stage: every requested sequence of a source through the VO, cached in the run folder.
+
+A log is reused when the fingerprint in its header matches the source's identity
+for the frames and the VO configuration (:mod:`vodrnn.run.cache`); otherwise the
+sequence's VO job runs (in parallel, through :func:`vodrnn.parallel.run_jobs`), and
+its log and trajectory are written here, in the calling process, so that a job
+may run anywhere.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Any
+
+from vodrnn.datasets.kitti import write_poses
+from vodrnn.errors import InputError
+from vodrnn.frames import FrameRange
+from vodrnn.parallel import run_jobs
+from vodrnn.run.cache import Notice, fingerprint, tell
+from vodrnn.run.layout import RunFolder
+from vodrnn.run.sources import Source, VOJob
+from vodrnn.vo.config import VOConfig
+from vodrnn.vo.log import VOLog
+
+#: ``progress(sequence, done, total)``: frames done in one sequence.
+SequenceProgress = Callable[[str, int, int], None]
+#: A run is "mostly failed" when more than this fraction of its frame pairs lost the VO.
+LOST_WARNING = 0.5
+
+
+def vo_worker(job: VOJob, report: Callable[[int, int], None] | None) -> VOLog:
+    """Run one VO job (in a worker process): the job's images through :class:`MonocularVO`."""
+    from vodrnn.vo.pipeline import MonocularVO
+
+    vo = MonocularVO(job.calibration(), VOConfig.from_dict(job.config))
+    return vo.run_stream(job.images(), job.frames, job.name, job.source(), job.poses(), report)
+
+
+def _cached(folder: RunFolder, seq: str, key: str, notice: Notice | None) -> VOLog | None:
+    path = folder.log(seq)
+    if not path.exists():
+        return None
+    try:
+        log = VOLog.load(path)
+    except InputError as exc:
+        tell(notice, f"{exc}; running the VO on {seq} again")
+        return None
+    if log.header.get("fingerprint") != key:
+        tell(notice, f"{path}: made from other images, frames or VO options; running the VO on {seq} again")
+        return None
+    return log
+
+
+def lost_frames_notice(seq: str, log: VOLog) -> str | None:
+    """A warning when most frame pairs of ``log`` lost the VO (legal, but mostly failed), else None."""
+    lost = int((~log.ok).sum())
+    if len(log) and lost > LOST_WARNING * len(log):
+        return (f"warning: {seq}: the VO lost {lost} of {len(log)} frame pairs (too few matches or a "
+                "degenerate motion: black, textureless or duplicate images?); their motion is the "
+                "previous frame's")
+    return None
+
+
+def run_vo(source: Source, requests: Mapping[str, FrameRange | None], config: VOConfig, folder: RunFolder,
+           workers: int | None = None, progress: SequenceProgress | None = None,
+           notice: Notice | None = None, cluster: str | None = None) -> dict[str, VOLog]:
+    """VO logs of the requested sequences, reused from ``folder`` or made; writes logs and VO poses.
+
+    Parameters
+    ----------
+    source : where the sequences come from (opened and checked).
+    requests : sequence -> frames (None: all); every range is checked before any work.
+    config : the VO configuration.
+    folder : the run folder (``logs/NN.npz``, ``vo_poses/NN.txt``).
+    workers, cluster : parallel jobs (:func:`vodrnn.parallel.run_jobs`).
+    progress : ``progress(seq, done, total)`` in this process, as frames complete.
+    notice : receives a line for every rebuilt artefact and every mostly failed sequence.
+
+    Returns
+    -------
+    sequence -> VOLog, in the order of ``requests``.
+    """
+    spans = {seq: (frames or FrameRange()).resolve(source.n_frames(seq), f"{source.description}, sequence {seq}")
+             for seq, frames in requests.items()}
+    settings = config.to_dict()
+    keys = {seq: fingerprint({"source": source.identity(seq, span), "vo": settings}) for seq, span in spans.items()}
+    logs: dict[str, Any] = {seq: _cached(folder, seq, keys[seq], notice) for seq in spans}
+    todo = sorted((seq for seq, log in logs.items() if log is None), key=lambda s: -len(spans[s]))
+    jobs = {seq: source.vo_job(seq, spans[seq], settings) for seq in todo}  # longest first: load balance
+    for seq, log in run_jobs(vo_worker, jobs, workers, progress, cluster=cluster).items():
+        log.header["fingerprint"] = keys[seq]
+        log.save(folder.log(seq))
+        write_poses(folder.vo_poses(seq), log.trajectory())
+        logs[seq] = log
+    for seq, log in logs.items():
+        if not folder.vo_poses(seq).is_file():
+            write_poses(folder.vo_poses(seq), log.trajectory())
+        warning = lost_frames_notice(seq, log)
+        if warning:
+            tell(notice, warning)
+    return logs
