@@ -7,6 +7,12 @@ training parts; Table I is printed per corrector with the mean and spread over t
 
     python benchmarks/synthetic_kitti.py --out runs/bench [--seeds 0 1 2] [--config paper]
         [--detector klt] [--nuisance default] [--epochs N] [--length 1.0] [--workers 2]
+        [--cluster ray[=ADDRESS]] [--json FILE]
+
+Each seed is one call of :func:`vodrnn.experiment.run_experiment` on a
+:class:`~vodrnn.run.sources.SyntheticSource`: the same stages and cache as ``vodrnn
+experiment``.  The figures go through the benchmark harness (table on stdout, JSON with
+the load average and thread settings with ``--json``).
 
 ``--detector`` replaces the configuration's feature back end by its preset (the paper
 configuration uses SIFT, about 2x slower than the KLT default). ``--length`` renders only
@@ -17,83 +23,51 @@ Long: tens of minutes a seed on two cores.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from _harness import Bench
 from tqdm import tqdm
 
-from vodrnn.datasets.kitti import kitti_camera, write_poses
-from vodrnn.datasets.synthetic import load_kitti_trajectory, load_nuisances, render_sequence, require_renderer
+from vodrnn.datasets.synthetic import load_kitti_trajectory, load_nuisances
 from vodrnn.evaluation.report import format_table
-from vodrnn.experiment import ExperimentConfig, load_config, split_sequences, train_and_report
-from vodrnn.geometry import rebase
-from vodrnn.parallel import run_jobs
-from vodrnn.vo.batch import log_path
-from vodrnn.vo.config import VOConfig, detector_preset
-from vodrnn.vo.log import VOLog
-from vodrnn.vo.pipeline import MonocularVO
-
-
-def _source(seq: str, seed: int, nuisance: str, n: int) -> dict:
-    return {"synthetic": seq, "seed": seed, "nuisance": load_nuisances(nuisance).to_dict(), "frames": [0, n]}
-
-
-def _stream_vo(job: tuple, report) -> str:
-    """Render one sequence and run the VO on the stream; writes its log and ground truth."""
-    seq, seed, nuisance, vo_dict, seed_dir, n = job
-    poses = load_kitti_trajectory(seq)[:n]
-    calibration, size = kitti_camera(seq)
-    gt = rebase(poses)
-    images = (image for image, _ in render_sequence(poses, calibration, size, load_nuisances(nuisance), seed))
-    vo = MonocularVO(calibration, VOConfig.from_dict(vo_dict))
-    log = vo.run_stream(images, range(n), seq, _source(seq, seed, nuisance, n), gt, report)
-    log.save(log_path(seed_dir, seq))
-    write_poses(Path(seed_dir) / "poses" / f"{seq}.txt", gt)
-    return seq
-
-
-def _cached(seed_dir: Path, seq: str, source: dict, vo: VOConfig) -> bool:
-    path = log_path(seed_dir, seq)
-    if not path.is_file() or not (seed_dir / "poses" / f"{seq}.txt").is_file():
-        return False
-    header = VOLog.load(path).header
-    return header.get("source") == source and header.get("config") == vo.to_dict()
+from vodrnn.experiment import ExperimentConfig, load_config, run_experiment, split_sequences
+from vodrnn.run.sources import SyntheticSource
+from vodrnn.vo.config import detector_preset
 
 
 def run_seed(seed: int, config: ExperimentConfig, out: Path, nuisance: str, length: float,
-             workers: int | None) -> dict:
-    """VO on every sequence of the split for one world seed, then training and the report."""
-    seed_dir = out / f"seed_{seed}"
+             workers: int | None, cluster: str | None) -> tuple[dict, dict]:
+    """The experiment on synthetic KITTI of one world seed (the run layer's stages); results and timings."""
     seqs = split_sequences(config.split)
-    lengths = {s: int(round(length * len(load_kitti_trajectory(s)))) for s in seqs}
-    jobs = {s: (s, seed, nuisance, config.vo.to_dict(), str(seed_dir), lengths[s])
-            for s in sorted(seqs, key=lambda s: -lengths[s])  # longest first: better load balance
-            if not _cached(seed_dir, s, _source(s, seed, nuisance, lengths[s]), config.vo)}
+    stretches = {s: range(int(round(length * len(load_kitti_trajectory(s))))) for s in seqs}
+    source = SyntheticSource(stretches, seed, load_nuisances(nuisance))
     bars: dict[tuple[str, str], tqdm] = {}
+    stamps: dict[str, float] = {}
 
     def progress(stage: str, item: str, done: int, total: int) -> None:
+        stamps.setdefault(stage, time.perf_counter())
         if (stage, item) not in bars:
             bars[(stage, item)] = tqdm(desc=f"seed {seed} {stage} {item}", total=total,
                                        unit="frame" if stage == "vo" else "epoch", leave=False)
         bars[(stage, item)].update(done - bars[(stage, item)].n)
 
     t0 = time.perf_counter()
-    run_jobs(_stream_vo, jobs, workers, lambda s, d, t: progress("vo", s, d, t))
-    t1 = time.perf_counter()
-    results = train_and_report(seed_dir, config, seed_dir / "poses", progress,
-                               notes=[f"Synthetic KITTI, world seed {seed}, nuisances '{nuisance}'."],
-                               workers=workers)
+    results = run_experiment(source, config, out / f"seed_{seed}", progress, workers,
+                             notice=lambda text: print(f"seed {seed}: {text}", file=sys.stderr), cluster=cluster,
+                             notes=[f"Synthetic KITTI, world seed {seed}, nuisances '{nuisance}'."])
+    t_end = time.perf_counter()
     for bar in bars.values():
         bar.close()
-    frames = sum(job[-1] for job in jobs.values())
-    rate = f" ({frames / (t1 - t0):.1f} frames/s)" if frames else " (all cached)"
-    print(f"seed {seed}: {frames} frames rendered + VO in {t1 - t0:.0f} s{rate}, training and report in "
-          f"{time.perf_counter() - t1:.0f} s")
-    return results
+    t_vo = stamps.get("train", stamps.get("report", t_end))
+    frames = sum(len(r) for r in stretches.values()) if "vo" in stamps else 0
+    return results, {"frames_rendered": frames, "vo_s": round(t_vo - t0, 1),
+                     "frames_per_s": round(frames / max(t_vo - t0, 1e-9), 2) if frames else None,
+                     "train_report_s": round(t_end - t_vo, 1)}
 
 
 def aggregate(per_seed: dict[int, dict]) -> dict:
@@ -139,7 +113,8 @@ def format_aggregate(agg: dict) -> str:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    bench = Bench("synthetic_kitti", __doc__)
+    ap = bench.parser
     ap.add_argument("--out", required=True, type=Path)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--config", default="paper")
@@ -148,22 +123,28 @@ def main() -> None:
     ap.add_argument("--epochs", type=int, help="override the configuration's epochs")
     ap.add_argument("--length", type=float, default=1.0, help="fraction of each trajectory to render")
     ap.add_argument("--workers", type=int)
-    args = ap.parse_args()
-    require_renderer()
+    ap.add_argument("--cluster", help="'ray' or 'ray=ADDRESS' (default: the local process pool)")
+    args = bench.parse()
     config = load_config(args.config)
     if args.detector:
         config = dataclasses.replace(config, vo=detector_preset(args.detector))
     if args.epochs:
-        config = dataclasses.replace(config, training={**config.training, "epochs": args.epochs})
+        config = dataclasses.replace(config, training=dataclasses.replace(config.training, epochs=args.epochs))
     per_seed = {}
     for seed in args.seeds:
-        per_seed[seed] = run_seed(seed, config, args.out, args.nuisance, args.length, args.workers)
+        per_seed[seed], timing = run_seed(seed, config, args.out, args.nuisance, args.length, args.workers,
+                                          args.cluster)
+        bench.record(f"seed {seed}", timing)
         print(format_table(per_seed[seed]))
-        agg = aggregate(per_seed)
-        (args.out / "summary.json").write_text(json.dumps(agg, indent=2) + "\n")
-    print(f"\nconfig {config.name}, detector {config.vo.detector}, epochs {config.training.get('epochs')}, "
+        (args.out / "summary.json").write_text(json.dumps(aggregate(per_seed), indent=2) + "\n")
+    agg = aggregate(per_seed)
+    for c, figures in agg["summary"].items():
+        bench.record(c, {k: v for k, v in figures.items() if k != "parts_rot_improved_per_seed"}
+                     | {"parts_rot_improved_per_seed": "/".join(map(str, figures["parts_rot_improved_per_seed"]))})
+    print(f"\nconfig {config.name}, detector {config.vo.detector}, epochs {config.training.epochs}, "
           f"nuisances {args.nuisance}, length {args.length}")
-    print(format_aggregate(aggregate(per_seed)))
+    print(format_aggregate(agg))
+    bench.finish()
 
 
 if __name__ == "__main__":
