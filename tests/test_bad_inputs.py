@@ -1,0 +1,284 @@
+"""Bad and unusual inputs fed through the CLI: exit 2 and one line, or exit 0 with a notice.
+
+Needs nothing from ../shared: the datasets are made here (black or noise PNGs, or a
+tiny synthetic KITTI rendered once for the module).
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from vodrnn.cli import main
+from vodrnn.datasets.kitti import write_poses
+from vodrnn.geometry import make_pose
+
+TINY = """
+name = "tiny"
+split = "tiny_split.toml"
+correctors = ["drnn", "affine"]
+[training]
+epochs = 3
+[vo]
+detector = "klt"
+"""
+TINY_SPLIT = """
+[[train]]
+sequence = "07"
+stop = 0.6
+[[test]]
+sequence = "07"
+start = 0.6
+[[test]]
+sequence = "10"
+"""
+CALIB = "P0: 100 0 32 0 0 100 24 0 0 0 1 0\n"
+
+
+def one_line_error(capsys, *needles: str) -> str:
+    """The stderr of the last command: no traceback, one error line holding every needle."""
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    lines = [line for line in err.splitlines() if "error:" in line]
+    assert len(lines) == 1, err
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+    return lines[0]
+
+
+def make_dataset(root: Path, seq: str = "06", sizes: list[tuple[int, int]] | None = None,
+                 black: bool = True) -> Path:
+    """A KITTI folder with one image per entry of ``sizes`` (w, h), calib.txt and ground truth."""
+    sizes = sizes or [(64, 48)] * 6
+    image_dir = root / "sequences" / seq / "image_0"
+    image_dir.mkdir(parents=True)
+    rng = np.random.default_rng(0)
+    for i, (w, h) in enumerate(sizes):
+        image = np.zeros((h, w), np.uint8) if black else rng.integers(0, 255, (h, w), dtype=np.uint8)
+        cv2.imwrite(str(image_dir / f"{i:06d}.png"), image)
+    (root / "sequences" / seq / "calib.txt").write_text(CALIB)
+    write_poses(root / "poses" / f"{seq}.txt",
+                np.array([make_pose(np.eye(3), [0.0, 0.0, 0.8 * i]) for i in range(len(sizes))]))
+    return root
+
+
+# ---------------------------------------------------------------- configurations
+
+@pytest.mark.parametrize("text, message", [
+    ('corrector = ["affine"]\n', "unknown key 'corrector' (did you mean 'correctors'?)"),
+    ("[training]\nepoch = 5\n", "[training] unknown key 'epoch' (did you mean 'epochs'?)"),
+    ('[training]\nepochs = "many"\n', "[training] epochs must be a whole number, got 'many'"),
+    ("[training]\nepochs = -3\n", "[training] epochs (-3) and hidden (30) must be >= 1"),
+    ('correctors = "affine"\n', "correctors must be a non-empty list of names"),
+    ('correctors = ["afine"]\n', "unknown corrector 'afine' (did you mean 'affine'?)"),
+    ("[vo]\nn_feature = 500\n", "[vo] unknown key 'n_feature' (did you mean 'n_features'?)"),
+    ('[vo]\ngrid = "12x4"\n', "[vo] grid must be a list of 2 whole numbers, got '12x4'"),
+    ("[vo]\nransac_threshold = -1.0\n", "[vo] ransac_threshold must be positive"),
+    ('[demo]\nseed = 1\n[[demo.stretch]]\ntrajectory = "04"\nframes = [200, 400]\n',
+     "frames 200:400 ask for frames outside the 271 there are (frames 0:271)"),
+    ('[demo]\nsed = 1\n', "[demo] unknown key 'sed' (did you mean 'seed'?)"),
+    ('split = "s.toml"\n', "s.toml: cannot read split file"),
+])
+def test_bad_configuration_fails_before_any_work(tmp_path, capsys, text, message):
+    config = tmp_path / "bad.toml"
+    config.write_text(text)
+    out = tmp_path / "out"
+    assert main(["experiment", "--dataset", str(tmp_path / "nowhere"), "--config", str(config),
+                 "--out", str(out)]) == 2
+    one_line_error(capsys, message)
+    assert not out.exists()
+
+
+def test_bad_split_file(tmp_path, capsys):
+    (tmp_path / "s.toml").write_text('[[train]]\nsequence = "00"\nstart = 0.7\nstop = 0.2\n'
+                                     '[[test]]\nsequence = "00"\n')
+    (tmp_path / "c.toml").write_text('split = "s.toml"\n')
+    assert main(["experiment", "--dataset", str(tmp_path), "--config", str(tmp_path / "c.toml"),
+                 "--out", str(tmp_path / "o")]) == 2
+    one_line_error(capsys, "[train[0]] part 00 needs 0 <= start < stop <= 1")
+    (tmp_path / "s.toml").write_text('[[train]]\nsequense = "00"\n[[test]]\nsequence = "00"\n')
+    assert main(["experiment", "--dataset", str(tmp_path), "--config", str(tmp_path / "c.toml"),
+                 "--out", str(tmp_path / "o")]) == 2
+    one_line_error(capsys, "unknown key 'sequense' (did you mean 'sequence'?)")
+
+
+def test_bad_nuisance_file(tmp_path, capsys):
+    (tmp_path / "n.toml").write_text("blur_taps = 0\n")
+    assert main(["synth", "--kitti-trajectory", "04", "--seq", "04", "--out", str(tmp_path / "o"),
+                 "--nuisance", str(tmp_path / "n.toml")]) == 2
+    one_line_error(capsys, "n.toml: focal_scale must be > 0 and blur_taps >= 1")
+
+
+# ---------------------------------------------------------------- command-line arguments
+
+@pytest.mark.parametrize("frames, message", [
+    ("abc", "--frames: expected A:B with whole numbers"),
+    ("-5:10", "--frames: need 0 <= A < B"),
+    ("7:3", "--frames: need 0 <= A < B"),
+    ("10:20", "frames 10:20 ask for frames outside the 6 there are (frames 0:6)"),
+])
+def test_bad_frames(tmp_path, capsys, frames, message):
+    root = make_dataset(tmp_path / "kitti")
+    assert main(["vo", "--dataset", str(root), "--seq", "06", "--frames", frames, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err and "expected one argument" not in err
+
+
+def test_bad_numbers_and_cluster(tmp_path, capsys):
+    root = make_dataset(tmp_path / "kitti")
+    assert main(["train", "--runs", str(tmp_path), "--gt", str(tmp_path), "--epochs", "-3",
+                 "--model", str(tmp_path / "m.npz")]) == 2
+    assert "--epochs: must be a whole number >= 1, got '-3'" in capsys.readouterr().err
+    assert main(["vo", "--dataset", str(root), "--seq", "06", "--workers", "0", "--out", str(tmp_path / "o")]) == 2
+    assert "--workers: must be a whole number >= 1, got '0'" in capsys.readouterr().err
+    assert main(["vo", "--dataset", str(root), "--seq", "06", "--cluster", "ray", "--out", str(tmp_path / "o")]) == 2
+    one_line_error(capsys, "--cluster 'ray': not available")
+    assert main(["train", "--runs", str(tmp_path), "--gt", str(tmp_path), "--corrector", "dnn",
+                 "--model", str(tmp_path / "m.npz")]) == 2
+    one_line_error(capsys, "unknown corrector 'dnn' (did you mean 'drnn'?)")
+
+
+# ---------------------------------------------------------------- images
+
+def test_mixed_image_sizes_name_the_file(tmp_path, capsys):
+    root = make_dataset(tmp_path / "kitti", sizes=[(64, 48)] * 3 + [(80, 48)] + [(64, 48)] * 2)
+    assert main(["vo", "--dataset", str(root), "--seq", "06", "--out", str(tmp_path / "o")]) == 2
+    one_line_error(capsys, "000003.png: image of 80x48 px, but 000000.png and the ones before are 64x48 px")
+
+
+def test_all_black_sequence_warns_how_many_frames_were_lost(tmp_path, capsys):
+    root = make_dataset(tmp_path / "kitti", sizes=[(64, 48)] * 8)
+    assert main(["vo", "--dataset", str(root), "--seq", "06", "--workers", "1", "--out", str(tmp_path / "o")]) == 0
+    err = capsys.readouterr().err
+    assert "warning: 06: the VO lost 7 of 7 frame pairs" in err and "Traceback" not in err
+
+
+def test_run_folder_that_is_a_file(tmp_path, capsys):
+    root = make_dataset(tmp_path / "kitti")
+    (tmp_path / "o").write_text("")
+    assert main(["vo", "--dataset", str(root), "--seq", "06", "--out", str(tmp_path / "o")]) == 2
+    one_line_error(capsys, "exists and is not a folder")
+
+
+# ---------------------------------------------------------------- models
+
+def test_bad_model_files(tmp_path, capsys):
+    (tmp_path / "logs").mkdir()
+    random_file = tmp_path / "random.npz"
+    random_file.write_bytes(np.random.default_rng(0).bytes(3000))
+    assert main(["correct", "--runs", str(tmp_path), "--model", str(random_file)]) == 2
+    line = one_line_error(capsys, "random.npz: not a model file")
+    assert "allow_pickle" not in line
+    np.save(tmp_path / "array.npy", np.zeros(3))
+    assert main(["correct", "--runs", str(tmp_path), "--model", str(tmp_path / "array.npy")]) == 2
+    one_line_error(capsys, "array.npy: not a model file")
+    assert main(["correct", "--runs", str(tmp_path), "--model", str(tmp_path)]) == 2
+    one_line_error(capsys, "is a folder, expected a model file")
+    assert main(["train", "--runs", str(tmp_path), "--gt", str(tmp_path), "--model", str(tmp_path)]) == 2
+    one_line_error(capsys, "is a folder; give the model file name")
+
+
+def test_frame_index_is_shown_as_a_number(tmp_path, capsys):
+    pose = " ".join(f"{v:g}" for v in np.eye(4)[:3].ravel())
+    (tmp_path / "gt.txt").write_text(f"{pose}\n{pose}\n")
+    (tmp_path / "est.txt").write_text(f"0 {pose}\n2.5 {pose}\n")
+    assert main(["eval", "--gt", str(tmp_path / "gt.txt"), "--est", str(tmp_path / "est.txt")]) == 2
+    line = one_line_error(capsys, "est.txt:2: frame index 2.5 is not a non-negative integer")
+    assert "np.float64" not in line
+
+
+# ---------------------------------------------------------------- run folders and the cache
+
+@pytest.fixture(scope="module")
+def tiny_dataset(tmp_path_factory):
+    """A tiny synthetic KITTI (07: 25 frames, 10: 15 frames) written once, with its configuration."""
+    from vodrnn.datasets.kitti import kitti_camera
+    from vodrnn.datasets.synthetic import DEFAULT, load_kitti_trajectory, require_renderer, write_sequence
+    from vodrnn.datasets.synthetic.renderer import RendererUnavailableError
+
+    try:
+        require_renderer()
+    except RendererUnavailableError as exc:
+        pytest.skip(f"no headless GL renderer: {exc}")
+    root = tmp_path_factory.mktemp("tiny")
+    for name, frames in (("07", range(0, 25)), ("10", range(500, 515))):
+        calibration, size = kitti_camera(name)
+        write_sequence(root / "kitti", name, load_kitti_trajectory(name), calibration, size, DEFAULT, 3, frames)
+    (root / "tiny.toml").write_text(TINY)
+    (root / "tiny_split.toml").write_text(TINY_SPLIT)
+    return root
+
+
+def _experiment(root: Path, out: Path) -> int:
+    return main(["experiment", "--dataset", str(root / "kitti"), "--config", str(root / "tiny.toml"),
+                 "--out", str(out), "--workers", "1"])
+
+
+@pytest.mark.slow
+def test_copied_run_folder_and_foreign_or_corrupt_artefacts(tiny_dataset, tmp_path, capsys):
+    import json
+
+    first = tmp_path / "first"
+    assert _experiment(tiny_dataset, first) == 0
+    capsys.readouterr()
+    moved = tmp_path / "elsewhere" / "moved"
+    shutil.copytree(first, moved)
+    stamps = {p.name: p.stat().st_mtime_ns for p in (moved / "logs").glob("*.npz")}
+    assert _experiment(tiny_dataset, moved) == 0
+    assert capsys.readouterr().err.count("again") == 0
+    assert {p.name: p.stat().st_mtime_ns for p in (moved / "logs").glob("*.npz")} == stamps  # no VO redone
+    results = json.loads((moved / "results.json").read_text())
+    assert all(results["training"][n]["reused"] for n in ("drnn", "affine"))
+
+    # another corrector's model under models/drnn.npz: retrained, not reported as drnn
+    shutil.copy(moved / "models" / "affine.npz", moved / "models" / "drnn.npz")
+    assert _experiment(tiny_dataset, moved) == 0
+    assert "drnn.npz: missing or changed since it was trained" in capsys.readouterr().err
+    from vodrnn.drnn.correctors import load_corrector
+    from vodrnn.drnn.model import DRNN
+    assert isinstance(load_corrector(moved / "models" / "drnn.npz", expected="drnn"), DRNN)
+    # a garbage record, a truncated model, a corrupt VO log: rebuilt with a notice
+    (moved / "models" / "drnn.json").write_text("{garbage")
+    data = (moved / "models" / "affine.npz").read_bytes()
+    (moved / "models" / "affine.npz").write_bytes(data[: len(data) // 2])
+    (moved / "logs" / "10.npz").write_bytes(b"\x00" * 100)
+    assert _experiment(tiny_dataset, moved) == 0
+    err = capsys.readouterr().err
+    assert "drnn.json: not a training record; training drnn again" in err
+    assert "affine.npz: missing or changed since it was trained" in err
+    assert "10.npz: not a VO log (not an .npz archive); running the VO on 10 again" in err
+    assert "Traceback" not in err
+    again = json.loads((moved / "results.json").read_text())
+    assert again["test_parts"]["07"] == results["test_parts"]["07"]  # deterministic rebuild
+    assert (moved / "logs" / "07.npz").stat().st_mtime_ns == stamps["07.npz"]
+
+    # another VO configuration: the logs are made again, with a notice
+    (tiny_dataset / "other.toml").write_text(TINY.replace('detector = "klt"', 'n_features = 800'))
+    assert main(["experiment", "--dataset", str(tiny_dataset / "kitti"), "--config",
+                 str(tiny_dataset / "other.toml"), "--out", str(moved), "--workers", "1"]) == 0
+    assert "07.npz: made from other images, frames or VO options" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_train_and_correct_commands_on_a_run_folder(tiny_dataset, tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["vo", "--dataset", str(tiny_dataset / "kitti"), "--seq", "07", "10", "--workers", "1",
+                 "--out", str(out)]) == 0
+    model = tmp_path / "model"  # no suffix: the file is written exactly there
+    assert main(["train", "--runs", str(out), "--gt", str(tiny_dataset / "kitti" / "poses"), "--split",
+                 str(tiny_dataset / "tiny_split.toml"), "--epochs", "4", "--model", str(model)]) == 0
+    printed = capsys.readouterr().out
+    assert "ran all 4 epochs" in printed or "converged" in printed
+    assert model.is_file()
+    assert main(["correct", "--runs", str(out), "--model", str(model)]) == 0
+    assert (out / "drnn_poses" / "07.txt").is_file()
+    data = model.read_bytes()
+    model.write_bytes(data[:-200])
+    assert main(["correct", "--runs", str(out), "--model", str(model)]) == 2
+    one_line_error(capsys, "model: truncated or corrupt model file")
+    assert main(["correct", "--runs", str(tmp_path / "empty"), "--model", str(tmp_path / "none.npz")]) == 2
+    one_line_error(capsys, "none.npz: model file not found")
