@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial.transform import Rotation
-
 FloatArray = NDArray[np.float64]
 
 
 def rotvec_to_matrix(xi: ArrayLike) -> FloatArray:
     """Rotation vectors (..., 3) [rad] to rotation matrices (..., 3, 3)."""
+    from scipy.spatial.transform import Rotation  # here: scipy.spatial costs 0.5 s to import
+
     xi = np.asarray(xi, dtype=np.float64)
     flat = Rotation.from_rotvec(xi.reshape(-1, 3)).as_matrix()
     return flat.reshape(xi.shape[:-1] + (3, 3))
@@ -25,6 +25,8 @@ def rotvec_to_matrix(xi: ArrayLike) -> FloatArray:
 
 def matrix_to_rotvec(R: ArrayLike) -> FloatArray:
     """Rotation matrices (..., 3, 3) to rotation vectors (..., 3) [rad], angle in [0, pi]."""
+    from scipy.spatial.transform import Rotation
+
     R = np.asarray(R, dtype=np.float64)
     flat = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec()
     return flat.reshape(R.shape[:-2] + (3,))
