@@ -24,9 +24,11 @@ Per-pair arrays (M = N - 1 rows):
     Wall time per pipeline stage [ms].
 
 Per-frame array: ``frames`` (N,) int, the dataset frame indices.
-Header keys: ``format`` (= LOG_FORMAT), ``sequence``, ``source``, ``config``,
+Header keys: ``format`` (= LOG_FORMAT), ``sequence``, ``source`` (where the images
+came from: the source's identity, see :mod:`vodrnn.run.sources`), ``config``,
 ``versions``, ``K`` (3x3 nominal intrinsics), ``image_size``, ``start_pose``
-(4x4 T_wc of the first frame used when integrating), ``stages``.
+(4x4 T_wc of the first frame used when integrating), ``stages``, and
+``fingerprint`` when the run layer wrote it (its cache key, :mod:`vodrnn.run.cache`).
 """
 
 from __future__ import annotations
