@@ -13,6 +13,8 @@ import cv2
 import numpy as np
 import pytest
 
+from test_experiment import TINY_SPLIT
+
 from vodrnn.cli import main
 from vodrnn.datasets.kitti import write_poses
 from vodrnn.geometry import make_pose
@@ -25,16 +27,6 @@ correctors = ["drnn", "affine"]
 epochs = 3
 [vo]
 detector = "klt"
-"""
-TINY_SPLIT = """
-[[train]]
-sequence = "07"
-stop = 0.6
-[[test]]
-sequence = "07"
-start = 0.6
-[[test]]
-sequence = "10"
 """
 CALIB = "P0: 100 0 32 0 0 100 24 0 0 0 1 0\n"
 
@@ -71,13 +63,18 @@ def make_dataset(root: Path, seq: str = "06", sizes: list[tuple[int, int]] | Non
 @pytest.mark.parametrize("text, message", [
     ('corrector = ["affine"]\n', "unknown key 'corrector' (did you mean 'correctors'?)"),
     ("[training]\nepoch = 5\n", "[training] unknown key 'epoch' (did you mean 'epochs'?)"),
-    ('[training]\nepochs = "many"\n', "[training] epochs must be a whole number, got 'many'"),
+    ('[training]\nepochs = "many"\n', "[training] epochs must be a whole number, got \"many\""),
     ("[training]\nepochs = -3\n", "[training] epochs (-3) and hidden (30) must be >= 1"),
     ('correctors = "affine"\n', "correctors must be a non-empty list of names"),
     ('correctors = ["afine"]\n', "unknown corrector 'afine' (did you mean 'affine'?)"),
     ("[vo]\nn_feature = 500\n", "[vo] unknown key 'n_feature' (did you mean 'n_features'?)"),
-    ('[vo]\ngrid = "12x4"\n', "[vo] grid must be a list of 2 whole numbers, got '12x4'"),
+    ('[vo]\ngrid = "12x4"\n', "[vo] grid must be a list of 2 whole numbers, got \"12x4\""),
     ("[vo]\nransac_threshold = -1.0\n", "[vo] ransac_threshold must be positive"),
+    ("[vo]\nransac_threshold = nan\n", "[vo] ransac_threshold must be a finite number, got nan"),
+    ("[vo]\nseed = true\n", "[vo] seed must be a whole number, got true"),
+    ("[training]\nhidden = 0\n", "hidden (0) must be >= 1"),
+    ('correctors = ["drnn", "drnn"]\n', "correctors lists a name twice"),
+    ("training = 5\n", "[training] must be a table of key = value lines, got 5"),
     ('[demo]\nseed = 1\n[[demo.stretch]]\ntrajectory = "04"\nframes = [200, 400]\n',
      "frames 200:400 ask for frames outside the 271 there are (frames 0:271)"),
     ('[demo]\nsed = 1\n', "[demo] unknown key 'sed' (did you mean 'seed'?)"),

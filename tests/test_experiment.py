@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from vodrnn.cli import main
@@ -93,3 +94,19 @@ def test_demo_end_to_end_and_resume(tmp_path, capsys):
     again = json.loads((out / "results.json").read_text())
     assert again["training"]["drnn"]["reused"] is True
     assert again["test_parts"] == results["test_parts"]
+    assert not (out / "dataset").exists()  # streamed: no PNG written
+
+    # the same frames written as PNGs and read back give the same VO logs and the same tables
+    kept = tmp_path / "kept"
+    assert main(["demo", "--out", str(kept), "--config", str(tmp_path / "tiny.toml"), "--workers", "1",
+                 "--keep-dataset"]) == 0
+    assert len(list((kept / "dataset" / "sequences" / "07" / "image_0").glob("*.png"))) == 40
+    from vodrnn.vo.log import VOLog
+    streamed, read_back = VOLog.load(out / "logs" / "07.npz"), VOLog.load(kept / "logs" / "07.npz")
+    np.testing.assert_array_equal(streamed.rotvec, read_back.rotvec)
+    np.testing.assert_array_equal(streamed.moments, read_back.moments)
+    kept_parts = json.loads((kept / "results.json").read_text())["test_parts"]
+    for name, part in results["test_parts"].items():  # the PNG dataset's ground truth went through text
+        for method in ("vo", "drnn", "affine"):
+            for key, value in part[method].items():
+                assert kept_parts[name][method][key] == pytest.approx(value, rel=1e-5, abs=1e-9), (name, method, key)

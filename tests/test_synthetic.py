@@ -92,7 +92,7 @@ def test_nuisances_presets_and_toml(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="unknown key 'radial_k3' \\(did you mean 'radial_k2'\\?\\)"):
         load_nuisances(f)
     f.write_text('noise_shot = "a lot"\n')
-    with pytest.raises(InputError, match="noise_shot must be a number, got 'a lot'"):
+    with pytest.raises(InputError, match='noise_shot must be a finite number, got "a lot"'):
         load_nuisances(f)
     f.write_text("vignetting = -0.5\n")
     with pytest.raises(InputError, match="n.toml: vignetting must be >= 0"):

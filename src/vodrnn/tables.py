@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import math
 import types
 import typing
 from typing import Any, TypeVar
@@ -77,11 +78,13 @@ def convert(value: Any, hint: Any) -> Any:
             raise TypeError(_type_name(hint))
         args = typing.get_args(hint)
         if origin is list or (len(args) == 2 and args[1] is Ellipsis):
-            items = [convert(v, args[0]) for v in value]
+            args = (args[0],) * len(value)
         elif len(value) != len(args):
             raise TypeError(_type_name(hint))
-        else:
+        try:
             items = [convert(v, a) for v, a in zip(value, args)]
+        except TypeError:
+            raise TypeError(_type_name(hint)) from None
         return items if origin is list else tuple(items)
     if hint is bool:
         if not isinstance(value, bool):
@@ -92,8 +95,8 @@ def convert(value: Any, hint: Any) -> Any:
             raise TypeError(_type_name(hint))
         return value
     if hint is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise TypeError(_type_name(hint))
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise TypeError("a finite number")
         return float(value)
     if hint is str:
         if not isinstance(value, str):
@@ -102,6 +105,17 @@ def convert(value: Any, hint: Any) -> Any:
     if hint is Any:
         return value
     raise TypeError(f"unsupported field type {hint!r}")
+
+
+def toml_value(value: Any) -> str:
+    """``value`` as it is written in TOML (``true``, ``"text"``, ``[1, 2]``), for messages."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    return repr(value)
 
 
 def from_table(cls: type[T], data: Any, where: str, section: str = "",
@@ -125,7 +139,7 @@ def from_table(cls: type[T], data: Any, where: str, section: str = "",
         try:
             values[key] = convert(value, hints[key])
         except TypeError as exc:
-            raise InputError(f"{label} {key} must be {exc}, got {value!r}") from None
+            raise InputError(f"{label} {key} must be {exc}, got {toml_value(value)}") from None
     try:
         return cls(**values)
     except (TypeError, ValueError) as exc:  # __post_init__ checks; InputError is a ValueError
