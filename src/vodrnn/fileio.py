@@ -4,9 +4,28 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
+import secrets
 from collections.abc import Iterator
 from pathlib import Path
+
+#: Mode asked for a new file; the process umask takes its bits away, as for ``open(..., "w")``.
+_FILE_MODE = 0o666
+
+
+def _create_temporary(target: Path) -> Path:
+    """Create an empty, uniquely named file next to ``target`` with the mode the umask gives.
+
+    ``tempfile.mkstemp`` creates 0600, and that mode survives the rename: a report or a
+    model would then be readable by its owner alone.  Creating with 0666 lets the kernel
+    apply the umask, with no process-wide ``os.umask`` call (not thread-safe).
+    """
+    while True:
+        tmp = target.parent / f".{target.stem}.{secrets.token_hex(6)}{target.suffix}"
+        try:
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, _FILE_MODE))
+        except FileExistsError:
+            continue
+        return tmp
 
 
 @contextlib.contextmanager
@@ -15,13 +34,12 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
 
     Readers never see a half-written file: an interrupted write leaves the old
     file (or none) in place.  The temporary name keeps the target's suffix so that
-    libraries that choose a format by extension (numpy, matplotlib) behave.
+    libraries that choose a format by extension (numpy, matplotlib) behave.  The
+    file ends with the mode the umask gives (e.g. 0644 under umask 022).
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=target.suffix, dir=target.parent)
-    os.close(fd)
-    tmp_path = Path(tmp)
+    tmp_path = _create_temporary(target)
     try:
         yield tmp_path
         os.replace(tmp_path, target)

@@ -1,0 +1,39 @@
+import os
+import stat
+
+import numpy as np
+import pytest
+
+from vodrnn.fileio import atomic_path, write_text_atomic
+
+
+@pytest.fixture(params=[0o022, 0o027])
+def umask(request):
+    old = os.umask(request.param)
+    yield request.param
+    os.umask(old)
+
+
+def _mode(path):
+    return stat.S_IMODE(path.stat().st_mode)
+
+
+def test_outputs_get_the_mode_the_umask_gives(tmp_path, umask):
+    expected = 0o666 & ~umask
+    text, array = tmp_path / "sub" / "a.txt", tmp_path / "b.npz"
+    write_text_atomic(text, "x\n")
+    with atomic_path(array) as tmp:
+        np.savez(tmp, a=np.zeros(3))
+    assert _mode(text) == expected and _mode(array) == expected
+    write_text_atomic(text, "y\n")  # overwriting keeps it too
+    assert _mode(text) == expected and text.read_text() == "y\n"
+    assert sorted(p.name for p in tmp_path.rglob("*") if p.is_file()) == ["a.txt", "b.npz"]
+
+
+def test_failed_write_leaves_the_old_file_and_no_temporary(tmp_path):
+    target = tmp_path / "a.txt"
+    write_text_atomic(target, "old\n")
+    with pytest.raises(RuntimeError), atomic_path(target) as tmp:
+        tmp.write_text("half")
+        raise RuntimeError
+    assert target.read_text() == "old\n" and list(tmp_path.iterdir()) == [target]
