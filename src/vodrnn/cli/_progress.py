@@ -1,26 +1,109 @@
-"""Progress bars for the command line (the library reports progress through callbacks)."""
+"""Progress output for the command line (the library reports progress through callbacks).
+
+On a terminal, a tqdm bar per item (with its rate, e.g. frames/s).  Anywhere else (a
+log file, a pipe, CI) a plain line when an item starts and one when it ends, with the
+counts and the time: no carriage returns, no escape codes.  Bars and lines appear on
+the first report only, so a command that fails before any work prints none.
+
+A callback may be given a ``message`` (e.g. the optimiser's "converged: mu above 1e10
+at epoch 1094"): the item ends there and says why, instead of a frozen "73% 1094/1500".
+"""
 
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Callable, Iterator
+import sys
+import time
+from collections.abc import Iterator
+from typing import Protocol, TextIO
 
-from tqdm import tqdm
 
-#: The progress callback convention used throughout vodrnn: ``progress(done, total)``.
-ProgressCallback = Callable[[int, int], None]
+class ProgressCallback(Protocol):
+    """``progress(done, total, message=None)``: ``message`` ends the item with that reason."""
+
+    def __call__(self, done: int, total: int, message: str | None = None) -> None: ...
+
+
+def _count(n: int, unit: str) -> str:
+    return f"{n} {unit}" if n == 1 else f"{n} {unit}s"
+
+
+class ItemProgress:
+    """The output of one item (a sequence's VO, a corrector's training): a bar or two lines.
+
+    Parameters
+    ----------
+    desc : what the item is, e.g. "vo 00".
+    unit : what is counted, e.g. "frame".
+    stream : where to write (default: ``sys.stderr``).
+    bar : draw a bar (default: when ``stream`` is a terminal).
+    """
+
+    def __init__(self, desc: str, unit: str = "it", stream: TextIO | None = None,
+                 bar: bool | None = None) -> None:
+        self.desc, self.unit = desc, unit
+        self.stream = sys.stderr if stream is None else stream
+        self.bar_wanted = self.stream.isatty() if bar is None else bar
+        self.done, self.total = 0, 0
+        self.started: float | None = None
+        self.closed = False
+        self._bar = None  # tqdm, created on the first report
+
+    def update(self, done: int, total: int, message: str | None = None) -> None:
+        """Report ``done`` of ``total``; with ``message``, end the item with that reason.
+
+        Reports after the item ended (late ones from a worker process) are ignored.
+        """
+        if self.closed:
+            return
+        if self.started is None:
+            self._start(total)
+        self.done, self.total = done, total
+        if self._bar is not None:
+            if self._bar.total != total:
+                self._bar.total = total
+            self._bar.update(done - self._bar.n)
+        if message is not None or done >= total:
+            self.close(message)
+
+    def _start(self, total: int) -> None:
+        self.started = time.monotonic()
+        if self.bar_wanted:
+            from tqdm import tqdm
+
+            self._bar = tqdm(desc=self.desc, total=total, unit=self.unit, file=self.stream,
+                             dynamic_ncols=True, leave=True)
+        else:
+            self._line(f"started, {_count(total, self.unit)}")
+
+    def close(self, message: str | None = None) -> None:
+        """End the item (again: nothing); an item never reported prints nothing."""
+        if self.closed or self.started is None:
+            self.closed = True
+            return
+        self.closed = True
+        if self._bar is not None:
+            if message is not None:
+                self._bar.total = self._bar.n  # it ended here: not "73%", but the reason
+                self._bar.set_postfix_str(message, refresh=False)
+            self._bar.close()
+            return
+        elapsed = time.monotonic() - self.started
+        state = "done" if self.total > 0 and self.done >= self.total else "stopped at"
+        rate = f" ({self.done / elapsed:.1f} {self.unit}/s)" if self.done and elapsed > 0 else ""  # as tqdm
+        reason = f": {message}" if message else ""
+        self._line(f"{state} {self.done}/{_count(self.total, self.unit)} in {elapsed:.1f} s{rate}{reason}")
+
+    def _line(self, text: str) -> None:
+        print(f"{self.desc}: {text}", file=self.stream, flush=True)
 
 
 @contextlib.contextmanager
-def progress_bar(desc: str, unit: str = "frame") -> Iterator[ProgressCallback]:
-    """Yield a ``progress(done, total)`` callback that drives a tqdm bar (shows rate, e.g. frames/s)."""
-    bar = tqdm(desc=desc, unit=unit, dynamic_ncols=True, leave=True)
+def progress_bar(desc: str, unit: str = "frame", stream: TextIO | None = None
+                 ) -> Iterator[ProgressCallback]:
+    """Yield a ``progress(done, total, message=None)`` callback for one item (see :class:`ItemProgress`)."""
+    item = ItemProgress(desc, unit, stream)
     try:
-        def update(done: int, total: int) -> None:
-            if bar.total != total:
-                bar.total = total
-            bar.update(done - bar.n)
-
-        yield update
+        yield item.update
     finally:
-        bar.close()
+        item.close()

@@ -1,33 +1,41 @@
-"""One tqdm bar per (stage, item) for the long commands (experiment, demo)."""
+"""Progress of the long commands (experiment, demo): one bar or line pair per (stage, item)."""
 
 from __future__ import annotations
 
 import contextlib
 from collections.abc import Iterator
+from typing import Protocol, TextIO
 
-from tqdm import tqdm
-
-from vodrnn.experiment import StageProgress
+from vodrnn.cli._progress import ItemProgress
 
 _UNITS = {"render": "frame", "vo": "frame", "train": "epoch", "report": "step"}
 
 
-@contextlib.contextmanager
-def stage_bars() -> Iterator[StageProgress]:
-    """Yield a ``progress(stage, item, done, total)`` callback drawing a bar per stage and item."""
-    bars: dict[tuple[str, str], tqdm] = {}
+class StageCallback(Protocol):
+    """``progress(stage, item, done, total, message=None)``: ``message`` ends the item with that reason."""
 
-    def update(stage: str, item: str, done: int, total: int) -> None:
-        bar = bars.get((stage, item))
-        if bar is None:
-            bar = bars[(stage, item)] = tqdm(desc=f"{stage} {item}", total=total,
-                                             unit=_UNITS.get(stage, "it"), dynamic_ncols=True)
-        bar.update(done - bar.n)
-        if done >= total:
-            bar.close()
+    def __call__(self, stage: str, item: str, done: int, total: int,
+                 message: str | None = None) -> None: ...
+
+
+@contextlib.contextmanager
+def stage_bars(stream: TextIO | None = None) -> Iterator[StageCallback]:
+    """Yield a stage-progress callback; each (stage, item) gets its own :class:`ItemProgress`.
+
+    Output goes to ``stream`` (default ``sys.stderr``): bars on a terminal, plain lines
+    elsewhere.  Reports of an item that has ended (late ones from a worker process) are ignored.
+    """
+    items: dict[tuple[str, str], ItemProgress] = {}
+
+    def update(stage: str, item: str, done: int, total: int, message: str | None = None) -> None:
+        current = items.get((stage, item))
+        if current is None:
+            current = items[(stage, item)] = ItemProgress(f"{stage} {item}", _UNITS.get(stage, "item"),
+                                                          stream)
+        current.update(done, total, message)
 
     try:
         yield update
     finally:
-        for bar in bars.values():
-            bar.close()
+        for current in items.values():
+            current.close()

@@ -1,0 +1,68 @@
+import io
+
+from vodrnn.cli._progress import progress_bar
+from vodrnn.cli._stages import stage_bars
+
+
+class Terminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def run_stages(stream):
+    with stage_bars(stream) as progress:
+        for seq in ("00", "07"):
+            for done in range(1, 51):
+                progress("vo", seq, done, 50)
+        for epoch in range(1, 1095):
+            progress("train", "drnn", epoch, 1500)
+        progress("train", "drnn", 1094, 1500, message="converged: mu above 1e10 at epoch 1094")
+        progress("train", "drnn", 1094, 1500)  # a late report from the worker: ignored
+        progress("report", "figures", 0, 1)
+        progress("report", "figures", 1, 1)
+
+
+def test_redirected_output_is_plain_lines_per_item():
+    out = io.StringIO()
+    run_stages(out)
+    text = out.getvalue()
+    assert "\r" not in text and "\x1b" not in text
+    lines = text.splitlines()
+    assert [line.split(":")[0] for line in lines] == ["vo 00", "vo 00", "vo 07", "vo 07", "train drnn",
+                                                      "train drnn", "report figures", "report figures"]
+    assert lines[0] == "vo 00: started, 50 frames"
+    assert lines[1].startswith("vo 00: done 50/50 frames in ") and "frame/s" in lines[1]
+    assert lines[5].startswith("train drnn: stopped at 1094/1500 epochs in ")
+    assert lines[5].endswith(": converged: mu above 1e10 at epoch 1094")
+
+
+def test_terminal_bar_ends_with_the_reason_not_a_frozen_percentage():
+    out = Terminal()
+    with progress_bar("train drnn", unit="epoch", stream=out) as progress:
+        for epoch in range(1, 1095):
+            progress(epoch, 1500)
+        progress(1094, 1500, message="converged: mu above 1e10 at epoch 1094")
+    last = out.getvalue().split("\r")[-1]
+    assert "converged: mu above 1e10 at epoch 1094" in last and "1094/1094" in last and "73%" not in last
+
+
+def test_nothing_is_printed_before_the_first_report():
+    for stream in (io.StringIO(), Terminal()):
+        try:
+            with progress_bar("vo", stream=stream), stage_bars(stream):
+                raise ValueError("bad input")
+        except ValueError:
+            pass
+        assert stream.getvalue() == ""
+
+
+def test_an_interrupted_item_says_where_it_stopped():
+    out = io.StringIO()
+    try:
+        with progress_bar("vo 00", stream=out) as progress:
+            progress(3, 10)
+            raise KeyboardInterrupt
+    except KeyboardInterrupt:
+        pass
+    lines = out.getvalue().splitlines()
+    assert len(lines) == 2 and lines[1].startswith("vo 00: stopped at 3/10 frames in ")
