@@ -1,4 +1,5 @@
-"""Shared fixtures: paths to the read-only data in ../shared (skipped where absent)."""
+"""Shared fixtures: the KITTI ground truth the package ships, and paths to the read-only data in
+../shared (tests needing those skip, saying why, where the folder is absent)."""
 
 from __future__ import annotations
 
@@ -21,8 +22,24 @@ def shared_path(*parts: str) -> Path:
 
 @pytest.fixture(scope="session")
 def kitti_poses_dir() -> Path:
-    """Folder of the real KITTI ground-truth poses 00.txt .. 10.txt."""
+    """Folder of the real KITTI ground-truth poses 00.txt .. 10.txt (full text precision)."""
     return shared_path("kitti", "poses")
+
+
+@pytest.fixture(scope="session")
+def shipped_poses_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A folder of 00.txt .. 10.txt written from the KITTI ground truth the package ships.
+
+    For tests that need real KITTI motion but not the text files' last digits (the
+    shipped copy is float32, sub-millimetre); they then run without ../shared.
+    """
+    from vodrnn.datasets.kitti import write_poses
+    from vodrnn.datasets.synthetic.trajectories import KITTI_TRAJECTORIES, load_kitti_trajectory
+
+    folder = tmp_path_factory.mktemp("shipped_poses")
+    for name in KITTI_TRAJECTORIES:
+        write_poses(folder / f"{name}.txt", load_kitti_trajectory(name))
+    return folder
 
 
 @pytest.fixture(scope="session")

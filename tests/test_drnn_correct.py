@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from test_drnn_data import POSES, synthetic_log
+from test_drnn_data import synthetic_log
 
 from vodrnn.cli import main
 from vodrnn.datasets.kitti import read_poses, write_poses
@@ -115,12 +115,11 @@ def test_test_part_starts_at_its_ground_truth_pose():
         part_pairs(log, Part("00", 0.0, 0.001), 101)
 
 
-@pytest.mark.skipif(not POSES.is_dir(), reason=f"KITTI ground truth not found at {POSES}")
-def test_train_and_correct_commands(tmp_path, capsys):
+def test_train_and_correct_commands(tmp_path, capsys, shipped_poses_dir):
     rng = np.random.default_rng(5)
     gt_dir, runs = tmp_path / "poses", tmp_path / "out"
     for seq in ("05", "07"):
-        gt = read_poses(POSES / f"{seq}.txt")[:300]
+        gt = read_poses(shipped_poses_dir / f"{seq}.txt")[:300]
         write_poses(gt_dir / f"{seq}.txt", gt)
         synthetic_log(gt[20:], rng, sequence=seq, first_frame=20).save(runs / "logs" / f"{seq}.npz")
     split = tmp_path / "split.toml"

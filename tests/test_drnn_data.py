@@ -1,24 +1,9 @@
-"""Test helpers (no tests): the shared KITTI ground truth and synthetic VO logs built on it."""
-
-from pathlib import Path
+"""Test helpers (no tests): synthetic VO logs built on a ground truth."""
 
 import numpy as np
 
 from vodrnn.geometry import matrix_to_rotvec, relative_poses
 from vodrnn.vo.log import FrameStatus, VOLog
-
-
-def _shared_poses() -> Path:
-    """``shared/kitti/poses`` beside the repository (``repo/../shared``), or beside its parent
-    for a worktree under ``/work/wt``."""
-    here = Path(__file__).resolve()
-    for root in here.parents[1:4]:
-        if (root / "shared" / "kitti" / "poses").is_dir():
-            return root / "shared" / "kitti" / "poses"
-    return here.parents[2] / "shared" / "kitti" / "poses"
-
-
-POSES = _shared_poses()
 
 
 def synthetic_log(gt, rng, gain=1.016, pitch=2e-4, noise=2e-4, sequence="00", first_frame=0,

@@ -1,13 +1,11 @@
 """The evaluator against published figures and against a plain re-statement of the devkit."""
 
 import bisect
-import json
 
 import numpy as np
 import pytest
 
-from vodrnn.cli import main
-from vodrnn.datasets.kitti import read_pose_file, read_poses, write_poses
+from vodrnn.datasets.kitti import read_pose_file, read_poses
 from vodrnn.evaluation.metrics import Alignment, evaluate
 from vodrnn.geometry import umeyama
 
@@ -111,44 +109,18 @@ def test_indexed_file_skips_frames(kitti_poses_dir, published_results):
     assert ev.frames[0] == 4 and np.allclose(ev.gt[0], np.eye(4), atol=1e-9)
 
 
-def test_perfect_estimate_has_zero_error(kitti_poses_dir):
-    gt = read_poses(kitti_poses_dir / "07.txt")
+def test_perfect_estimate_has_zero_error(shipped_poses_dir):
+    gt = read_poses(shipped_poses_dir / "07.txt")
     for alignment in Alignment:
         m = evaluate(gt, gt, alignment=alignment).metrics
         for key in ("t_rel_percent", "r_rel_deg_per_100m", "ate_m", "rpe_trans_m", "rmse_rot_deg"):
             assert m[key] < 1e-6, (alignment, key)
 
 
-def test_scale_alignment_removes_a_global_scale(kitti_poses_dir):
-    gt = read_poses(kitti_poses_dir / "07.txt")
+def test_scale_alignment_removes_a_global_scale(shipped_poses_dir):
+    gt = read_poses(shipped_poses_dir / "07.txt")
     est = gt.copy()
     est[:, :3, 3] *= 0.37
     assert evaluate(gt, est).metrics["ate_m"] > 10
     for alignment in ("scale", "scale_7dof", "7dof"):
         assert evaluate(gt, est, alignment=alignment).metrics["ate_m"] < 1e-6
-
-
-def test_cli_eval_json_plots_and_errors(tmp_path, kitti_poses_dir, capsys):
-    gt_dir, est_dir = tmp_path / "gt", tmp_path / "est"
-    gt = read_poses(kitti_poses_dir / "04.txt")
-    write_poses(gt_dir / "04.txt", gt)
-    est = gt.copy()
-    est[:, :3, 3] *= 1.02
-    write_poses(est_dir / "04.txt", est)
-    rc = main(["eval", "--gt", str(gt_dir), "--est", str(est_dir), "--json", str(tmp_path / "r.json"),
-               "--plots", str(tmp_path / "plots")])
-    assert rc == 0
-    data = json.loads((tmp_path / "r.json").read_text())
-    assert data["alignment"] == "none"
-    assert set(data["sequences"]) == {"04"}
-    assert data["sequences"]["04"]["t_rel_percent"] == pytest.approx(2.0, abs=0.05)
-    assert data["mean"]["frames"] == 271
-    assert (tmp_path / "plots" / "04_trajectory.png").stat().st_size > 1000
-    assert (tmp_path / "plots" / "04_segments.png").exists()
-
-    capsys.readouterr()
-    (est_dir / "04.txt").write_text("1 2 3\n")
-    assert main(["eval", "--gt", str(gt_dir), "--est", str(est_dir)]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "04.txt:1: 3 columns" in err and "Traceback" not in err
-    assert main(["eval", "--gt", str(gt_dir), "--est", str(tmp_path / "missing")]) == 2

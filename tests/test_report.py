@@ -16,10 +16,10 @@ def drifting(gt, gain):
 
 
 @pytest.fixture
-def parts(kitti_poses_dir):
+def parts(shipped_poses_dir):
     out = []
     for seq in ("07", "10"):
-        gt = read_poses(kitti_poses_dir / f"{seq}.txt")[-200:]
+        gt = read_poses(shipped_poses_dir / f"{seq}.txt")[-200:]
         out.append(PartResult(seq, np.arange(len(gt)), gt,
                               {"vo": drifting(gt, 1.03), "good": drifting(gt, 1.005), "bad": drifting(gt, 1.06)}))
     return out

@@ -2,8 +2,6 @@
 
 import numpy as np
 import pytest
-from test_drnn_data import POSES
-
 from vodrnn.datasets.kitti import read_poses
 from vodrnn.errors import InputError
 from vodrnn.splits import PAPER_SPLIT, Part, get_split, load_split
@@ -12,10 +10,9 @@ from vodrnn.splits import PAPER_SPLIT, Part, get_split, load_split
 TABLE_I = {"00": 1648, "02": 2108, "05": 958, "06": 491, "07": 238, "08": 1348, "09": 706, "10": 919}
 
 
-@pytest.mark.skipif(not POSES.is_dir(), reason=f"KITTI ground truth not found at {POSES}")
-def test_paper_test_parts_have_the_lengths_of_table_one():
+def test_paper_test_parts_have_the_lengths_of_table_one(shipped_poses_dir):
     for part in PAPER_SPLIT.test:
-        poses = read_poses(POSES / f"{part.sequence}.txt")
+        poses = read_poses(shipped_poses_dir / f"{part.sequence}.txt")
         first, stop = part.frame_range(len(poses))
         p = poses[first:stop, :3, 3]
         length = np.linalg.norm(np.diff(p, axis=0), axis=1).sum()

@@ -5,8 +5,11 @@ from __future__ import annotations
 import contextlib
 import os
 import secrets
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
+
+from vodrnn.errors import InputError
 
 #: Mode asked for a new file; the process umask takes its bits away, as for ``open(..., "w")``.
 _FILE_MODE = 0o666
@@ -52,3 +55,37 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
+
+
+def check_writable(path: str | os.PathLike[str], folder: bool = False, label: str = "") -> Path:
+    """Fail now, with one line, if ``path`` could not be written later; returns it as a Path.
+
+    Parameters
+    ----------
+    path : an output file, or with ``folder=True`` an output folder; it and its parents
+        need not exist yet.
+    label : how the user gave it (e.g. ``"--json"``), put before the path in the message.
+
+    Raises
+    ------
+    InputError
+        When ``path`` is a folder where a file is wanted (or the reverse), or the nearest
+        existing parent is not a folder or does not let us create a file (probed with a
+        real temporary file: permissions alone do not tell, e.g. for root or read-only mounts).
+    """
+    target = Path(path)
+    where = f"{label} {target}" if label else str(target)
+    if target.exists() and target.is_dir() != folder:
+        raise InputError(f"{where}: is a {'file' if folder else 'folder'}; give a "
+                         f"{'folder' if folder else 'file name'}")
+    existing = target if folder else target.parent
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise InputError(f"{where}: cannot be written ({existing} is not a folder)")
+    try:
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+    except OSError as exc:
+        raise InputError(f"{where}: cannot be written in {existing} ({exc.strerror})") from None
+    return target

@@ -4,13 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from vodrnn.evaluation.files import evaluate_files, write_json, write_plots
+from vodrnn.evaluation.files import evaluate_files, format_table, write_json, write_plots
 from vodrnn.evaluation.metrics import Alignment
-
-_COLUMNS = [("t_rel_percent", "t_rel[%]"), ("r_rel_deg_per_100m", "r_rel[deg/100m]"),
-            ("ate_m", "ATE[m]"), ("rpe_trans_m", "RPE_t[m]"), ("rpe_rot_deg", "RPE_r[deg]"),
-            ("rmse_rot_deg", "RMSE_rot[deg]"), ("rmse_trans_m", "RMSE_t[m]"),
-            ("distance_m", "dist[m]"), ("frames", "frames")]
+from vodrnn.fileio import check_writable
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -30,13 +26,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.json:  # before the work: a bad output path must not cost the table
+        check_writable(args.json, label="--json")
+    if args.plots:
+        check_writable(args.plots, folder=True, label="--plots")
     result = evaluate_files(args.gt, args.est, args.seqs, args.align)
-    table = result.to_dict()
-    rows = list(table["sequences"].items()) + [("mean", table["mean"])]
-    print(f"alignment: {result.alignment.value}")
-    print("seq   " + " ".join(f"{label:>15}" for _, label in _COLUMNS))
-    for name, metrics in rows:
-        print(f"{name:<5} " + " ".join(f"{metrics[key]:>15.4f}" for key, _ in _COLUMNS))
+    print(format_table(result))
     if args.json:
         write_json(args.json, result)
     if args.plots:

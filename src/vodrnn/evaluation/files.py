@@ -71,6 +71,26 @@ def evaluate_files(gt: PathLike, est: PathLike, seqs: list[str] | None = None,
     return FileEvaluation(alignment=alignment, sequences=results)
 
 
+#: Columns of the terminal table: metric key, heading with its unit.
+TABLE_COLUMNS = (("t_rel_percent", "t_rel [%]"), ("r_rel_deg_per_100m", "r_rel [deg/100m]"),
+                 ("ate_m", "ATE [m]"), ("rpe_trans_m", "RPE_t [m]"), ("rpe_rot_deg", "RPE_r [deg]"),
+                 ("rmse_rot_deg", "RMSE_rot [deg]"), ("rmse_trans_m", "RMSE_t [m]"),
+                 ("distance_m", "distance [m]"), ("frames", "frames"))
+
+
+def format_table(result: FileEvaluation) -> str:
+    """The figures per sequence and their mean as a plain-text table, units in the headings."""
+    table = result.to_dict()
+    width = max(len(label) for _, label in TABLE_COLUMNS) + 1
+    lines = [f"alignment: {result.alignment.value}",
+             "seq   " + "".join(f"{label:>{width}}" for _, label in TABLE_COLUMNS)]
+    for name, metrics in [*table["sequences"].items(), ("mean", table["mean"])]:
+        cells = [f"{metrics[key]:>{width}.0f}" if key == "frames" else f"{metrics[key]:>{width}.4f}"
+                 for key, _ in TABLE_COLUMNS]
+        lines.append(f"{name:<6}" + "".join(cells))
+    return "\n".join(lines)
+
+
 def write_json(path: PathLike, result: FileEvaluation) -> None:
     """Write :meth:`FileEvaluation.to_dict` as indented JSON, atomically."""
     write_text_atomic(path, json.dumps(result.to_dict(), indent=2) + "\n")

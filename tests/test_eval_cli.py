@@ -1,0 +1,73 @@
+"""``vodrnn eval``: bad output paths fail with one line before any work; the table has units."""
+
+import json
+
+import pytest
+
+from vodrnn.cli import main
+from vodrnn.datasets.kitti import read_poses, write_poses
+
+
+@pytest.fixture
+def pair(tmp_path, shipped_poses_dir):
+    gt_dir, est_dir = tmp_path / "gt", tmp_path / "est"
+    gt = read_poses(shipped_poses_dir / "04.txt")
+    write_poses(gt_dir / "04.txt", gt)
+    est = gt.copy()
+    est[:, :3, 3] *= 1.02
+    write_poses(est_dir / "04.txt", est)
+    return ["eval", "--gt", str(gt_dir), "--est", str(est_dir)]
+
+
+def test_table_has_units(pair, capsys):
+    assert main(pair) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == "alignment: none"
+    for heading in ("t_rel [%]", "r_rel [deg/100m]", "ATE [m]", "RMSE_rot [deg]", "distance [m]"):
+        assert heading in out[1]
+    assert out[2].startswith("04") and out[3].startswith("mean") and out[3].split()[-1] == "271"
+
+
+def _one_line_error(capsys, *needles):
+    captured = capsys.readouterr()
+    assert captured.out == ""  # no table before the error
+    assert captured.err.count("\n") == 1 and "Traceback" not in captured.err
+    for needle in needles:
+        assert needle in captured.err
+
+
+def test_json_folder_is_an_error_before_the_table(pair, tmp_path, capsys):
+    assert main(pair + ["--json", str(tmp_path)]) == 2
+    _one_line_error(capsys, "vodrnn eval: error: --json", "is a folder")
+
+
+def test_plots_file_is_an_error_before_the_table(pair, tmp_path, capsys):
+    some_file = tmp_path / "gt" / "04.txt"
+    assert main(pair + ["--plots", str(some_file)]) == 2
+    _one_line_error(capsys, "--plots", "is a file")
+
+
+@pytest.mark.parametrize("where", ["under_a_file", "proc"])
+def test_unwritable_json_path_is_an_error_before_the_table(pair, tmp_path, capsys, where):
+    # a file's "sub-folder" and /proc cannot be written to, even by root (chmod would not stop it)
+    target = tmp_path / "gt" / "04.txt" / "r.json" if where == "under_a_file" else "/proc/vodrnn_r.json"
+    assert main(pair + ["--json", str(target)]) == 2
+    _one_line_error(capsys, "--json", "cannot be written")
+
+
+def test_json_and_plots_in_new_folders(pair, tmp_path):
+    json_path, plots = tmp_path / "new" / "r.json", tmp_path / "new" / "plots"
+    assert main(pair + ["--json", str(json_path), "--plots", str(plots)]) == 0
+    data = json.loads(json_path.read_text())
+    assert data["alignment"] == "none" and set(data["sequences"]) == {"04"}
+    assert data["sequences"]["04"]["t_rel_percent"] == pytest.approx(2.0, abs=0.05)
+    assert data["mean"]["frames"] == 271
+    assert (plots / "04_trajectory.png").stat().st_size > 1000 and (plots / "04_segments.png").exists()
+
+
+def test_bad_estimates_are_one_line_errors(pair, tmp_path, capsys):
+    (tmp_path / "est" / "04.txt").write_text("1 2 3\n")
+    assert main(pair) == 2
+    _one_line_error(capsys, "04.txt:1: 3 columns")
+    assert main(pair[:-1] + [str(tmp_path / "missing")]) == 2
+    _one_line_error(capsys, "missing: not found")
