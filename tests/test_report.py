@@ -4,25 +4,46 @@ import numpy as np
 import pytest
 
 from vodrnn.datasets.kitti import read_poses
-from vodrnn.evaluation.report import PartResult, format_table, increment_errors_deg, write_report
+from vodrnn.errors import InputError
+from vodrnn.evaluation.report import (PAPER_TABLE_I, PartResult, aggregate_results, corrector_label,
+                                      format_aggregate, format_table, increment_errors_deg, write_report)
 from vodrnn.geometry import integrate, matrix_to_rotvec, relative_poses
 
 
-def drifting(gt, gain):
-    """A VO-like trajectory: true directions and lengths, rotation increments times ``gain``."""
+def drifting(gt, gain, noise=0.0, seed=0):
+    """A VO-like trajectory: true directions and lengths, rotation increments times ``gain``
+    plus Gaussian noise [rad] (which cancels when integrated)."""
     rel = relative_poses(gt)
     d = np.einsum("kji,kj->ki", rel[:, :3, :3], rel[:, :3, 3])
-    return integrate(gain * matrix_to_rotvec(rel[:, :3, :3]), d, np.linalg.norm(rel[:, :3, 3], axis=1), gt[0])
+    xi = gain * matrix_to_rotvec(rel[:, :3, :3]) + np.random.default_rng(seed).normal(0, noise, (len(rel), 3))
+    return integrate(xi, d, np.linalg.norm(rel[:, :3, 3], axis=1), gt[0])
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def parts(shipped_poses_dir):
+    """Parts 07 and 10: the last 200 frames (dataset frame numbers), VO and three correctors."""
     out = []
     for seq in ("07", "10"):
-        gt = read_poses(shipped_poses_dir / f"{seq}.txt")[-200:]
-        out.append(PartResult(seq, np.arange(len(gt)), gt,
-                              {"vo": drifting(gt, 1.03), "good": drifting(gt, 1.005), "bad": drifting(gt, 1.06)}))
+        all_gt = read_poses(shipped_poses_dir / f"{seq}.txt")
+        gt = all_gt[-200:]
+        out.append(PartResult(seq, np.arange(len(all_gt) - 200, len(all_gt)), gt,
+                              {"vo": drifting(gt, 1.03), "good": drifting(gt, 1.005), "bad": drifting(gt, 1.06),
+                               "affine": drifting(gt, 1.0, noise=2e-3)},
+                              source=f"rendered along KITTI {seq}" if seq == "07" else ""))
     return out
+
+
+CONFIG = {"name": "t", "split": {"name": "paper"}, "vo": {"detector": "klt"},
+          "scale_source": "camera height above the road"}
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory, parts):
+    tmp_path = tmp_path_factory.mktemp("report")
+    notes = [f"Dataset {tmp_path / 'data'}."]
+    results = write_report(tmp_path, parts, training={"good": {"epochs": 3}}, config=CONFIG, title="t",
+                           notes=notes, skipped={"drnn_moments": "needs feature moments"})
+    return tmp_path, results
 
 
 def test_increment_errors_measure_the_gain(parts):
@@ -32,21 +53,100 @@ def test_increment_errors_measure_the_gain(parts):
     assert np.allclose(err, 0.03 * true, atol=1e-6)
 
 
-def test_report_files_and_verdicts(tmp_path, parts):
-    results = write_report(tmp_path, parts, training={"epochs": 3}, config={"x": 1}, title="t")
-    data = json.loads((tmp_path / "results.json").read_text())
+def test_report_files_and_verdicts(report):
+    folder, results = report
+    data = json.loads((folder / "results.json").read_text())
     assert set(data["test_parts"]) == {"07", "10"}
     p07 = data["test_parts"]["07"]
-    assert set(p07) == {"vo", "good", "bad", "distance_m", "frames"}
-    assert p07["frames"] == 200
+    assert set(p07) == {"vo", "good", "bad", "affine", "distance_m", "frames", "first_frame", "last_frame",
+                        "source"}
+    assert p07["frames"] == 200 and p07["last_frame"] == 1100 and p07["first_frame"] == 901
     assert p07["good"]["rmse_rot_deg"] < p07["vo"]["rmse_rot_deg"] < p07["bad"]["rmse_rot_deg"]
     assert data["summary"]["good"]["parts_rot_improved"] == 2
     assert data["summary"]["bad"]["mean_rot_reduction_percent"] < 0
-    md = (tmp_path / "report.md").read_text()
-    html = (tmp_path / "index.html").read_text()
-    for name in ("07_trajectory.png", "10_increment_error.png", "07_translation_error.png"):
-        assert (tmp_path / "figures" / name).stat().st_size > 1000
+    assert data["skipped"] == {"drnn_moments": "needs feature moments"}
+    md, html = (folder / "report.md").read_text(), (folder / "index.html").read_text()
+    for name in ("07_trajectory.png", "10_errors.png", "07_trajectory_all.png"):
+        assert (folder / "figures" / name).stat().st_size > 1000
         assert f"figures/{name}" in md and f"figures/{name}" in html
-    assert str(tmp_path) not in md + html  # relative paths only
-    assert 'class="better"' in html and 'class="worse"' in html
-    assert "good" in format_table(results)
+    assert str(folder) not in md + html + (folder / "results.json").read_text()  # relative paths only
+    assert "Dataset data." in md
+    assert "<a href='results.json'>" in html and "<a href='report.md'>" in html and "(index.html)" in md
+    assert "class='better'" in html and "class='worse'" in html
+
+
+def test_report_says_what_each_part_and_corrector_is(report):
+    folder, _ = report
+    md = (folder / "report.md").read_text()
+    assert "| 07 | rendered along KITTI 07 | frames 901-1100 | 200 |" in md
+    assert "| 10 | the dataset's own frames | frames 1001-1200 | 200 |" in md
+    assert "Distance: the length of the test part [m]" in md
+    assert "affine map of the rotation increment" in md and " NN " not in md.replace("paper NN", "")
+    assert corrector_label("good") in md  # unknown names get the fallback label
+    assert "VO scale: camera height above the road" in md
+    assert "Not run: drnn_moments: needs feature moments." in md
+    table_good = md.split("## Table I: good")[1].split("## ")[0]
+    assert table_good.count("| **mean** |") == 1
+    assert "| 1.83 | 3.77 |" in table_good and "| 7.02 | 29.06 |" in table_good  # the paper's, 07 and 10
+    assert "| 4.42 | 16.41 |" in table_good  # and their mean
+
+
+def test_gain_from_cancelling_errors_is_stated(report):
+    folder, results = report
+    part = results["test_parts"]["07"]
+    assert part["affine"]["rmse_rot_deg"] < part["vo"]["rmse_rot_deg"]
+    assert part["affine"]["mean_increment_error_deg"] > part["vo"]["mean_increment_error_deg"]
+    md = (folder / "report.md").read_text()
+    sections = {s.split("\n")[0]: s for s in md.split("## Table I: ")[1:]}
+    assert "errors cancelling" in sections["affine against the plain VO"]
+    assert "errors cancelling" not in sections["good against the plain VO"]
+    p10 = results["test_parts"]["10"]
+    assert p10["affine"]["rmse_rot_deg"] > p10["vo"]["rmse_rot_deg"]  # noise beats the short drift here
+    assert p10["affine"]["rmse_trans_m"] > p10["vo"]["rmse_trans_m"]
+    assert results["summary"]["affine"]["parts_gain_from_cancelling"] == 1
+    assert "part 07: lower rotation RMSE" in sections["affine against the plain VO"]
+    assert "part 07: lower RMSE but a worse per-frame orientation error" in format_table(results)
+
+
+def test_trajectories_show_the_vo_and_the_best_corrector(report, tmp_path, parts):
+    folder, _ = report
+    md = (folder / "report.md").read_text()
+    assert "the VO and good (the largest mean translation RMSE reduction)" in md
+    write_report(tmp_path / "b", parts[:1], {}, {"split": {"name": "demo"}}, trajectory_correctors=["bad", "good"])
+    md_b = (tmp_path / "b" / "report.md").read_text()
+    assert "the VO and bad, good;" in md_b and "5.03" not in md_b and "paper" not in md_b
+    with pytest.raises(InputError, match="nope"):
+        write_report(tmp_path / "c", parts[:1], {}, {}, trajectory_correctors=["nope"])
+
+
+def test_terminal_table_has_units_and_a_mean_row(report):
+    _, results = report
+    text = format_table(results)
+    lines = text.splitlines()
+    assert lines[0] == "good: " + corrector_label("good")
+    header = next(line for line in lines if "rot corr [deg]" in line)
+    assert "trans VO [m]" in header and "dist [m]" in header
+    assert any(line.split()[0] == "mean" for line in lines)
+    assert "drnn_moments: not run (needs feature moments)" in text
+
+
+def test_aggregate_gives_mean_and_spread(report):
+    _, results = report
+    other = json.loads(json.dumps(results))
+    other["test_parts"]["07"]["good"]["rmse_rot_deg"] += 2.0
+    agg = aggregate_results({"seed 0": results, "seed 1": other})
+    cell = agg["test_parts"]["07"]["good"]["rmse_rot_deg"]
+    assert cell["mean"] == pytest.approx(results["test_parts"]["07"]["good"]["rmse_rot_deg"] + 1.0)
+    assert cell["sd"] == pytest.approx(np.sqrt(2.0)) and cell["n"] == 2
+    assert agg["test_parts"]["10"]["vo"]["rmse_rot_deg"]["sd"] == 0.0
+    text = format_aggregate(agg)
+    assert "seed 0, seed 1" in text and "rot corr [deg]" in text and f"({np.sqrt(2.0):4.2f})" in text
+    del other["test_parts"]["10"]
+    with pytest.raises(InputError, match="seed 1"):
+        aggregate_results({"seed 0": results, "seed 1": other})
+
+
+def test_paper_table_is_the_papers():
+    assert PAPER_TABLE_I["00"] == (5.03, 15.22, 23.35, 94.19, 1648)
+    assert PAPER_TABLE_I["10"] == (7.02, 29.06, 23.85, 160.56, 919)
+    assert sorted(PAPER_TABLE_I) == ["00", "02", "05", "06", "07", "08", "09", "10"]

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 import matplotlib
 
@@ -17,8 +18,8 @@ from vodrnn.fileio import atomic_path  # noqa: E402
 
 PathLike = str | os.PathLike[str]
 
-#: Colours per trajectory name, so that a figure set reads the same everywhere.
-_GT_STYLE = {"color": "black", "linestyle": "--", "linewidth": 1.2, "zorder": 10}  # on top
+#: The ground truth: a wide light band under the estimates, so that one lying on it stays visible.
+_GT_STYLE = {"color": "0.72", "linewidth": 4.0, "zorder": 0, "solid_capstyle": "round"}
 
 
 def _save(fig: plt.Figure, path: PathLike) -> None:
@@ -28,12 +29,17 @@ def _save(fig: plt.Figure, path: PathLike) -> None:
 
 
 def plot_trajectories(path: PathLike, gt: NDArray[np.float64],
-                      estimates: Mapping[str, NDArray[np.float64]], title: str = "") -> None:
-    """Top view (x right, z forward) of the ground truth and named estimates, poses (N, 4, 4) [m]."""
+                      estimates: Mapping[str, NDArray[np.float64]], title: str = "",
+                      colours: Mapping[str, str] | None = None) -> None:
+    """Top view (x right, z forward) of the ground truth and named estimates, poses (N, 4, 4) [m].
+
+    ``colours`` maps an estimate's name to a matplotlib colour (default: the colour cycle).
+    """
+    colours = colours or {}
     fig, ax = plt.subplots(figsize=(6, 6))
     ax.plot(gt[:, 0, 3], gt[:, 2, 3], label="ground truth", **_GT_STYLE)
     for name, T in estimates.items():
-        ax.plot(T[:, 0, 3], T[:, 2, 3], label=name, linewidth=1.2)
+        ax.plot(T[:, 0, 3], T[:, 2, 3], label=name, linewidth=1.4, color=colours.get(name))
     ax.plot(gt[0, 0, 3], gt[0, 2, 3], "ko", markersize=4, label="start")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("z [m]")
@@ -66,18 +72,33 @@ def plot_segment_errors(path: PathLike, segments: Mapping[str, SegmentErrors], t
     _save(fig, path)
 
 
-def plot_error_over_frames(path: PathLike, frames: NDArray[np.int64],
-                           errors: Mapping[str, NDArray[np.float64]], ylabel: str,
-                           title: str = "", log: bool = False) -> None:
-    """One error curve per name against the frame index (e.g. translation error [m])."""
-    fig, ax = plt.subplots(figsize=(8, 3.2))
-    for name, err in errors.items():
-        ax.plot(frames[: len(err)], err, label=name, linewidth=1.0)
-    ax.set_xlabel("frame")
-    ax.set_ylabel(ylabel)
-    if log:
-        ax.set_yscale("log")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(title)
+@dataclass(frozen=True)
+class ErrorPanel:
+    """One axis of :func:`plot_errors_over_frames`: named curves against dataset frame numbers."""
+
+    frames: NDArray[np.int64]
+    errors: Mapping[str, NDArray[np.float64]]
+    ylabel: str
+    log: bool = False
+
+
+def plot_errors_over_frames(path: PathLike, panels: Sequence[ErrorPanel], title: str = "",
+                            colours: Sequence[str] | None = None) -> None:
+    """Stacked error axes sharing the frame axis (the dataset's frame numbers).
+
+    ``colours``: one matplotlib colour per curve of a panel, in its order (default: the cycle).
+    """
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.9 * len(panels)), sharex=True, squeeze=False)
+    for ax, panel in zip(axes[:, 0], panels):
+        for i, (name, err) in enumerate(panel.errors.items()):
+            ax.plot(panel.frames[: len(err)], err, label=name, linewidth=1.0,
+                    color=colours[i] if colours else None)
+        ax.set_ylabel(panel.ylabel)
+        if panel.log:
+            ax.set_yscale("log")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[-1, 0].set_xlabel("dataset frame")
+    axes[0, 0].set_title(title)
+    fig.tight_layout()
     _save(fig, path)

@@ -3,14 +3,17 @@
 Input is one :class:`PartResult` per test part (a stretch of a sequence with its
 ground truth and the trajectories of the plain VO and of every corrector).  Output,
 in one folder with relative paths only (so it can be moved): ``results.json``,
-``report.md``, ``index.html`` and ``figures/*.png``.
+``report.md``, ``index.html`` and ``figures/*.png``.  :func:`format_table` is the
+terminal version of Table I; :func:`aggregate_results` and :func:`format_aggregate`
+give the mean and spread of several runs (e.g. world seeds).
 """
 
 from __future__ import annotations
 
-import html
 import json
 import os
+import re
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,7 +22,10 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import uniform_filter1d
 
+from vodrnn.errors import InputError
+from vodrnn.evaluation import pages
 from vodrnn.evaluation.metrics import evaluate
+from vodrnn.evaluation.pages import Block, Cell, Figures, Heading, Paragraph, Table
 from vodrnn.fileio import write_text_atomic
 from vodrnn.geometry import matrix_to_rotvec, relative_poses
 
@@ -27,7 +33,37 @@ PathLike = str | os.PathLike[str]
 
 #: The figures of Table I and beyond, per trajectory.
 PART_KEYS = ("rmse_rot_deg", "rmse_trans_m", "t_rel_percent", "r_rel_deg_per_100m")
+#: Mean per-frame error of the rotation increments [deg], per trajectory.
+INCREMENT_KEY = "mean_increment_error_deg"
 BASELINE = "vo"
+
+#: What each registered corrector is, for people (keys: :data:`vodrnn.drnn.correctors.CORRECTORS`).
+CORRECTOR_LABELS = {
+    "drnn": "DRNN, the paper's network (11-30-3, min-max scaling)",
+    "drnn_robust": "DRNN with robust input scaling",
+    "drnn3": "DRNN on the rotation increment alone (3-30-3)",
+    "drnn_drift": "DRNN with the drift-aware objective (windows of 10 and 50 frames)",
+    "affine": "affine map of the rotation increment (least squares, no network)",
+    "affine_robust": "affine map of the rotation increment (Cauchy loss, no network)",
+}
+
+#: Table I of H. Wagih, M. Osman, M. I. Awad, S. Hammad, "Drift Reduction for Monocular
+#: Visual Odometry of Intelligent Vehicles using Feedforward Neural Networks" (the paper
+#: vodrnn follows; ``paper/drift_reduction_vo_drnn.tex``): per test part of the paper split,
+#: (rotation RMSE NN, VO [deg], translation RMSE NN, VO [m], distance [m]).
+PAPER_TABLE_I: dict[str, tuple[float, float, float, float, float]] = {
+    "00": (5.03, 15.22, 23.35, 94.19, 1648), "02": (8.34, 23.73, 39.65, 93.46, 2108),
+    "05": (3.2, 12.44, 8.05, 45.36, 958), "06": (3.79, 15.26, 6.96, 49.88, 491),
+    "07": (1.83, 3.77, 4.08, 5.44, 238), "08": (6.88, 16.8, 35.86, 81.72, 1348),
+    "09": (2.08, 7.11, 10.34, 29.66, 706), "10": (7.02, 29.06, 23.85, 160.56, 919),
+}
+#: The split name whose parts are the paper's (its Table I is shown beside ours).
+PAPER_SPLIT_NAME = "paper"
+
+
+def corrector_label(name: str) -> str:
+    """A short description of a corrector for people; unknown names are said to be so."""
+    return CORRECTOR_LABELS.get(name, "a corrector vodrnn has no description of")
 
 
 @dataclass(frozen=True)
@@ -41,18 +77,21 @@ class PartResult:
     gt : (N, 4, 4) ground-truth T_wc of those frames [m].
     trajectories : name -> (N, 4, 4) estimated T_wc; ``"vo"`` is the plain VO, the
         others are corrected trajectories (all start at ``gt[0]``).
+    source : where the sequence comes from, for people (e.g. "synthetic, rendered along
+        KITTI 00 frames 3300:3750"); empty when it is the dataset's own.
     """
 
     name: str
     frames: NDArray[np.int64]
     gt: NDArray[np.float64]
     trajectories: dict[str, NDArray[np.float64]]
+    source: str = ""
 
 
 def increment_errors_deg(gt: NDArray[np.float64], est: NDArray[np.float64]) -> NDArray[np.float64]:
     """Per-frame incremental orientation error [deg]: angle of ``R_rel,gt^T R_rel,est`` (N-1,)."""
-    rg, re = relative_poses(gt)[:, :3, :3], relative_poses(est)[:, :3, :3]
-    return np.degrees(np.linalg.norm(matrix_to_rotvec(np.swapaxes(rg, 1, 2) @ re), axis=1))
+    rg, re_ = relative_poses(gt)[:, :3, :3], relative_poses(est)[:, :3, :3]
+    return np.degrees(np.linalg.norm(matrix_to_rotvec(np.swapaxes(rg, 1, 2) @ re_), axis=1))
 
 
 def translation_errors_m(gt: NDArray[np.float64], est: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -61,15 +100,21 @@ def translation_errors_m(gt: NDArray[np.float64], est: NDArray[np.float64]) -> N
 
 
 def part_metrics(part: PartResult) -> dict[str, Any]:
-    """``{"vo": {PART_KEYS...}, "<corrector>": {...}, "distance_m": ..., "frames": ...}``."""
+    """The figures of one part.
+
+    ``{"vo": {PART_KEYS..., INCREMENT_KEY}, "<corrector>": {...}, "distance_m": length of
+    the part [m], "frames": count, "first_frame"/"last_frame": dataset frame numbers,
+    "source": ...}``.
+    """
+    if not part.trajectories:
+        raise ValueError(f"test part {part.name} has no trajectory")
     out: dict[str, Any] = {}
-    ev = None
     for name, traj in part.trajectories.items():
         ev = evaluate(part.gt, traj)
         out[name] = {key: ev.metrics[key] for key in PART_KEYS}
-    assert ev is not None, "a part needs at least one trajectory"
-    out["distance_m"] = ev.metrics["distance_m"]
-    out["frames"] = int(ev.metrics["frames"])
+        out[name][INCREMENT_KEY] = float(np.mean(increment_errors_deg(part.gt, traj)))
+    out.update(distance_m=ev.metrics["distance_m"], frames=int(ev.metrics["frames"]),
+               first_frame=int(part.frames[0]), last_frame=int(part.frames[-1]), source=part.source)
     return out
 
 
@@ -78,149 +123,389 @@ def reduction_percent(before: float, after: float) -> float:
     return 100.0 * (before - after) / before if before > 0 else float("nan")
 
 
+def cancelling(part: Mapping[str, Any], corrector: str) -> bool:
+    """True when the corrector's integrated errors beat the VO's but its per-frame ones do not.
+
+    A lower rotation or translation RMSE with a higher mean incremental orientation error:
+    the corrector's per-frame errors partly cancel when integrated, they are not smaller.
+    """
+    c, v = part[corrector], part[BASELINE]
+    better = c["rmse_rot_deg"] < v["rmse_rot_deg"] or c["rmse_trans_m"] < v["rmse_trans_m"]
+    return bool(better and c[INCREMENT_KEY] > v[INCREMENT_KEY])
+
+
 def summary(test_parts: dict[str, dict[str, Any]], correctors: list[str]) -> dict[str, dict[str, float]]:
     """Per corrector: mean reductions of rotation and translation RMSE and parts improved."""
     out = {}
     for c in correctors:
         rot = [reduction_percent(p[BASELINE]["rmse_rot_deg"], p[c]["rmse_rot_deg"]) for p in test_parts.values()]
         tra = [reduction_percent(p[BASELINE]["rmse_trans_m"], p[c]["rmse_trans_m"]) for p in test_parts.values()]
+        inc = [reduction_percent(p[BASELINE][INCREMENT_KEY], p[c][INCREMENT_KEY]) for p in test_parts.values()]
         out[c] = {"mean_rot_reduction_percent": float(np.mean(rot)),
                   "mean_trans_reduction_percent": float(np.mean(tra)),
+                  "mean_increment_reduction_percent": float(np.mean(inc)),
                   "parts_rot_improved": int(sum(r > 0 for r in rot)),
                   "parts_trans_improved": int(sum(t > 0 for t in tra)),
+                  "parts_increment_improved": int(sum(i > 0 for i in inc)),
+                  "parts_gain_from_cancelling": int(sum(cancelling(p, c) for p in test_parts.values())),
                   "parts": len(rot)}
     return out
 
 
-def _figures(folder: Path, part: PartResult) -> dict[str, str]:
+def best_corrector(summ: Mapping[str, Mapping[str, float]]) -> str | None:
+    """The corrector with the largest mean translation RMSE reduction (None without correctors)."""
+    return max(summ, key=lambda c: summ[c]["mean_trans_reduction_percent"]) if summ else None
+
+
+# --- figures -------------------------------------------------------------------------------------
+
+_VO_COLOUR = "tab:red"
+_CORRECTOR_COLOURS = ("tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown", "tab:cyan",
+                      "tab:olive", "tab:pink", "tab:gray")
+
+
+def _colours(names: list[str]) -> dict[str, str]:
+    """One colour per trajectory, the same in every figure of the report."""
+    out = {BASELINE: _VO_COLOUR}
+    others = [n for n in names if n != BASELINE]
+    out.update({n: _CORRECTOR_COLOURS[i % len(_CORRECTOR_COLOURS)] for i, n in enumerate(others)})
+    return out
+
+
+def _frames_text(p: Mapping[str, Any]) -> str:
+    return f"frames {p['first_frame']}-{p['last_frame']}"
+
+
+def _figures(folder: Path, part: PartResult, shown: list[str], colours: dict[str, str]
+             ) -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
+    """Draw a part's figures; returns (images shown, figures linked), as (label, relative path)."""
     from vodrnn.evaluation import plots  # matplotlib is slow to import: only when drawing
 
-    rel = {"trajectory": f"figures/{part.name}_trajectory.png",
-           "translation_error": f"figures/{part.name}_translation_error.png",
-           "increment_error": f"figures/{part.name}_increment_error.png"}
-    plots.plot_trajectories(folder / rel["trajectory"], part.gt, part.trajectories,
-                            title=f"test part of sequence {part.name}")
-    plots.plot_error_over_frames(folder / rel["translation_error"], part.frames,
-                                 {n: translation_errors_m(part.gt, T) for n, T in part.trajectories.items()},
-                                 ylabel="translation error [m]", title=f"sequence {part.name}")
-    # 25-frame running means: six raw per-frame curves on one axis are unreadable
-    errors = {n: increment_errors_deg(part.gt, T) for n, T in part.trajectories.items()}
-    plots.plot_error_over_frames(folder / rel["increment_error"], part.frames[1:],
-                                 {f"{n} (mean {e.mean():.4f})": uniform_filter1d(e, 25, mode="nearest")
-                                  for n, e in errors.items()},
-                                 ylabel="incremental orientation error [deg]",
-                                 title=f"sequence {part.name}: per-frame error, 25-frame running mean",
-                                 log=True)
-    return rel
+    where = f"sequence {part.name}, test part {part.frames[0]}-{part.frames[-1]}"
+    selected = {n: part.trajectories[n] for n in [BASELINE, *shown]}
+    rel = {"trajectory": f"figures/{part.name}_trajectory.png", "errors": f"figures/{part.name}_errors.png"}
+    plots.plot_trajectories(folder / rel["trajectory"], part.gt, selected, title=where, colours=colours)
+    trans = {n: translation_errors_m(part.gt, T) for n, T in selected.items()}
+    inc = {n: increment_errors_deg(part.gt, T) for n, T in selected.items()}
+    # 25-frame running means of the increments' errors: raw per-frame curves are unreadable
+    panels = [plots.ErrorPanel(part.frames, {f"{n} (RMSE {np.sqrt(np.mean(e ** 2)):.2f} m)": e
+                                             for n, e in trans.items()}, "position error [m]"),
+              plots.ErrorPanel(part.frames[1:], {f"{n} (mean {e.mean():.4f} deg)": uniform_filter1d(e, 25, mode="nearest")
+                                                 for n, e in inc.items()},
+                               "incremental orientation\nerror [deg], 25-frame mean", log=True)]
+    plots.plot_errors_over_frames(folder / rel["errors"], panels, title=where, colours=[colours[n] for n in selected])
+    images = [("trajectory (top view)", rel["trajectory"]),
+              ("position error and incremental orientation error", rel["errors"])]
+    linked = []
+    if len(part.trajectories) > len(selected):
+        rel_all = f"figures/{part.name}_trajectory_all.png"
+        plots.plot_trajectories(folder / rel_all, part.gt, part.trajectories,
+                                title=f"{where}: every corrector", colours=colours)
+        linked.append(("trajectories of every corrector", rel_all))
+    return images, linked
 
 
-def _table_rows(test_parts: dict[str, dict[str, Any]], corrector: str) -> list[list[str]]:
-    rows = []
+# --- content ----------------------------------------------------------------------------------
+
+def _pct(value: float) -> str:
+    return f"{value:+.0f} %"
+
+
+def _verdict(value: float) -> str:
+    return "better" if value > 0 else "worse"
+
+
+def _table_i(test_parts: dict[str, dict[str, Any]], corrector: str, paper: bool) -> Table:
+    """Table I of one corrector against the VO, a mean row, and the paper's figures if asked."""
+    header = ["Seq.", "frames", "Rotation corr. [deg]", "Rotation VO [deg]", "reduction"]
+    header += ["paper NN [deg]", "paper VO [deg]"] if paper else []
+    header += ["Translation corr. [m]", "Translation VO [m]", "reduction"]
+    header += ["paper NN [m]", "paper VO [m]"] if paper else []
+    header += ["Distance [m]"] + (["paper distance [m]"] if paper else [])
+    rows, columns = [], []
     for name, p in test_parts.items():
         c, v = p[corrector], p[BASELINE]
-        rows.append([name, f"{c['rmse_rot_deg']:.2f}", f"{v['rmse_rot_deg']:.2f}",
-                     f"{reduction_percent(v['rmse_rot_deg'], c['rmse_rot_deg']):+.0f} %",
-                     f"{c['rmse_trans_m']:.2f}", f"{v['rmse_trans_m']:.2f}",
-                     f"{reduction_percent(v['rmse_trans_m'], c['rmse_trans_m']):+.0f} %",
-                     f"{p['distance_m']:.0f}"])
-    return rows
+        numbers = [c["rmse_rot_deg"], v["rmse_rot_deg"], c["rmse_trans_m"], v["rmse_trans_m"], p["distance_m"]]
+        columns.append(numbers)
+        rows.append(_table_row(name, _frames_text(p).removeprefix("frames "), numbers,
+                               PAPER_TABLE_I.get(name) if paper else None, paper))
+    mean = np.mean(np.array(columns), axis=0)
+    paper_mean = None
+    if paper:
+        known = [PAPER_TABLE_I[n] for n in test_parts if n in PAPER_TABLE_I]
+        paper_mean = tuple(np.mean(known, axis=0)) if known else None
+    rows.append(_table_row("mean", "", list(mean), paper_mean, paper, mean_row=True))
+    return Table(tuple(header), tuple(rows),
+                 caption="RMSE of the rotation and of the position over the test part, no alignment; "
+                         "Distance: the length of the test part [m]. Reduction: how much lower the "
+                         "corrected RMSE is than the VO's (in the mean row: of the mean RMSEs)."
+                         + (" paper: Table I of Wagih, Osman et al. (its DRNN and VO on real KITTI)."
+                            if paper else ""))
 
 
-TABLE_HEADER = ["Seq.", "Rotation NN [deg]", "Rotation VO [deg]", "reduction",
-                "Translation NN [m]", "Translation VO [m]", "reduction", "Distance [m]"]
+def _table_row(name: str, frames: str, numbers: list[float], paper_row: tuple | None, paper: bool,
+               mean_row: bool = False) -> tuple[Cell, ...]:
+    rot_c, rot_v, tra_c, tra_v, dist = numbers
+    kind = "mean" if mean_row else ""
+    red_r, red_t = reduction_percent(rot_v, rot_c), reduction_percent(tra_v, tra_c)
+
+    def paper_cells(*idx: int) -> list[Cell]:
+        if not paper:
+            return []
+        return [Cell(f"{paper_row[i]:.2f}" if i < 4 else f"{paper_row[i]:.0f}", "paper") if paper_row
+                else Cell("-", "paper") for i in idx]
+
+    return tuple([Cell(name, kind), Cell(frames, kind), Cell(f"{rot_c:.2f}", kind), Cell(f"{rot_v:.2f}", kind),
+                  Cell(_pct(red_r), _verdict(red_r)), *paper_cells(0, 1),
+                  Cell(f"{tra_c:.2f}", kind), Cell(f"{tra_v:.2f}", kind), Cell(_pct(red_t), _verdict(red_t)),
+                  *paper_cells(2, 3), Cell(f"{dist:.0f}", kind), *paper_cells(4)])
 
 
-def _markdown(title: str, test_parts: dict, summ: dict, figures: dict, correctors: list[str],
-              notes: list[str]) -> str:
-    lines = [f"# {title}", ""]
-    lines += notes + [""] if notes else []
-    lines += ["## Summary", "",
-              "| corrector | mean rotation RMSE reduction | mean translation RMSE reduction | "
-              "parts with lower rotation RMSE | parts with lower translation RMSE |",
-              "| --- | --- | --- | --- | --- |"]
+def _parts_table(test_parts: dict[str, dict[str, Any]]) -> Table:
+    rows = [(Cell(name), Cell(p.get("source") or "the dataset's own frames", "text"),
+             Cell(_frames_text(p)), Cell(str(p["frames"])), Cell(f"{p['distance_m']:.0f}"))
+            for name, p in test_parts.items()]
+    return Table(("Seq.", "source", "dataset frames", "frame count", "length [m]"), tuple(rows),
+                 caption="The test parts: frame numbers of the dataset's sequence; length driven along "
+                         "the ground truth (the Distance of Table I).")
+
+
+def _summary_table(summ: dict[str, dict[str, float]]) -> Table:
+    rows = []
     for c, s in summ.items():
-        lines.append(f"| {c} | {s['mean_rot_reduction_percent']:+.1f} % | "
-                     f"{s['mean_trans_reduction_percent']:+.1f} % | {s['parts_rot_improved']}/{s['parts']} | "
-                     f"{s['parts_trans_improved']}/{s['parts']} |")
+        n = s["parts"]
+        rows.append((Cell(c), Cell(corrector_label(c), "text"),
+                     Cell(f"{s['mean_rot_reduction_percent']:+.1f} %", _verdict(s["mean_rot_reduction_percent"])),
+                     Cell(f"{s['mean_trans_reduction_percent']:+.1f} %",
+                          _verdict(s["mean_trans_reduction_percent"])),
+                     Cell(f"{s['mean_increment_reduction_percent']:+.1f} %",
+                          _verdict(s["mean_increment_reduction_percent"])),
+                     Cell(f"{s['parts_rot_improved']}/{n}"), Cell(f"{s['parts_trans_improved']}/{n}"),
+                     Cell(f"{s['parts_increment_improved']}/{n}")))
+    return Table(("corrector", "what it is", "rotation RMSE reduction", "translation RMSE reduction",
+                  "per-frame error reduction", "parts better: rotation", "translation", "per-frame"),
+                 tuple(rows),
+                 caption="Reductions: mean over the test parts of how much lower the corrected figure is "
+                         "than the VO's. Per-frame error: mean incremental orientation error.")
+
+
+def _cancelling_note(test_parts: dict[str, dict[str, Any]], corrector: str) -> list[Block]:
+    """One paragraph naming every part where the corrector's integrated gain comes from cancelling."""
+    items = []
+    for name, p in test_parts.items():
+        if not cancelling(p, corrector):
+            continue
+        c, v = p[corrector], p[BASELINE]
+        gains = [f"rotation RMSE {c['rmse_rot_deg']:.2f} against {v['rmse_rot_deg']:.2f} deg"
+                 if c["rmse_rot_deg"] < v["rmse_rot_deg"] else "",
+                 f"translation RMSE {c['rmse_trans_m']:.2f} against {v['rmse_trans_m']:.2f} m"
+                 if c["rmse_trans_m"] < v["rmse_trans_m"] else ""]
+        items.append(f"part {name}: lower {' and '.join(g for g in gains if g)}, but a mean per-frame "
+                     f"orientation error of {c[INCREMENT_KEY]:.4f} against {v[INCREMENT_KEY]:.4f} deg")
+    if not items:
+        return []
+    return [Paragraph(f"Worse per-frame error than the VO where the RMSE is better ({'; '.join(items)}): "
+                      f"on {'this part' if len(items) == 1 else 'these parts'} the integrated gain comes "
+                      f"from errors cancelling, not from better rotation increments.", kind="warning")]
+
+
+def _relative_paths(value: Any, folder: Path) -> Any:
+    """``value`` with every absolute path in its strings made relative to ``folder`` (recursively)."""
+    if isinstance(value, str):
+        def rel(match: re.Match[str]) -> str:
+            path, tail = match.group(1), match.group(2)
+            return os.path.relpath(path, folder) + tail
+        return re.sub(r"(?<![\w.:/])(/[^\s'\"<>,;()]*[^\s'\"<>,;().])([.,;)]?)", rel, value)
+    if isinstance(value, dict):
+        return {k: _relative_paths(v, folder) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_relative_paths(v, folder) for v in value]
+    return value
+
+
+def _header(config: dict[str, Any], correctors: list[str], skipped: Mapping[str, str],
+            notes: list[str], with_index: bool) -> list[Block]:
+    split = config.get("split")
+    split_name = split.get("name") if isinstance(split, dict) else split
+    vo = config.get("vo") if isinstance(config.get("vo"), dict) else {}
+    scale = config.get("scale_source") or vo.get("scale_source")
+    facts = [f"configuration '{config['name']}'" if config.get("name") else "",
+             f"split '{split_name}'" if split_name else "",
+             f"VO detector {vo['detector']}" if vo.get("detector") else "",
+             f"VO scale: {scale}" if scale else "",
+             f"vodrnn {config['version']}" if config.get("version") else ""]
+    links = [("results.json", "results.json"), ("report.md", "report.md")]
+    if with_index:
+        links.append(("index.html", "index.html"))
+    blocks: list[Block] = [Paragraph("; ".join(f for f in facts if f) + ". Files:", tuple(links))]
+    blocks += [Paragraph(n) for n in notes]
+    if correctors:
+        blocks.append(Paragraph("Correctors: " + "; ".join(f"{c}: {corrector_label(c)}" for c in correctors)
+                                + ". Every corrector changes the VO's rotation increments only; the "
+                                  "translations are the VO's."))
+    if skipped:
+        blocks.append(Paragraph("Not run: " + "; ".join(f"{c}: {reason}" for c, reason in skipped.items()) + "."))
+    return blocks
+
+
+def _content(test_parts: dict, summ: dict, figures: dict, correctors: list[str], shown: list[str],
+             config: dict[str, Any], skipped: Mapping[str, str], notes: list[str], markdown: bool) -> list[Block]:
+    split = config.get("split")
+    paper = (split.get("name") if isinstance(split, dict) else split) == PAPER_SPLIT_NAME
+    blocks = _header(config, correctors, skipped, notes, with_index=markdown)
+    blocks += [Heading("Test parts"), _parts_table(test_parts)]
+    if summ:
+        blocks += [Heading("Summary"), _summary_table(summ)]
     for c in correctors:
-        lines += ["", f"## Table I: {c} (NN) against the plain VO", "",
-                  "| " + " | ".join(TABLE_HEADER) + " |", "|" + " --- |" * len(TABLE_HEADER)]
-        lines += ["| " + " | ".join(r) + " |" for r in _table_rows(test_parts, c)]
-    lines += ["", "## Figures", ""]
-    for name, fig in figures.items():
-        lines += [f"### Sequence {name}", "",
-                  f"![trajectory]({fig['trajectory']})", "",
-                  f"![translation error]({fig['translation_error']})", "",
-                  f"![incremental orientation error]({fig['increment_error']})", ""]
-    return "\n".join(lines) + "\n"
-
-
-def _html(title: str, test_parts: dict, summ: dict, figures: dict, correctors: list[str],
-          notes: list[str]) -> str:
-    e = html.escape
-
-    def table(header: list[str], rows: list[list[str]]) -> str:
-        head = "".join(f"<th>{e(h)}</th>" for h in header)
-        body = "".join("<tr>" + "".join(f"<td>{e(c)}</td>" for c in r) + "</tr>" for r in rows)
-        return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
-
-    def verdict(value: float) -> str:
-        return "better" if value > 0 else "worse"
-
-    parts = [f"<h1>{e(title)}</h1>"] + [f"<p>{e(n)}</p>" for n in notes]
-    summ_rows = [[c, f"{s['mean_rot_reduction_percent']:+.1f} %", f"{s['mean_trans_reduction_percent']:+.1f} %",
-                  f"{s['parts_rot_improved']}/{s['parts']}", f"{s['parts_trans_improved']}/{s['parts']}"]
-                 for c, s in summ.items()]
-    parts += ["<h2>Summary</h2>", table(["corrector", "mean rotation RMSE reduction",
-                                         "mean translation RMSE reduction", "parts with lower rotation RMSE",
-                                         "parts with lower translation RMSE"], summ_rows)]
-    for c in correctors:
-        rows = _table_rows(test_parts, c)
-        rendered = table(TABLE_HEADER, rows)
-        for r in rows:  # colour the reduction cells: green where the correction helped
-            for cell in (r[3], r[6]):
-                rendered = rendered.replace(f"<td>{e(cell)}</td>",
-                                            f'<td class="{verdict(float(cell.split()[0]))}">{e(cell)}</td>', 1)
-        parts += [f"<h2>Table I: {e(c)} (NN) against the plain VO</h2>", rendered]
-    parts.append("<h2>Figures</h2>")
-    for name, fig in figures.items():
-        parts.append(f"<h3>Sequence {e(name)}</h3><div class='figs'>" + "".join(
-            f"<img src='{e(src)}' alt='{e(kind)}'>" for kind, src in fig.items()) + "</div>")
-    style = ("body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em}"
-             "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #ccc;padding:4px 8px;"
-             "text-align:right}th{background:#f3f3f3}.better{background:#d9f2d9}.worse{background:#f8d7d7}"
-             ".figs img{max-width:100%;margin:4px 0}")
-    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{e(title)}</title>"
-            f"<style>{style}</style></head><body>{''.join(parts)}</body></html>\n")
+        blocks += [Heading(f"Table I: {c} against the plain VO"), Paragraph(f"{c}: {corrector_label(c)}."),
+                   _table_i(test_parts, c, paper), *_cancelling_note(test_parts, c)]
+    blocks.append(Heading("Figures"))
+    drawn = ", ".join(shown) if shown else "no corrector"
+    why = " (the largest mean translation RMSE reduction)" if len(shown) == 1 and shown[0] == best_corrector(summ) else ""
+    blocks.append(Paragraph(f"Drawn: the ground truth (grey band), the VO and {drawn}{why}; a figure with every "
+                            "corrector is linked below each part. Frame axes: the dataset's frame numbers."))
+    for name, (images, linked) in figures.items():
+        p = test_parts[name]
+        blocks += [Heading(f"Sequence {name}, {_frames_text(p)} ({p['distance_m']:.0f} m)", 3),
+                   Figures(tuple(images), tuple(linked))]
+    return blocks
 
 
 def write_report(folder: PathLike, parts: list[PartResult], training: dict[str, Any],
                  config: dict[str, Any], title: str = "vodrnn experiment",
-                 notes: list[str] | None = None) -> dict[str, Any]:
-    """Write ``results.json``, ``report.md``, ``index.html`` and the figures; return the results dict."""
+                 notes: list[str] | None = None, *, skipped: Mapping[str, str] | None = None,
+                 trajectory_correctors: Sequence[str] | None = None) -> dict[str, Any]:
+    """Write ``results.json``, ``report.md``, ``index.html`` and the figures; return the results dict.
+
+    Parameters
+    ----------
+    folder : the report folder; every path written in the report is relative to it.
+    parts : the test parts, each with the same trajectories (``"vo"`` and the correctors).
+    training : per corrector, its training record (stored in results.json).
+    config : the experiment configuration as a dict; used: ``name``, ``split`` (its ``name``:
+        "paper" puts the paper's Table I beside ours), ``vo.detector``, ``scale_source``
+        (or ``vo.scale_source``: where the VO's translation scale comes from), ``version``.
+    notes : sentences for the header (absolute paths in them are made relative).
+    skipped : corrector -> why it was not run, listed in the header.
+    trajectory_correctors : the correctors drawn in the main figures beside the VO (default:
+        the one with the largest mean translation RMSE reduction); every corrector is drawn
+        in a linked figure per part.
+    """
     folder = Path(folder)
+    config = _relative_paths(config, folder.resolve())
+    notes = _relative_paths(list(notes or []), folder.resolve())
+    skipped = dict(skipped or {})
     test_parts = {p.name: part_metrics(p) for p in parts}
     correctors = [n for n in parts[0].trajectories if n != BASELINE] if parts else []
     summ = summary(test_parts, correctors)
-    figures = {p.name: _figures(folder, p) for p in parts}
-    results = {"test_parts": test_parts, "summary": summ, "training": training, "config": config}
+    if trajectory_correctors is None:
+        best = best_corrector(summ)
+        shown = [best] if best else []
+    else:
+        shown = list(trajectory_correctors)
+        unknown = [c for c in shown if c not in correctors]
+        if unknown:
+            raise InputError(f"trajectory_correctors {unknown}: not among the correctors {correctors}")
+    colours = _colours([BASELINE, *correctors])
+    figures = {p.name: _figures(folder, p, shown, colours) for p in parts}
+    results = {"test_parts": test_parts, "summary": summ, "training": training, "config": config,
+               "skipped": skipped}
     write_text_atomic(folder / "results.json", json.dumps(results, indent=2, default=float) + "\n")
-    notes = notes or []
-    write_text_atomic(folder / "report.md", _markdown(title, test_parts, summ, figures, correctors, notes))
-    write_text_atomic(folder / "index.html", _html(title, test_parts, summ, figures, correctors, notes))
+    for name, markdown in (("report.md", True), ("index.html", False)):
+        blocks = _content(test_parts, summ, figures, correctors, shown, config, skipped, notes, markdown)
+        render = pages.to_markdown if markdown else pages.to_html
+        write_text_atomic(folder / name, render(title, blocks))
     return results
 
 
-def format_table(results: dict[str, Any]) -> str:
-    """Plain-text Table I of every corrector (for the terminal)."""
+# --- terminal tables -----------------------------------------------------------------------------
+
+def _columns(cells: Sequence[str], widths: Sequence[int]) -> str:
+    return "  " + " ".join(f"{c:>{w}}" for c, w in zip(cells, widths))
+
+
+def format_table(results: Mapping[str, Any]) -> str:
+    """Plain-text Table I of every corrector (for the terminal), units in the headings."""
     test_parts = results["test_parts"]
+    heads = ["seq", "frames", "rot corr [deg]", "rot VO [deg]", "red.", "trans corr [m]", "trans VO [m]",
+             "red.", "dist [m]"]
     lines = []
     for c, s in results["summary"].items():
-        lines.append(f"{c}: rotation RMSE {s['mean_rot_reduction_percent']:+.1f} %, translation RMSE "
-                     f"{s['mean_trans_reduction_percent']:+.1f} % (mean reduction; "
-                     f"{s['parts_rot_improved']}/{s['parts']} parts better in rotation)")
-        lines.append("  " + "  ".join(f"{h:>12}" for h in ["seq", "rot NN", "rot VO", "red.",
-                                                            "trans NN", "trans VO", "red.", "dist"]))
-        for r in _table_rows(test_parts, c):
-            lines.append("  " + "  ".join(f"{v:>12}" for v in r))
+        rows = [[cell.text for cell in r] for r in _table_i(test_parts, c, paper=False).rows]
+        widths = [max(len(r[i]) for r in [heads, *rows]) for i in range(len(heads))]
+        lines += ["", f"{c}: {corrector_label(c)}",
+                  f"  mean reduction of the rotation RMSE {s['mean_rot_reduction_percent']:+.1f} %, of the "
+                  f"translation RMSE {s['mean_trans_reduction_percent']:+.1f} % "
+                  f"({s['parts_rot_improved']}/{s['parts']} parts better in rotation, "
+                  f"{s['parts_trans_improved']}/{s['parts']} in translation)",
+                  _columns(heads, widths), *(_columns(r, widths) for r in rows)]
+        flagged = [name for name, p in test_parts.items() if cancelling(p, c)]
+        if flagged:
+            lines.append(f"  {'part' if len(flagged) == 1 else 'parts'} {', '.join(flagged)}: lower RMSE but a worse per-frame orientation error than the "
+                         f"VO: the integrated gain comes from errors cancelling")
+    skipped = results.get("skipped") or {}
+    lines += [f"{c}: not run ({reason})" for c, reason in skipped.items()]
+    return "\n".join(lines).lstrip("\n")
+
+
+# --- several runs ------------------------------------------------------------------------------
+
+def _mean_sd(values: list[float]) -> dict[str, float]:
+    """Mean and sample standard deviation (n - 1; 0 for a single value)."""
+    arr = np.asarray(values, dtype=np.float64)
+    return {"mean": float(arr.mean()), "sd": float(arr.std(ddof=1)) if arr.size > 1 else 0.0, "n": int(arr.size)}
+
+
+def aggregate_results(runs: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """Mean and spread of several ``results.json`` documents of the same parts and correctors.
+
+    Parameters
+    ----------
+    runs : label (e.g. "seed 0") -> a results dict as :func:`write_report` returns it.
+
+    Returns
+    -------
+    ``{"runs": [labels], "test_parts": {part: {"distance_m": {mean, sd, n}, "<trajectory>":
+    {"rmse_rot_deg": {mean, sd, n}, ...}}}, "summary": {corrector: {key: {mean, sd, n}}}}``;
+    sd is the sample standard deviation over the runs.
+    """
+    if not runs:
+        raise InputError("no results to aggregate")
+    docs = list(runs.values())
+    first = docs[0]
+    for label, doc in runs.items():
+        if list(doc["test_parts"]) != list(first["test_parts"]) or list(doc["summary"]) != list(first["summary"]):
+            raise InputError(f"results {label!r}: other test parts or correctors than {next(iter(runs))!r}")
+    trajectories = [BASELINE, *first["summary"]]
+    keys = [*PART_KEYS, INCREMENT_KEY]
+    out: dict[str, Any] = {"runs": list(runs), "test_parts": {}, "summary": {}}
+    for part, p in first["test_parts"].items():
+        row: dict[str, Any] = {"distance_m": _mean_sd([d["test_parts"][part]["distance_m"] for d in docs]),
+                               "first_frame": p.get("first_frame"), "last_frame": p.get("last_frame")}
+        for t in trajectories:
+            row[t] = {k: _mean_sd([d["test_parts"][part][t][k] for d in docs]) for k in keys if k in p[t]}
+        out["test_parts"][part] = row
+    for c, s in first["summary"].items():
+        out["summary"][c] = {k: _mean_sd([d["summary"][c][k] for d in docs]) for k in s}
+    return out
+
+
+def format_aggregate(agg: Mapping[str, Any]) -> str:
+    """Table I per corrector as ``mean (sd)`` over the runs, units in the headings."""
+    heads = ["seq", "rot corr [deg]", "rot VO [deg]", "trans corr [m]", "trans VO [m]", "dist [m]"]
+    width = 17
+    lines = [f"runs: {', '.join(map(str, agg['runs']))} (mean and sample standard deviation over them)"]
+    for c, s in agg["summary"].items():
+        rot, tra = s["mean_rot_reduction_percent"], s["mean_trans_reduction_percent"]
+        lines += ["", f"{c}: {corrector_label(c)}",
+                  f"  mean reduction of the rotation RMSE {rot['mean']:+.1f} % (sd {rot['sd']:.1f}), of the "
+                  f"translation RMSE {tra['mean']:+.1f} % (sd {tra['sd']:.1f}); parts better in rotation "
+                  f"{s['parts_rot_improved']['mean']:.1f} of {s['parts']['mean']:.0f} on average",
+                  "  " + "".join(f"{h:>{width}}" for h in heads)]
+        for part, row in agg["test_parts"].items():
+            cells = [row[c]["rmse_rot_deg"], row[BASELINE]["rmse_rot_deg"], row[c]["rmse_trans_m"],
+                     row[BASELINE]["rmse_trans_m"]]
+            lines.append("  " + f"{part:>{width}}" + "".join(f"{m['mean']:>9.2f} ({m['sd']:4.2f})".rjust(width)
+                                                           for m in cells)
+                         + f"{row['distance_m']['mean']:>{width}.0f}")
     return "\n".join(lines)
