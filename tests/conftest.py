@@ -49,6 +49,30 @@ def real_snippet() -> Path:
 
 
 @pytest.fixture(scope="session")
+def kitti_snippet(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A KITTI-layout root holding sequence 06, for tests that need images but not real ones.
+
+    The real snippet of ../shared where present; otherwise its first frames rendered as
+    synthetic KITTI along the shipped ground truth of 06 (skipped, saying why, without EGL).
+    """
+    real = SHARED / "kitti" / "real_snippet"
+    if real.is_dir():
+        return real
+    from vodrnn.datasets.kitti import kitti_camera
+    from vodrnn.datasets.synthetic import (DEFAULT, RendererUnavailableError, load_kitti_trajectory,
+                                           require_renderer, write_sequence)
+
+    try:
+        require_renderer()
+    except RendererUnavailableError as exc:
+        pytest.skip(f"{real} is absent and its synthetic stand-in cannot be rendered: {exc}")
+    root = tmp_path_factory.mktemp("synthetic_snippet")
+    calibration, size = kitti_camera("06")
+    write_sequence(root, "06", load_kitti_trajectory("06"), calibration, size, DEFAULT, seed=0, frames=range(8))
+    return root
+
+
+@pytest.fixture(scope="session")
 def published_results() -> Path:
     """Folder of trajectories published by others on KITTI."""
     return shared_path("reference", "published_results")

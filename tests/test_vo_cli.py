@@ -16,7 +16,8 @@ from vodrnn.vo.pipeline import MonocularVO
 
 
 @pytest.fixture()
-def small_root(real_snippet, tmp_path):
+def small_root(kitti_snippet, tmp_path):
+    real_snippet = kitti_snippet  # real frames where ../shared has them, else synthetic ones
     """A copy of the first 6 frames of the snippet, as sequences 06 and 16."""
     root = tmp_path / "kitti"
     for name in ("06", "16"):
