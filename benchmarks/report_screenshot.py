@@ -7,8 +7,9 @@ so the labels are the real ones.  Look at the PNGs it writes:
 
     python benchmarks/report_screenshot.py --out /tmp/report_shot [--split paper|demo]
 
-Writes OUT/report/ (results.json, report.md, index.html, figures/) and OUT/index.png
-(the whole page) and prints the time taken with the load average.
+Writes OUT/seed_N/ (results.json, report.md, index.html, figures/) for seeds 0 1 2, the
+report over the seeds in OUT/ (mean and spread), the screenshots OUT/seed_0.png and
+OUT/spread.png (whole pages), and prints the time taken with the load average.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from vodrnn.datasets.synthetic.trajectories import load_kitti_trajectory
-from vodrnn.evaluation.report import PartResult, format_table, write_report
+from vodrnn.evaluation.report import PartResult, format_aggregate, format_table, write_aggregate_report, write_report
 from vodrnn.geometry import integrate, matrix_to_rotvec, relative_poses
 
 CHROMIUM = "/usr/bin/chromium"
@@ -76,19 +77,24 @@ def main() -> None:
     ap.add_argument("--height", type=int, default=6000, help="screenshot height [px]")
     args = ap.parse_args()
     t0 = time.perf_counter()
-    report = args.out / "report"
     config = {"name": "screenshot", "split": {"name": args.split}, "vo": {"detector": "klt"},
               "scale_source": "ground truth (paper protocol)", "version": "test"}
-    results = write_report(report, synthetic_parts(), training={}, config=config,
-                           title="vodrnn report screenshot (synthetic results)",
-                           notes=[f"Dataset {report.resolve().parent / 'dataset'}."],
-                           skipped={"drnn_moments": "needs feature moments, which trajectories lack"})
+    runs = {}
+    for seed in (0, 1, 2):
+        runs[f"seed {seed}"] = write_report(
+            args.out / f"seed_{seed}", synthetic_parts(seed), training={}, config=config,
+            title=f"vodrnn report screenshot (synthetic results, seed {seed})",
+            notes=[f"Dataset {args.out.resolve() / 'dataset'}."],
+            skipped={"drnn_moments": "needs feature moments, which trajectories lack"})
+    agg = write_aggregate_report(args.out, runs, links={label: f"seed_{label[-1]}/index.html" for label in runs})
     t1 = time.perf_counter()
-    screenshot(report / "index.html", args.out / "index.png", height=args.height)
+    screenshot(args.out / "seed_0" / "index.html", args.out / "seed_0.png", height=args.height)
+    screenshot(args.out / "index.html", args.out / "spread.png", height=2500)
     t2 = time.perf_counter()
-    print(format_table(results))
-    print(f"report in {t1 - t0:.1f} s, screenshot in {t2 - t1:.1f} s (load average "
-          f"{', '.join(f'{x:.2f}' for x in os.getloadavg())}): {args.out / 'index.png'}")
+    print(format_table(runs["seed 0"]))
+    print(format_aggregate(agg))
+    print(f"reports in {t1 - t0:.1f} s, screenshots in {t2 - t1:.1f} s (load average "
+          f"{', '.join(f'{x:.2f}' for x in os.getloadavg())}): {args.out / 'seed_0.png'}, {args.out / 'spread.png'}")
 
 
 if __name__ == "__main__":

@@ -6,7 +6,8 @@ import pytest
 from vodrnn.datasets.kitti import read_poses
 from vodrnn.errors import InputError
 from vodrnn.evaluation.report import (PAPER_TABLE_I, PartResult, aggregate_results, corrector_label,
-                                      format_aggregate, format_table, increment_errors_deg, write_report)
+                                      format_aggregate, format_table, increment_errors_deg, write_aggregate_report,
+                                      write_report)
 from vodrnn.geometry import integrate, matrix_to_rotvec, relative_poses
 
 
@@ -150,3 +151,14 @@ def test_paper_table_is_the_papers():
     assert PAPER_TABLE_I["00"] == (5.03, 15.22, 23.35, 94.19, 1648)
     assert PAPER_TABLE_I["10"] == (7.02, 29.06, 23.85, 160.56, 919)
     assert sorted(PAPER_TABLE_I) == ["00", "02", "05", "06", "07", "08", "09", "10"]
+
+
+def test_aggregate_report_links_the_runs(report, tmp_path):
+    _, results = report
+    agg = write_aggregate_report(tmp_path, {"seed 0": results, "seed 1": results},
+                                 links={"seed 0": "seed_0/index.html"})
+    md, html = (tmp_path / "report.md").read_text(), (tmp_path / "index.html").read_text()
+    assert json.loads((tmp_path / "summary.json").read_text())["runs"] == ["seed 0", "seed 1"] == agg["runs"]
+    assert "[seed 0](seed_0/index.html)" in md and "<a href='summary.json'>" in html
+    cell = results["test_parts"]["07"]["good"]["rmse_rot_deg"]
+    assert f"| {cell:.2f} (sd 0.00) |" in md.split("## Table I: good")[1]

@@ -509,3 +509,58 @@ def format_aggregate(agg: Mapping[str, Any]) -> str:
                                                            for m in cells)
                          + f"{row['distance_m']['mean']:>{width}.0f}")
     return "\n".join(lines)
+
+
+def _ms(cell: Mapping[str, float], digits: int = 2, unit: str = "", sign: str = "") -> str:
+    """``mean unit (sd ...)``; ``sign="+"`` shows the sign of the mean (reductions)."""
+    return f"{cell['mean']:{sign}.{digits}f}{unit} (sd {cell['sd']:.{digits}f})"
+
+
+def write_aggregate_report(folder: PathLike, runs: Mapping[str, Mapping[str, Any]],
+                           links: Mapping[str, str] | None = None,
+                           title: str = "vodrnn experiment over several runs") -> dict[str, Any]:
+    """Write ``summary.json``, ``report.md`` and ``index.html``: Table I as mean (sd) over ``runs``.
+
+    Parameters
+    ----------
+    folder : output folder.
+    runs : label (e.g. "seed 0") -> results dict, as for :func:`aggregate_results`.
+    links : label -> path of that run's own report, relative to ``folder`` (e.g. "seed_0/index.html").
+
+    Returns
+    -------
+    The aggregate (:func:`aggregate_results`).
+    """
+    folder = Path(folder)
+    agg = aggregate_results(runs)
+    links = dict(links or {})
+    blocks: list[Block] = [
+        Paragraph(f"{len(agg['runs'])} runs ({', '.join(agg['runs'])}): mean and sample standard deviation "
+                  f"(sd) over them." + (" Their reports:" if links else ""),
+                  tuple((label, links[label]) for label in agg["runs"] if label in links)),
+        Paragraph("Files:", (("summary.json", "summary.json"), ("report.md", "report.md"))),
+        Heading("Summary")]
+    rows = [(Cell(c), Cell(corrector_label(c), "text"),
+             Cell(_ms(s["mean_rot_reduction_percent"], 1, " %", "+"), _verdict(s["mean_rot_reduction_percent"]["mean"])),
+             Cell(_ms(s["mean_trans_reduction_percent"], 1, " %", "+"),
+                  _verdict(s["mean_trans_reduction_percent"]["mean"])),
+             Cell(f"{s['parts_rot_improved']['mean']:.1f}/{s['parts']['mean']:.0f}"))
+            for c, s in agg["summary"].items()]
+    blocks.append(Table(("corrector", "what it is", "rotation RMSE reduction", "translation RMSE reduction",
+                         "parts better in rotation (mean)"), tuple(rows)))
+    for c in agg["summary"]:
+        part_rows = tuple(
+            (Cell(name), Cell(f"{p['first_frame']}-{p['last_frame']}"),
+             Cell(_ms(p[c]["rmse_rot_deg"])), Cell(_ms(p[BASELINE]["rmse_rot_deg"])),
+             Cell(_ms(p[c]["rmse_trans_m"])), Cell(_ms(p[BASELINE]["rmse_trans_m"])),
+             Cell(f"{p['distance_m']['mean']:.0f}"))
+            for name, p in agg["test_parts"].items())
+        blocks += [Heading(f"Table I: {c} against the plain VO"), Paragraph(f"{c}: {corrector_label(c)}."),
+                   Table(("Seq.", "frames", "Rotation corr. [deg]", "Rotation VO [deg]", "Translation corr. [m]",
+                          "Translation VO [m]", "Distance [m]"), part_rows,
+                         caption="RMSE over the test part: mean (sd) over the runs; Distance: the length of the "
+                                 "test part [m].")]
+    write_text_atomic(folder / "summary.json", json.dumps(agg, indent=2) + "\n")
+    write_text_atomic(folder / "report.md", pages.to_markdown(title, blocks))
+    write_text_atomic(folder / "index.html", pages.to_html(title, blocks))
+    return agg
