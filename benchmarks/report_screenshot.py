@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from vodrnn.datasets.synthetic.trajectories import load_kitti_trajectory
-from vodrnn.evaluation.report import PartResult, format_aggregate, format_table, write_aggregate_report, write_report
+from vodrnn.evaluation.report import (PartResult, format_aggregate, format_table, write_aggregate_report,
+                                      write_report)
 from vodrnn.geometry import integrate, matrix_to_rotvec, relative_poses
 
 CHROMIUM = "/usr/bin/chromium"
@@ -79,22 +80,24 @@ def main() -> None:
     t0 = time.perf_counter()
     config = {"name": "screenshot", "split": {"name": args.split}, "vo": {"detector": "klt"},
               "scale_source": "ground truth (paper protocol)", "version": "test"}
-    runs = {}
+    runs, links = {}, {}
     for seed in (0, 1, 2):
+        links[f"seed {seed}"] = f"seed_{seed}/index.html"
         runs[f"seed {seed}"] = write_report(
             args.out / f"seed_{seed}", synthetic_parts(seed), training={}, config=config,
             title=f"vodrnn report screenshot (synthetic results, seed {seed})",
             notes=[f"Dataset {args.out.resolve() / 'dataset'}."],
             skipped={"drnn_moments": "needs feature moments, which trajectories lack"})
-    agg = write_aggregate_report(args.out, runs, links={label: f"seed_{label[-1]}/index.html" for label in runs})
+    agg = write_aggregate_report(args.out, runs, links=links)
     t1 = time.perf_counter()
     screenshot(args.out / "seed_0" / "index.html", args.out / "seed_0.png", height=args.height)
     screenshot(args.out / "index.html", args.out / "spread.png", height=2500)
     t2 = time.perf_counter()
     print(format_table(runs["seed 0"]))
     print(format_aggregate(agg))
-    print(f"reports in {t1 - t0:.1f} s, screenshots in {t2 - t1:.1f} s (load average "
-          f"{', '.join(f'{x:.2f}' for x in os.getloadavg())}): {args.out / 'seed_0.png'}, {args.out / 'spread.png'}")
+    load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    print(f"reports in {t1 - t0:.1f} s, screenshots in {t2 - t1:.1f} s (load average {load}): "
+          f"{args.out / 'seed_0.png'}, {args.out / 'spread.png'}")
 
 
 if __name__ == "__main__":

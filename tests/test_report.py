@@ -6,8 +6,8 @@ import pytest
 from vodrnn.datasets.kitti import read_poses
 from vodrnn.errors import InputError
 from vodrnn.evaluation.report import (PAPER_TABLE_I, PartResult, aggregate_results, corrector_label,
-                                      format_aggregate, format_table, increment_errors_deg, write_aggregate_report,
-                                      write_report)
+                                      format_aggregate, format_table, increment_errors_deg,
+                                      write_aggregate_report, write_report)
 from vodrnn.geometry import integrate, matrix_to_rotvec, relative_poses
 
 
@@ -113,7 +113,8 @@ def test_trajectories_show_the_vo_and_the_best_corrector(report, tmp_path, parts
     folder, _ = report
     md = (folder / "report.md").read_text()
     assert "the VO and good (the largest mean translation RMSE reduction)" in md
-    write_report(tmp_path / "b", parts[:1], {}, {"split": {"name": "demo"}}, trajectory_correctors=["bad", "good"])
+    write_report(tmp_path / "b", parts[:1], {}, {"split": {"name": "demo"}},
+                 trajectory_correctors=["bad", "good"])
     md_b = (tmp_path / "b" / "report.md").read_text()
     assert "the VO and bad, good;" in md_b and "5.03" not in md_b and "paper" not in md_b
     with pytest.raises(InputError, match="nope"):

@@ -190,10 +190,11 @@ def _figures(folder: Path, part: PartResult, shown: list[str], colours: dict[str
     # 25-frame running means of the increments' errors: raw per-frame curves are unreadable
     panels = [plots.ErrorPanel(part.frames, {f"{n} (RMSE {np.sqrt(np.mean(e ** 2)):.2f} m)": e
                                              for n, e in trans.items()}, "position error [m]"),
-              plots.ErrorPanel(part.frames[1:], {f"{n} (mean {e.mean():.4f} deg)": uniform_filter1d(e, 25, mode="nearest")
-                                                 for n, e in inc.items()},
+              plots.ErrorPanel(part.frames[1:], {f"{n} (mean {e.mean():.4f} deg)":
+                                                 uniform_filter1d(e, 25, mode="nearest") for n, e in inc.items()},
                                "incremental orientation\nerror [deg], 25-frame mean", log=True)]
-    plots.plot_errors_over_frames(folder / rel["errors"], panels, title=where, colours=[colours[n] for n in selected])
+    plots.plot_errors_over_frames(folder / rel["errors"], panels, title=where,
+                                  colours=[colours[n] for n in selected])
     images = [("trajectory (top view)", rel["trajectory"]),
               ("position error and incremental orientation error", rel["errors"])]
     linked = []
@@ -344,12 +345,14 @@ def _header(config: dict[str, Any], correctors: list[str], skipped: Mapping[str,
                                 + ". Every corrector changes the VO's rotation increments only; the "
                                   "translations are the VO's."))
     if skipped:
-        blocks.append(Paragraph("Not run: " + "; ".join(f"{c}: {reason}" for c, reason in skipped.items()) + "."))
+        blocks.append(Paragraph("Not run: " + "; ".join(f"{c}: {reason}" for c, reason in skipped.items())
+                                + "."))
     return blocks
 
 
 def _content(test_parts: dict, summ: dict, figures: dict, correctors: list[str], shown: list[str],
-             config: dict[str, Any], skipped: Mapping[str, str], notes: list[str], markdown: bool) -> list[Block]:
+             config: dict[str, Any], skipped: Mapping[str, str], notes: list[str], markdown: bool
+             ) -> list[Block]:
     split = config.get("split")
     paper = (split.get("name") if isinstance(split, dict) else split) == PAPER_SPLIT_NAME
     blocks = _header(config, correctors, skipped, notes, with_index=markdown)
@@ -361,7 +364,8 @@ def _content(test_parts: dict, summ: dict, figures: dict, correctors: list[str],
                    _table_i(test_parts, c, paper), *_cancelling_note(test_parts, c)]
     blocks.append(Heading("Figures"))
     drawn = ", ".join(shown) if shown else "no corrector"
-    why = " (the largest mean translation RMSE reduction)" if len(shown) == 1 and shown[0] == best_corrector(summ) else ""
+    best = len(shown) == 1 and shown[0] == best_corrector(summ)
+    why = " (the largest mean translation RMSE reduction)" if best else ""
     blocks.append(Paragraph(f"Drawn: the ground truth (grey band), the VO and {drawn}{why}; a figure with every "
                             "corrector is linked below each part. Frame axes: the dataset's frame numbers."))
     for name, (images, linked) in figures.items():
@@ -441,8 +445,9 @@ def format_table(results: Mapping[str, Any]) -> str:
                   _columns(heads, widths), *(_columns(r, widths) for r in rows)]
         flagged = [name for name, p in test_parts.items() if cancelling(p, c)]
         if flagged:
-            lines.append(f"  {'part' if len(flagged) == 1 else 'parts'} {', '.join(flagged)}: lower RMSE but a worse per-frame orientation error than the "
-                         f"VO: the integrated gain comes from errors cancelling")
+            lines.append(f"  {'part' if len(flagged) == 1 else 'parts'} {', '.join(flagged)}: lower RMSE but a "
+                         f"worse per-frame orientation error than the VO: the integrated gain comes from "
+                         f"errors cancelling")
     skipped = results.get("skipped") or {}
     lines += [f"{c}: not run ({reason})" for c, reason in skipped.items()]
     return "\n".join(lines).lstrip("\n")
@@ -541,7 +546,8 @@ def write_aggregate_report(folder: PathLike, runs: Mapping[str, Mapping[str, Any
         Paragraph("Files:", (("summary.json", "summary.json"), ("report.md", "report.md"))),
         Heading("Summary")]
     rows = [(Cell(c), Cell(corrector_label(c), "text"),
-             Cell(_ms(s["mean_rot_reduction_percent"], 1, " %", "+"), _verdict(s["mean_rot_reduction_percent"]["mean"])),
+             Cell(_ms(s["mean_rot_reduction_percent"], 1, " %", "+"),
+                  _verdict(s["mean_rot_reduction_percent"]["mean"])),
              Cell(_ms(s["mean_trans_reduction_percent"], 1, " %", "+"),
                   _verdict(s["mean_trans_reduction_percent"]["mean"])),
              Cell(f"{s['parts_rot_improved']['mean']:.1f}/{s['parts']['mean']:.0f}"))
