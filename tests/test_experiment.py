@@ -84,7 +84,7 @@ def test_demo_end_to_end_and_resume(tmp_path, capsys):
     assert results["training"]["drnn"]["samples"] > 15
     assert (out / "figures" / "07_trajectory.png").is_file()
     html = (out / "index.html").read_text()
-    assert "src='figures/10_increment_error.png'" in html and "src='/" not in html  # relative links
+    assert "src='figures/10_errors.png'" in html and "src='/" not in html  # relative links
 
     stamp = (out / "logs" / "07.npz").stat().st_mtime_ns
     assert main(["demo", "--out", str(out), "--config", str(tmp_path / "tiny.toml"), "--workers", "1"]) == 0
