@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from vodrnn.datasets.synthetic.trajectories import load_kitti_trajectory
-from vodrnn.evaluation.report import (PartResult, format_aggregate, format_table, write_aggregate_report,
-                                      write_report)
+from vodrnn.evaluation.report import PartResult, format_table, write_report
+from vodrnn.evaluation.spread import format_aggregate, write_aggregate_report
 from vodrnn.geometry import integrate, matrix_to_rotvec, relative_poses
 
 CHROMIUM = "/usr/bin/chromium"

@@ -5,9 +5,9 @@ import pytest
 
 from vodrnn.datasets.kitti import read_poses
 from vodrnn.errors import InputError
-from vodrnn.evaluation.report import (PAPER_TABLE_I, PartResult, aggregate_results, corrector_label,
-                                      format_aggregate, format_table, increment_errors_deg,
-                                      write_aggregate_report, write_report)
+from vodrnn.evaluation.report import (PAPER_TABLE_I, PartResult, corrector_label, format_table,
+                                      increment_errors_deg, write_report)
+from vodrnn.evaluation.spread import aggregate_results, format_aggregate, write_aggregate_report
 from vodrnn.geometry import integrate, matrix_to_rotvec, relative_poses
 
 

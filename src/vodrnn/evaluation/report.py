@@ -4,8 +4,8 @@ Input is one :class:`PartResult` per test part (a stretch of a sequence with its
 ground truth and the trajectories of the plain VO and of every corrector).  Output,
 in one folder with relative paths only (so it can be moved): ``results.json``,
 ``report.md``, ``index.html`` and ``figures/*.png``.  :func:`format_table` is the
-terminal version of Table I; :func:`aggregate_results` and :func:`format_aggregate`
-give the mean and spread of several runs (e.g. world seeds).
+terminal version of Table I; :mod:`vodrnn.evaluation.spread` gives the mean and
+spread of several runs (e.g. world seeds).
 """
 
 from __future__ import annotations
@@ -212,7 +212,8 @@ def _pct(value: float) -> str:
     return f"{value:+.0f} %"
 
 
-def _verdict(value: float) -> str:
+def verdict(value: float) -> str:
+    """The HTML class of a reduction [%]: "better" above 0, else "worse"."""
     return "better" if value > 0 else "worse"
 
 
@@ -257,8 +258,8 @@ def _table_row(name: str, frames: str, numbers: list[float], paper_row: tuple | 
                 else Cell("-", "paper") for i in idx]
 
     return tuple([Cell(name, kind), Cell(frames, kind), Cell(f"{rot_c:.2f}", kind), Cell(f"{rot_v:.2f}", kind),
-                  Cell(_pct(red_r), _verdict(red_r)), *paper_cells(0, 1),
-                  Cell(f"{tra_c:.2f}", kind), Cell(f"{tra_v:.2f}", kind), Cell(_pct(red_t), _verdict(red_t)),
+                  Cell(_pct(red_r), verdict(red_r)), *paper_cells(0, 1),
+                  Cell(f"{tra_c:.2f}", kind), Cell(f"{tra_v:.2f}", kind), Cell(_pct(red_t), verdict(red_t)),
                   *paper_cells(2, 3), Cell(f"{dist:.0f}", kind), *paper_cells(4)])
 
 
@@ -276,11 +277,11 @@ def _summary_table(summ: dict[str, dict[str, float]]) -> Table:
     for c, s in summ.items():
         n = s["parts"]
         rows.append((Cell(c), Cell(corrector_label(c), "text"),
-                     Cell(f"{s['mean_rot_reduction_percent']:+.1f} %", _verdict(s["mean_rot_reduction_percent"])),
+                     Cell(f"{s['mean_rot_reduction_percent']:+.1f} %", verdict(s["mean_rot_reduction_percent"])),
                      Cell(f"{s['mean_trans_reduction_percent']:+.1f} %",
-                          _verdict(s["mean_trans_reduction_percent"])),
+                          verdict(s["mean_trans_reduction_percent"])),
                      Cell(f"{s['mean_increment_reduction_percent']:+.1f} %",
-                          _verdict(s["mean_increment_reduction_percent"])),
+                          verdict(s["mean_increment_reduction_percent"])),
                      Cell(f"{s['parts_rot_improved']}/{n}"), Cell(f"{s['parts_trans_improved']}/{n}"),
                      Cell(f"{s['parts_increment_improved']}/{n}")))
     return Table(("corrector", "what it is", "rotation RMSE reduction", "translation RMSE reduction",
@@ -451,122 +452,3 @@ def format_table(results: Mapping[str, Any]) -> str:
     skipped = results.get("skipped") or {}
     lines += [f"{c}: not run ({reason})" for c, reason in skipped.items()]
     return "\n".join(lines).lstrip("\n")
-
-
-# --- several runs ------------------------------------------------------------------------------
-
-def _mean_sd(values: list[float]) -> dict[str, float]:
-    """Mean and sample standard deviation (n - 1; 0 for a single value)."""
-    arr = np.asarray(values, dtype=np.float64)
-    return {"mean": float(arr.mean()), "sd": float(arr.std(ddof=1)) if arr.size > 1 else 0.0, "n": int(arr.size)}
-
-
-def aggregate_results(runs: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
-    """Mean and spread of several ``results.json`` documents of the same parts and correctors.
-
-    Parameters
-    ----------
-    runs : label (e.g. "seed 0") -> a results dict as :func:`write_report` returns it.
-
-    Returns
-    -------
-    ``{"runs": [labels], "test_parts": {part: {"distance_m": {mean, sd, n}, "<trajectory>":
-    {"rmse_rot_deg": {mean, sd, n}, ...}}}, "summary": {corrector: {key: {mean, sd, n}}}}``;
-    sd is the sample standard deviation over the runs.
-    """
-    if not runs:
-        raise InputError("no results to aggregate")
-    docs = list(runs.values())
-    first = docs[0]
-    for label, doc in runs.items():
-        if list(doc["test_parts"]) != list(first["test_parts"]) or list(doc["summary"]) != list(first["summary"]):
-            raise InputError(f"results {label!r}: other test parts or correctors than {next(iter(runs))!r}")
-    trajectories = [BASELINE, *first["summary"]]
-    keys = [*PART_KEYS, INCREMENT_KEY]
-    out: dict[str, Any] = {"runs": list(runs), "test_parts": {}, "summary": {}}
-    for part, p in first["test_parts"].items():
-        row: dict[str, Any] = {"distance_m": _mean_sd([d["test_parts"][part]["distance_m"] for d in docs]),
-                               "first_frame": p.get("first_frame"), "last_frame": p.get("last_frame")}
-        for t in trajectories:
-            row[t] = {k: _mean_sd([d["test_parts"][part][t][k] for d in docs]) for k in keys if k in p[t]}
-        out["test_parts"][part] = row
-    for c, s in first["summary"].items():
-        out["summary"][c] = {k: _mean_sd([d["summary"][c][k] for d in docs]) for k in s}
-    return out
-
-
-def format_aggregate(agg: Mapping[str, Any]) -> str:
-    """Table I per corrector as ``mean (sd)`` over the runs, units in the headings."""
-    heads = ["seq", "rot corr [deg]", "rot VO [deg]", "trans corr [m]", "trans VO [m]", "dist [m]"]
-    width = 17
-    lines = [f"runs: {', '.join(map(str, agg['runs']))} (mean and sample standard deviation over them)"]
-    for c, s in agg["summary"].items():
-        rot, tra = s["mean_rot_reduction_percent"], s["mean_trans_reduction_percent"]
-        lines += ["", f"{c}: {corrector_label(c)}",
-                  f"  mean reduction of the rotation RMSE {rot['mean']:+.1f} % (sd {rot['sd']:.1f}), of the "
-                  f"translation RMSE {tra['mean']:+.1f} % (sd {tra['sd']:.1f}); parts better in rotation "
-                  f"{s['parts_rot_improved']['mean']:.1f} of {s['parts']['mean']:.0f} on average",
-                  "  " + "".join(f"{h:>{width}}" for h in heads)]
-        for part, row in agg["test_parts"].items():
-            cells = [row[c]["rmse_rot_deg"], row[BASELINE]["rmse_rot_deg"], row[c]["rmse_trans_m"],
-                     row[BASELINE]["rmse_trans_m"]]
-            lines.append("  " + f"{part:>{width}}" + "".join(f"{m['mean']:>9.2f} ({m['sd']:4.2f})".rjust(width)
-                                                           for m in cells)
-                         + f"{row['distance_m']['mean']:>{width}.0f}")
-    return "\n".join(lines)
-
-
-def _ms(cell: Mapping[str, float], digits: int = 2, unit: str = "", sign: str = "") -> str:
-    """``mean unit (sd ...)``; ``sign="+"`` shows the sign of the mean (reductions)."""
-    return f"{cell['mean']:{sign}.{digits}f}{unit} (sd {cell['sd']:.{digits}f})"
-
-
-def write_aggregate_report(folder: PathLike, runs: Mapping[str, Mapping[str, Any]],
-                           links: Mapping[str, str] | None = None,
-                           title: str = "vodrnn experiment over several runs") -> dict[str, Any]:
-    """Write ``summary.json``, ``report.md`` and ``index.html``: Table I as mean (sd) over ``runs``.
-
-    Parameters
-    ----------
-    folder : output folder.
-    runs : label (e.g. "seed 0") -> results dict, as for :func:`aggregate_results`.
-    links : label -> path of that run's own report, relative to ``folder`` (e.g. "seed_0/index.html").
-
-    Returns
-    -------
-    The aggregate (:func:`aggregate_results`).
-    """
-    folder = Path(folder)
-    agg = aggregate_results(runs)
-    links = dict(links or {})
-    blocks: list[Block] = [
-        Paragraph(f"{len(agg['runs'])} runs ({', '.join(agg['runs'])}): mean and sample standard deviation "
-                  f"(sd) over them." + (" Their reports:" if links else ""),
-                  tuple((label, links[label]) for label in agg["runs"] if label in links)),
-        Paragraph("Files:", (("summary.json", "summary.json"), ("report.md", "report.md"))),
-        Heading("Summary")]
-    rows = [(Cell(c), Cell(corrector_label(c), "text"),
-             Cell(_ms(s["mean_rot_reduction_percent"], 1, " %", "+"),
-                  _verdict(s["mean_rot_reduction_percent"]["mean"])),
-             Cell(_ms(s["mean_trans_reduction_percent"], 1, " %", "+"),
-                  _verdict(s["mean_trans_reduction_percent"]["mean"])),
-             Cell(f"{s['parts_rot_improved']['mean']:.1f}/{s['parts']['mean']:.0f}"))
-            for c, s in agg["summary"].items()]
-    blocks.append(Table(("corrector", "what it is", "rotation RMSE reduction", "translation RMSE reduction",
-                         "parts better in rotation (mean)"), tuple(rows)))
-    for c in agg["summary"]:
-        part_rows = tuple(
-            (Cell(name), Cell(f"{p['first_frame']}-{p['last_frame']}"),
-             Cell(_ms(p[c]["rmse_rot_deg"])), Cell(_ms(p[BASELINE]["rmse_rot_deg"])),
-             Cell(_ms(p[c]["rmse_trans_m"])), Cell(_ms(p[BASELINE]["rmse_trans_m"])),
-             Cell(f"{p['distance_m']['mean']:.0f}"))
-            for name, p in agg["test_parts"].items())
-        blocks += [Heading(f"Table I: {c} against the plain VO"), Paragraph(f"{c}: {corrector_label(c)}."),
-                   Table(("Seq.", "frames", "Rotation corr. [deg]", "Rotation VO [deg]", "Translation corr. [m]",
-                          "Translation VO [m]", "Distance [m]"), part_rows,
-                         caption="RMSE over the test part: mean (sd) over the runs; Distance: the length of the "
-                                 "test part [m].")]
-    write_text_atomic(folder / "summary.json", json.dumps(agg, indent=2) + "\n")
-    write_text_atomic(folder / "report.md", pages.to_markdown(title, blocks))
-    write_text_atomic(folder / "index.html", pages.to_html(title, blocks))
-    return agg
