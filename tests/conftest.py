@@ -1,4 +1,5 @@
-"""Shared fixtures: paths to the read-only data in ../shared (skipped where absent)."""
+"""Shared fixtures: the KITTI ground truth the package ships, and paths to the read-only data in
+../shared (tests needing those skip, saying why, where the folder is absent)."""
 
 from __future__ import annotations
 
@@ -21,14 +22,54 @@ def shared_path(*parts: str) -> Path:
 
 @pytest.fixture(scope="session")
 def kitti_poses_dir() -> Path:
-    """Folder of the real KITTI ground-truth poses 00.txt .. 10.txt."""
+    """Folder of the real KITTI ground-truth poses 00.txt .. 10.txt (full text precision)."""
     return shared_path("kitti", "poses")
+
+
+@pytest.fixture(scope="session")
+def shipped_poses_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A folder of 00.txt .. 10.txt written from the KITTI ground truth the package ships.
+
+    For tests that need real KITTI motion but not the text files' last digits (the
+    shipped copy is float32, sub-millimetre); they then run without ../shared.
+    """
+    from vodrnn.datasets.kitti import write_poses
+    from vodrnn.datasets.synthetic.trajectories import KITTI_TRAJECTORIES, load_kitti_trajectory
+
+    folder = tmp_path_factory.mktemp("shipped_poses")
+    for name in KITTI_TRAJECTORIES:
+        write_poses(folder / f"{name}.txt", load_kitti_trajectory(name))
+    return folder
 
 
 @pytest.fixture(scope="session")
 def real_snippet() -> Path:
     """Root of the 51 real KITTI frames of sequence 06 (KITTI layout)."""
     return shared_path("kitti", "real_snippet")
+
+
+@pytest.fixture(scope="session")
+def kitti_snippet(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A KITTI-layout root holding sequence 06, for tests that need images but not real ones.
+
+    The real snippet of ../shared where present; otherwise its first frames rendered as
+    synthetic KITTI along the shipped ground truth of 06 (skipped, saying why, without EGL).
+    """
+    real = SHARED / "kitti" / "real_snippet"
+    if real.is_dir():
+        return real
+    from vodrnn.datasets.kitti import kitti_camera
+    from vodrnn.datasets.synthetic import (DEFAULT, RendererUnavailableError, load_kitti_trajectory,
+                                           require_renderer, write_sequence)
+
+    try:
+        require_renderer()
+    except RendererUnavailableError as exc:
+        pytest.skip(f"{real} is absent and its synthetic stand-in cannot be rendered: {exc}")
+    root = tmp_path_factory.mktemp("synthetic_snippet")
+    calibration, size = kitti_camera("06")
+    write_sequence(root, "06", load_kitti_trajectory("06"), calibration, size, DEFAULT, seed=0, frames=range(8))
+    return root
 
 
 @pytest.fixture(scope="session")

@@ -4,9 +4,31 @@ from __future__ import annotations
 
 import contextlib
 import os
+import secrets
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
+
+from vodrnn.errors import InputError
+
+#: Mode asked for a new file; the process umask takes its bits away, as for ``open(..., "w")``.
+_FILE_MODE = 0o666
+
+
+def _create_temporary(target: Path) -> Path:
+    """Create an empty, uniquely named file next to ``target`` with the mode the umask gives.
+
+    ``tempfile.mkstemp`` creates 0600, and that mode survives the rename: a report or a
+    model would then be readable by its owner alone.  Creating with 0666 lets the kernel
+    apply the umask, with no process-wide ``os.umask`` call (not thread-safe).
+    """
+    while True:
+        tmp = target.parent / f".{target.stem}.{secrets.token_hex(6)}{target.suffix}"
+        try:
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, _FILE_MODE))
+        except FileExistsError:
+            continue
+        return tmp
 
 
 @contextlib.contextmanager
@@ -15,13 +37,12 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
 
     Readers never see a half-written file: an interrupted write leaves the old
     file (or none) in place.  The temporary name keeps the target's suffix so that
-    libraries that choose a format by extension (numpy, matplotlib) behave.
+    libraries that choose a format by extension (numpy, matplotlib) behave.  The
+    file ends with the mode the umask gives (e.g. 0644 under umask 022).
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=target.suffix, dir=target.parent)
-    os.close(fd)
-    tmp_path = Path(tmp)
+    tmp_path = _create_temporary(target)
     try:
         yield tmp_path
         os.replace(tmp_path, target)
@@ -34,3 +55,37 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
+
+
+def check_writable(path: str | os.PathLike[str], folder: bool = False, label: str = "") -> Path:
+    """Fail now, with one line, if ``path`` could not be written later; returns it as a Path.
+
+    Parameters
+    ----------
+    path : an output file, or with ``folder=True`` an output folder; it and its parents
+        need not exist yet.
+    label : how the user gave it (e.g. ``"--json"``), put before the path in the message.
+
+    Raises
+    ------
+    InputError
+        When ``path`` is a folder where a file is wanted (or the reverse), or the nearest
+        existing parent is not a folder or does not let us create a file (probed with a
+        real temporary file: permissions alone do not tell, e.g. for root or read-only mounts).
+    """
+    target = Path(path)
+    where = f"{label} {target}" if label else str(target)
+    if target.exists() and target.is_dir() != folder:
+        raise InputError(f"{where}: is a {'file' if folder else 'folder'}; give a "
+                         f"{'folder' if folder else 'file name'}")
+    existing = target if folder else target.parent
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise InputError(f"{where}: cannot be written ({existing} is not a folder)")
+    try:
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+    except OSError as exc:
+        raise InputError(f"{where}: cannot be written in {existing} ({exc.strerror})") from None
+    return target
