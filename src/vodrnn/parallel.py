@@ -1,24 +1,46 @@
-"""Independent jobs in parallel processes, with their progress forwarded to the caller.
+"""Independent jobs in parallel processes or on a Ray cluster, with their progress forwarded to the caller.
 
-Both the VO (one job a sequence) and the training (one job a corrector) use it.
-Each worker process limits OpenCV and BLAS to one thread: the processes already
-fill the cores, and oversubscribed BLAS threads made LM-BR epochs several times
-slower on the 2-core machines.
+The VO (one job a sequence), the renderings and the training (one job a corrector) use it.
+Each worker limits OpenCV and BLAS to one thread: the processes already fill the cores,
+oversubscribed BLAS threads made LM-BR epochs several times slower on the 2-core machines,
+and one thread everywhere makes a job's result the same bit for bit wherever it runs.
+
+Where the jobs run is the ``cluster`` of :func:`run_jobs`: None, a local process pool;
+``"ray"``, a local Ray started for the run; ``"ray=ADDRESS"``, the running Ray cluster at
+ADDRESS (``ray.init(address=ADDRESS)``). Ray is an optional extra (``pip install
+"vodrnn[ray]"``), imported only on the Ray path. On a cluster every node needs vodrnn
+installed and sees the dataset and output folders at the same paths (jobs hold paths).
 """
 
 from __future__ import annotations
 
+import copy
+import importlib.util
+import logging
 import multiprocessing
 import os
-from collections.abc import Callable, Mapping
+import socket
+import sys
+from collections.abc import Callable, Iterator, Mapping
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from contextlib import contextmanager
+from dataclasses import dataclass
 from typing import Any, TypeVar
+
+from vodrnn.errors import InputError
 
 R = TypeVar("R")
 #: ``report(done, total)`` handed to a job.
 Report = Callable[[int, int], None]
 #: ``progress(name, done, total)`` seen by the caller.
 NamedProgress = Callable[[str, int, int], None]
+
+#: Object store of a local Ray [bytes]: jobs and results are paths, small arrays and records.
+RAY_OBJECT_STORE_BYTES = 128 * 2**20
+#: How often the caller's loop collects progress and finished jobs [s].
+_POLL_S = 0.2
+#: How long to wait for a cluster's address to accept a connection [s].
+_CONNECT_TIMEOUT_S = 5.0
 
 
 def _single_threaded() -> None:
@@ -35,21 +57,153 @@ def _run_job(worker: Callable[[Any, Report | None], R], name: str, job: Any, que
     return worker(job, report)
 
 
-def run_jobs(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, Any],
-             workers: int | None = None, progress: NamedProgress | None = None) -> dict[str, R]:
-    """Run ``worker(job, report)`` for every named job; returns name -> result.
+@dataclass(frozen=True)
+class RayCluster:
+    """Where Ray tasks run: the cluster at ``address``, or (None) a local Ray started for the run."""
 
-    Parameters
-    ----------
-    worker : a module-level function (it is sent to spawned processes).
-    jobs : name -> picklable job description.
-    workers : processes (default: one per core); 1 runs in this process.
-    progress : ``progress(name, done, total)``, called in this process.
+    address: str | None = None
+
+
+def parse_cluster(spec: str) -> RayCluster:
+    """Check a ``--cluster`` value, ``ray`` or ``ray=ADDRESS``, without importing Ray.
+
+    Raises
+    ------
+    InputError : an unknown spec, or Ray not installed.
     """
-    workers = min(len(jobs), workers or os.cpu_count() or 1)
-    if workers <= 1:
-        return {name: worker(job, None if progress is None else
-                             (lambda d, t, n=name: progress(n, d, t))) for name, job in jobs.items()}
+    kind, sep, address = spec.partition("=")
+    if kind != "ray" or (sep and (not address or any(c.isspace() for c in address))):
+        raise InputError(f"unknown cluster {spec!r}; use ray or ray=ADDRESS")
+    if importlib.util.find_spec("ray") is None:
+        raise InputError(f'cluster {spec!r} needs Ray, which is not installed: pip install "vodrnn[ray]"')
+    return RayCluster(address or None)
+
+
+def _check_reachable(address: str) -> None:
+    """InputError unless ``HOST:PORT`` accepts connections: Ray itself retries an unreachable one for minutes."""
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit():
+        return  # "auto" and the like: Ray resolves them itself
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=_CONNECT_TIMEOUT_S).close()
+    except OSError as exc:
+        raise InputError(f"cannot reach the Ray cluster at {address} ({exc.strerror or exc})") from None
+
+
+@contextmanager
+def cluster_session(cluster: str | None, workers: int | None = None) -> Iterator[None]:
+    """Ray connected for the block, so that several :func:`run_jobs` calls share one start-up.
+
+    ``cluster`` None does nothing. ``"ray"`` starts a local Ray with ``workers`` CPUs
+    (default: one per core) and shuts it down at the end; ``"ray=ADDRESS"`` attaches to the
+    running cluster and only disconnects from it at the end. A Ray already initialised in
+    this process (by an outer session or the caller) is used as it is and left running.
+    """
+    if cluster is None:
+        yield
+        return
+    spec = parse_cluster(cluster)
+    import ray
+
+    if ray.is_initialized():
+        yield
+        return
+    quiet = {"include_dashboard": False, "logging_level": logging.WARNING, "log_to_driver": False}
+    if spec.address is None:
+        # Workers see this process's import path, as the spawned processes of the local pool do.
+        paths = os.pathsep.join(p for p in sys.path if p)
+        ray.init(address="local", num_cpus=workers or os.cpu_count() or 1, num_gpus=0,
+                 object_store_memory=RAY_OBJECT_STORE_BYTES,
+                 runtime_env={"env_vars": {"PYTHONPATH": paths}}, **quiet)
+    else:
+        _check_reachable(spec.address)
+        try:
+            ray.init(address=spec.address, **quiet)
+        except (ConnectionError, RuntimeError, ValueError) as exc:
+            raise InputError(f"cannot connect to the Ray cluster at {spec.address}: {exc}") from None
+    try:
+        yield
+    finally:
+        ray.shutdown()  # stops a local Ray; from a cluster it only disconnects this process
+
+
+class _ProgressBuffer:
+    """Progress reports of the Ray tasks, held until the caller collects them (run as a Ray actor)."""
+
+    def __init__(self) -> None:
+        self.items: list[tuple[str, int, int]] = []
+
+    def put(self, item: tuple[str, int, int]) -> None:
+        self.items.append(item)
+
+    def take(self) -> list[tuple[str, int, int]]:
+        items, self.items = self.items, []
+        return items
+
+    def sync(self) -> None:
+        """Returns once every earlier ``put`` of the calling task is applied (Ray keeps a caller's order)."""
+
+
+class _ActorQueue:
+    """The ``put`` side of a :class:`_ProgressBuffer` actor, as a task sees it."""
+
+    def __init__(self, actor: Any) -> None:
+        self.actor = actor
+
+    def put(self, item: tuple[str, int, int]) -> None:
+        self.actor.put.remote(item)
+
+
+def _ray_task(worker: Callable[[Any, Report | None], R], name: str, job: Any, actor: Any) -> R:
+    result = _run_job(worker, name, job, None if actor is None else _ActorQueue(actor))
+    if actor is not None:
+        import ray
+
+        ray.get(actor.sync.remote())  # the caller sees all of this job's progress before its result
+    return result
+
+
+def _discard(ray: Any, refs: list[Any]) -> None:
+    """Cancel the jobs still running after one failed, and drop their outcomes (as the local pool does)."""
+    for ref in refs:
+        ray.cancel(ref)
+    for ref in refs:
+        try:
+            ray.get(ref)
+        except ray.exceptions.RayError:
+            pass  # cancelled, or a later failure: the first one is the one raised
+
+
+def _run_on_ray(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, Any],
+                progress: NamedProgress | None) -> dict[str, R]:
+    import ray
+
+    task = ray.remote(num_cpus=1)(_ray_task)
+    actor = None if progress is None else ray.remote(num_cpus=0)(_ProgressBuffer).remote()
+
+    def drain() -> None:
+        for item in [] if actor is None else ray.get(actor.take.remote()):
+            progress(*item)
+
+    names = {task.remote(worker, name, job, actor): name for name, job in jobs.items()}
+    pending, results = list(names), {}
+    try:
+        while pending:
+            finished, pending = ray.wait(pending, num_returns=1, timeout=_POLL_S)
+            drain()
+            for ref in finished:
+                # a copy: Ray hands out read-only arrays, the local pool writable ones
+                results[names[ref]] = copy.deepcopy(ray.get(ref))
+    except ray.exceptions.RayTaskError as err:
+        _discard(ray, pending)
+        # the job's own exception (e.g. an InputError), as the local pool raises it
+        raise (err.cause if isinstance(err.cause, BaseException) else err) from None
+    drain()
+    return results
+
+
+def _run_in_pool(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, Any], workers: int,
+                 progress: NamedProgress | None) -> dict[str, R]:
     ctx = multiprocessing.get_context("spawn")
     results: dict[str, R] = {}
     with ctx.Manager() as manager:
@@ -63,9 +217,46 @@ def run_jobs(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, Any],
             futures = {pool.submit(_run_job, worker, name, job, queue): name for name, job in jobs.items()}
             pending = set(futures)
             while pending:
-                finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                finished, pending = wait(pending, timeout=_POLL_S, return_when=FIRST_COMPLETED)
                 drain()
                 for future in finished:
                     results[futures[future]] = future.result()
         drain()
+    return results
+
+
+def run_jobs(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, Any],
+             workers: int | None = None, progress: NamedProgress | None = None,
+             cluster: str | None = None) -> dict[str, R]:
+    """Run ``worker(job, report)`` for every named job; returns name -> result, in the order of ``jobs``.
+
+    Parameters
+    ----------
+    worker : a module-level function (it is sent to other processes by reference).
+    jobs : name -> picklable job description.
+    workers : processes of the local pool (default: one per core; 1 runs in this process),
+        or the CPUs of a local Ray started for these jobs.
+    progress : ``progress(name, done, total)``, called in this process.
+    cluster : None, the local pool; ``"ray"`` or ``"ray=ADDRESS"``, every job a Ray task of
+        one CPU (see :func:`cluster_session`; :func:`parse_cluster` checks the spec). On Ray,
+        every ``report`` of a job reaches ``progress`` through a small actor, and all of them
+        before the job's result.
+
+    Raises
+    ------
+    InputError : a bad ``cluster``; any exception of a job is raised here as it was raised.
+    """
+    if cluster is not None:
+        parse_cluster(cluster)
+    if not jobs:
+        return {}
+    if cluster is not None:
+        with cluster_session(cluster, workers):
+            results = _run_on_ray(worker, jobs, progress)
+    else:
+        processes = min(len(jobs), workers or os.cpu_count() or 1)
+        if processes <= 1:
+            return {name: worker(job, None if progress is None else
+                                 (lambda d, t, n=name: progress(n, d, t))) for name, job in jobs.items()}
+        results = _run_in_pool(worker, jobs, processes, progress)
     return {name: results[name] for name in jobs}
