@@ -103,6 +103,8 @@ def cluster_session(cluster: str | None, workers: int | None = None) -> Iterator
         yield
         return
     spec = parse_cluster(cluster)
+    if spec.address is not None:
+        _check_reachable(spec.address)
     import ray
 
     if ray.is_initialized():
@@ -116,7 +118,6 @@ def cluster_session(cluster: str | None, workers: int | None = None) -> Iterator
                  object_store_memory=RAY_OBJECT_STORE_BYTES,
                  runtime_env={"env_vars": {"PYTHONPATH": paths}}, **quiet)
     else:
-        _check_reachable(spec.address)
         try:
             ray.init(address=spec.address, **quiet)
         except (ConnectionError, RuntimeError, ValueError) as exc:

@@ -1,0 +1,170 @@
+"""Jobs on a local Ray (2 CPUs, started once for the module) give what the local process pool gives.
+
+The same renderings, VO runs and corrector trainings run on both; their files and results are
+compared exactly (the VO logs' ``time_ms``, wall time per stage, excepted).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ray = pytest.importorskip("ray", reason='Ray is not installed (pip install "vodrnn[ray]")')
+
+import vodrnn  # noqa: E402
+from vodrnn.datasets.kitti import Sequence, kitti_camera  # noqa: E402
+from vodrnn.datasets.synthetic import DEFAULT, load_kitti_trajectory, require_renderer, write_sequence  # noqa: E402
+from vodrnn.drnn.correctors import make_corrector  # noqa: E402
+from vodrnn.errors import InputError  # noqa: E402
+from vodrnn.parallel import cluster_session, run_jobs  # noqa: E402
+from vodrnn.vo.config import VOConfig  # noqa: E402
+from vodrnn.vo.pipeline import MonocularVO  # noqa: E402
+
+SEQS = {"07": (0, 6), "05": (100, 106)}
+
+
+# Workers: module-level, so that both the pool's processes and Ray's find them by reference.
+def scene_job(job: tuple, report) -> int:
+    """Render a few frames of a synthetic sequence, then run the VO on them; inliers of the last pair."""
+    root, seq, frames = job
+    calibration, size = kitti_camera(seq)
+    write_sequence(root, seq, load_kitti_trajectory(seq), calibration, size, DEFAULT, seed=1,
+                   frames=range(*frames), progress=report)
+    sequence = Sequence(root, seq)
+    log = MonocularVO(sequence.calibration, VOConfig()).run(sequence, progress=report)
+    log.save(Path(root) / "logs" / f"{seq}.npz")
+    return int(log.n_inliers[-1])
+
+
+def fit_job(job: tuple, report) -> np.ndarray:
+    name, X, Y, path = job
+    model = make_corrector(name, epochs=15, seed=0).fit(X, Y, progress=report)
+    model.save(path)
+    return model.predict(X)
+
+
+def square_job(job: int, report) -> int:
+    if report is not None:
+        report(1, 1)
+    return job * job
+
+
+def both(worker, jobs_for, tmp_path: Path) -> tuple[dict, dict, list, list]:
+    """Run ``jobs_for(folder)`` on the local pool (2 processes) and on Ray; results and progress of each."""
+    out = {}
+    for where in ("pool", "ray"):
+        seen: list[tuple[str, int, int]] = []
+        folder = tmp_path / where
+        folder.mkdir()
+        out[where] = (run_jobs(worker, jobs_for(folder), workers=2, progress=lambda *a: seen.append(a),
+                               cluster=None if where == "pool" else "ray"), seen)
+    return out["pool"][0], out["ray"][0], out["pool"][1], out["ray"][1]
+
+
+def per_job(seen: list[tuple[str, int, int]]) -> dict[str, list[tuple[int, int]]]:
+    reports: dict[str, list[tuple[int, int]]] = {}
+    for name, done, total in seen:
+        reports.setdefault(name, []).append((done, total))
+    return reports
+
+
+def npz_arrays(path: Path, root: Path) -> dict[str, np.ndarray]:
+    """The arrays of an ``.npz`` file; its JSON header with ``root`` (the run's folder) written ROOT."""
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {name: data[name] for name in data.files}
+    header = bytes(arrays.pop("header")).decode("utf-8").replace(str(root.resolve()), "ROOT")
+    return {**arrays, "header": np.frombuffer(header.encode("utf-8"), dtype=np.uint8)}
+
+
+def assert_same_npz(a: Path, b: Path, roots: tuple[Path, Path], skip: tuple[str, ...] = ()) -> None:
+    x, y = npz_arrays(a, roots[0]), npz_arrays(b, roots[1])
+    assert x.keys() == y.keys()
+    for name in x.keys() - set(skip):
+        assert x[name].dtype == y[name].dtype and np.array_equal(x[name], y[name]), f"{a.name}: {name}"
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    """A local Ray of 2 CPUs for the whole module; its gcs address."""
+    with cluster_session("ray", workers=2):
+        assert ray.cluster_resources().get("CPU") == 2
+        yield ray.get_runtime_context().gcs_address
+    assert not ray.is_initialized()
+
+
+def test_renderings_and_vo_logs_are_identical_and_progress_forwarded(local_ray, tmp_path):
+    require_renderer()
+    pool, ray_out, pool_seen, ray_seen = both(
+        scene_job, lambda root: {s: (str(root), s, f) for s, f in SEQS.items()}, tmp_path)
+    assert list(ray_out.items()) == list(pool.items()) and list(pool) == list(SEQS)
+    root_a, root_b = tmp_path / "pool", tmp_path / "ray"
+    files = sorted(p.relative_to(root_a) for p in root_a.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(root_b) for p in root_b.rglob("*") if p.is_file())
+    assert len([f for f in files if f.suffix == ".png"]) == 12
+    for f in files:
+        if f.suffix == ".npz":
+            assert_same_npz(root_a / f, root_b / f, (root_a, root_b), skip=("time_ms",))
+        else:
+            assert (root_a / f).read_bytes() == (root_b / f).read_bytes(), f
+    # every report, in order: the rendering's 6 frames, then the VO's 6
+    assert per_job(ray_seen) == per_job(pool_seen) == {s: 2 * [(i, 6) for i in range(1, 7)] for s in SEQS}
+
+
+def test_trained_models_are_identical(local_ray, tmp_path):
+    rng = np.random.default_rng(3)
+    X = rng.normal(size=(300, 11))
+    Y = np.tanh(X[:, :3] @ rng.normal(size=(3, 3))) + 0.05 * rng.normal(size=(300, 3))
+    names = ["drnn", "drnn_robust", "affine"]
+    pool, ray_out, pool_seen, ray_seen = both(
+        fit_job, lambda out: {n: (n, X, Y, out / f"{n}.npz") for n in names}, tmp_path)
+    assert list(ray_out) == list(pool) == names
+    for name in names:
+        assert np.array_equal(ray_out[name], pool[name]) and ray_out[name].flags.writeable
+        assert_same_npz(tmp_path / "pool" / f"{name}.npz", tmp_path / "ray" / f"{name}.npz",
+                        (tmp_path / "pool", tmp_path / "ray"))
+    assert per_job(ray_seen) == per_job(pool_seen)
+    assert [d for d, _ in per_job(ray_seen)["drnn"]] == list(range(1, 16))
+
+
+def frame_count_job(job: tuple, report) -> int:
+    return len(Sequence(*job))
+
+
+def test_job_error_is_raised_as_the_job_raised_it(local_ray, tmp_path):
+    with pytest.raises(InputError, match="sequences/99: sequence folder not found") as info:
+        run_jobs(frame_count_job, {"99": (str(tmp_path), "99")}, cluster="ray")
+    assert type(info.value) is InputError
+    assert run_jobs(square_job, {"a": 3}, cluster="ray") == {"a": 9}  # Ray still serves
+
+
+TINY_WORKER = """
+def square_job(job, report):
+    report(1, 1)
+    return job * job
+"""
+
+
+def test_attach_to_a_running_cluster_leaves_it_running(local_ray, tmp_path):
+    """A second process attaches with ray=ADDRESS, runs its jobs, and disconnects; the cluster lives on."""
+    (tmp_path / "tiny.py").write_text(TINY_WORKER)
+    code = ("import tiny; from vodrnn.parallel import run_jobs; seen = []; "
+            f"print(run_jobs(tiny.square_job, {{'b': 3, 'a': 2}}, cluster='ray={local_ray}', "
+            "progress=lambda *a: seen.append(a)), sorted(seen))")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(vodrnn.__file__).parents[1]),
+                                                         os.environ.get("PYTHONPATH", "")])}
+    # Ray puts the driver's working directory on its workers' import path: tiny.py is found there.
+    done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip().splitlines()[-1] == "{'b': 9, 'a': 4} [('a', 1, 1), ('b', 1, 1)]"
+    assert ray.is_initialized() and run_jobs(square_job, {"c": 4}, cluster="ray") == {"c": 16}
+
+
+def test_unreachable_cluster_is_one_line():
+    with pytest.raises(InputError, match="cannot reach the Ray cluster at 127.0.0.1:1"):
+        run_jobs(square_job, {"a": 1}, cluster="ray=127.0.0.1:1")
