@@ -98,12 +98,15 @@ def run_demo(out: PathLike, config: PathLike = "demo", progress: StageProgress |
                          "that no [[demo.stretch]] renders")
     folder = RunFolder(out)
     folder.check_writable()
-    if keep_dataset:
-        from vodrnn.run.sources import KittiSource
+    from vodrnn.parallel import cluster_session
 
-        render = None if progress is None else (lambda n, d, t: progress("render", n, d, t))
-        root = render_demo_dataset(folder.dataset, cfg, workers, render, cluster)
-        source = KittiSource(root, [s.trajectory for s in demo.stretches])
-    else:
-        source = demo_source(cfg)
-    return run_experiment(source, cfg, out, progress, workers, notice, cluster)
+    with cluster_session(cluster, workers):  # rendering and the experiment share one Ray start-up
+        if keep_dataset:
+            from vodrnn.run.sources import KittiSource
+
+            render = None if progress is None else (lambda n, d, t: progress("render", n, d, t))
+            root = render_demo_dataset(folder.dataset, cfg, workers, render, cluster)
+            source = KittiSource(root, [s.trajectory for s in demo.stretches])
+        else:
+            source = demo_source(cfg)
+        return run_experiment(source, cfg, out, progress, workers, notice, cluster)

@@ -54,33 +54,35 @@ def run_experiment(source, config: ExperimentConfig, out: PathLike, progress: St
     """
     from vodrnn import __version__
     from vodrnn.drnn.correctors import make_corrector, uses_moments
+    from vodrnn.parallel import cluster_session
     from vodrnn.run.evaluate import evaluate_parts, write_run_report
     from vodrnn.run.sources import require_sequences
     from vodrnn.run.train import train_correctors, training_set
     from vodrnn.run.vo import run_vo
 
-    folder = RunFolder(out)
-    sequences = split_sequences(config.split)
-    require_sequences(source, sequences)
-    folder.check_writable()
-    logs = run_vo(source, {seq: None for seq in sequences}, config.vo, folder, workers,
-                  _stage(progress, "vo"), notice, cluster)
-    names = tuple(n for n in config.correctors if source.has_moments or not uses_moments(make_corrector(n)))
-    for skipped in sorted(set(config.correctors) - set(names)):
-        tell(notice, f"corrector {skipped} reads the feature moments, which {source.description} lacks: skipped")
-    data = training_set(logs, source, config.split)
-    models, records = train_correctors(folder, names, config.training.to_dict(), data, workers,
-                                       _stage(progress, "train"), notice, cluster)
-    parts = evaluate_parts(logs, source, config.split, models)
-    report = _stage(progress, "report")
-    if report is not None:
-        report("figures", 0, 1)
-    results = write_run_report(
-        folder, parts, records, {**config.to_dict(), "version": __version__},
-        title=f"vodrnn experiment '{config.name}'",
-        notes=(notes or []) + [f"Source: {source.description}.",
-                               f"VO detector {config.vo.detector}; ground-truth scale (paper protocol); "
-                               f"{len(data)} training frames."])
-    if report is not None:
-        report("figures", 1, 1)
-    return results
+    with cluster_session(cluster, workers):  # one Ray start-up for every stage
+        folder = RunFolder(out)
+        sequences = split_sequences(config.split)
+        require_sequences(source, sequences)
+        folder.check_writable()
+        logs = run_vo(source, {seq: None for seq in sequences}, config.vo, folder, workers,
+                      _stage(progress, "vo"), notice, cluster)
+        names = tuple(n for n in config.correctors if source.has_moments or not uses_moments(make_corrector(n)))
+        for skipped in sorted(set(config.correctors) - set(names)):
+            tell(notice, f"corrector {skipped} reads the feature moments, which {source.description} lacks: skipped")
+        data = training_set(logs, source, config.split)
+        models, records = train_correctors(folder, names, config.training.to_dict(), data, workers,
+                                           _stage(progress, "train"), notice, cluster)
+        parts = evaluate_parts(logs, source, config.split, models)
+        report = _stage(progress, "report")
+        if report is not None:
+            report("figures", 0, 1)
+        results = write_run_report(
+            folder, parts, records, {**config.to_dict(), "version": __version__},
+            title=f"vodrnn experiment '{config.name}'",
+            notes=(notes or []) + [f"Source: {source.description}.",
+                                   f"VO detector {config.vo.detector}; ground-truth scale (paper protocol); "
+                                   f"{len(data)} training frames."])
+        if report is not None:
+            report("figures", 1, 1)
+        return results
