@@ -31,7 +31,7 @@ def test_redirected_output_is_plain_lines_per_item():
     assert [line.split(":")[0] for line in lines] == ["vo 00", "vo 00", "vo 07", "vo 07", "train drnn",
                                                       "train drnn", "report figures", "report figures"]
     assert lines[0] == "vo 00: started, 50 frames"
-    assert lines[1].startswith("vo 00: done 50/50 frames in ") and "frame/s" in lines[1]
+    assert lines[1].startswith("vo 00: done 50/50 frames in ")
     assert lines[5].startswith("train drnn: stopped at 1094/1500 epochs in ")
     assert lines[5].endswith(": converged: mu above 1e10 at epoch 1094")
 
@@ -54,6 +54,16 @@ def test_nothing_is_printed_before_the_first_report():
         except ValueError:
             pass
         assert stream.getvalue() == ""
+
+
+def test_plain_line_gives_the_rate_of_a_long_item(monkeypatch):
+    clock = iter([100.0, 112.5])
+    monkeypatch.setattr("vodrnn.cli._progress.time.monotonic", lambda: next(clock))
+    out = io.StringIO()
+    with progress_bar("vo 00", stream=out) as progress:
+        progress(1, 50)
+        progress(50, 50)
+    assert out.getvalue().splitlines()[1] == "vo 00: done 50/50 frames in 12.5 s (4.0 frame/s)"
 
 
 def test_an_interrupted_item_says_where_it_stopped():

@@ -106,7 +106,7 @@ def test_gain_from_cancelling_errors_is_stated(report):
     assert p10["affine"]["rmse_trans_m"] > p10["vo"]["rmse_trans_m"]
     assert results["summary"]["affine"]["parts_gain_from_cancelling"] == 1
     assert "part 07: lower rotation RMSE" in sections["affine against the plain VO"]
-    assert "part 07: lower RMSE but a worse per-frame orientation error" in format_table(results)
+    assert "part 07 (rotation and translation): lower RMSE but a worse per-frame" in format_table(results)
 
 
 def test_trajectories_show_the_vo_and_the_best_corrector(report, tmp_path, parts):

@@ -123,6 +123,14 @@ def reduction_percent(before: float, after: float) -> float:
     return 100.0 * (before - after) / before if before > 0 else float("nan")
 
 
+def _gains(part: Mapping[str, Any], corrector: str) -> str:
+    """Which RMSEs of the corrector are lower than the VO's: "rotation", "translation" or both."""
+    c, v = part[corrector], part[BASELINE]
+    better = [axis for axis, key in (("rotation", "rmse_rot_deg"), ("translation", "rmse_trans_m"))
+              if c[key] < v[key]]
+    return " and ".join(better)
+
+
 def cancelling(part: Mapping[str, Any], corrector: str) -> bool:
     """True when the corrector's integrated errors beat the VO's but its per-frame ones do not.
 
@@ -444,7 +452,7 @@ def format_table(results: Mapping[str, Any]) -> str:
                   f"({s['parts_rot_improved']}/{s['parts']} parts better in rotation, "
                   f"{s['parts_trans_improved']}/{s['parts']} in translation)",
                   _columns(heads, widths), *(_columns(r, widths) for r in rows)]
-        flagged = [name for name, p in test_parts.items() if cancelling(p, c)]
+        flagged = [f"{name} ({_gains(p, c)})" for name, p in test_parts.items() if cancelling(p, c)]
         if flagged:
             lines.append(f"  {'part' if len(flagged) == 1 else 'parts'} {', '.join(flagged)}: lower RMSE but a "
                          f"worse per-frame orientation error than the VO: the integrated gain comes from "
