@@ -31,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
         data = train(args.runs, args.gt, split, corrector, progress)
     corrector.save(args.model)
     info = getattr(corrector, "fit_info_", None)
-    detail = "" if info is None else (f" ({info['epochs']} epochs, {info['message']}, "
+    detail = "" if not info or "gamma" not in info else (f" ({info['epochs']} epochs, {info['message']}, "
                                       f"effective parameters {info['gamma']:.0f})")
     print(f"trained {corrector.name} on {len(data)} frames of split {split.name!r}{detail}: {args.model}")
     return 0

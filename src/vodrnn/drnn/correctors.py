@@ -31,25 +31,37 @@ from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import least_squares
 
-from vodrnn.drnn import _store
+from vodrnn.drnn import _store, drift
 from vodrnn.drnn.lmbr import Progress
-from vodrnn.drnn.model import DRNN, KIND as MLP_KIND
+from vodrnn.drnn.model import DRNN, IRLS_PASSES, KIND as MLP_KIND, block_folds
 from vodrnn.errors import InputError
 
 FloatArray = NDArray[np.float64]
 AFFINE_KIND = "affine"
 ROTATION_COLUMNS = (0, 1, 2)
+#: Window weights tried by leave-one-sequence-out validation.
+WINDOW_WEIGHTS = (0.0, 1.0, 4.0)
+#: Windows [frames] of the drift objectives of the ``*_drift`` correctors.
+DRIFT_WINDOWS = (10, 50, 200)
+#: Time constants [frames] of the causal context of ``affine_drift``.
+CONTEXT_TAUS = (30.0,)
 
 
 class Corrector(Protocol):
     """What every corrector offers."""
 
     name: str
+    fit_info_: dict[str, Any]
+
+    @property
+    def needs_moments(self) -> bool:
+        """True when the corrector reads the feature-motion moments (X[:, 3:]), not only xi_vo."""
+
+    def get_params(self) -> dict[str, Any]: ...
 
     def fit(self, X: ArrayLike, Y: ArrayLike, groups: ArrayLike | None = None,
-            progress: Progress | None = None) -> "Corrector": ...
+            progress: Progress | None = None, folds: ArrayLike | None = None) -> "Corrector": ...
 
     def predict(self, X: ArrayLike) -> FloatArray: ...
 
@@ -57,75 +69,139 @@ class Corrector(Protocol):
 
 
 class AffineCorrector:
-    """Least-squares affine correction ``y = A x_sel + b`` of chosen input columns.
+    """Affine correction ``y = [x_sel, context(x), 1] C`` of chosen input columns.
 
-    ``loss="linear"`` is ordinary least squares.  ``loss="cauchy"`` fits the same map
-    with scipy's Cauchy loss, whose scale is 1.4826 x the median absolute residual,
-    taken first from the ordinary fit and then once more from the robust one: a few
-    gross VO failures (degrees, against hundredths of a degree for the rest) otherwise
-    decide the whole fit.  (Huber's loss, whose influence does not fall off, left
-    three times the gain error in the test.)
+    ``loss="linear"`` is least squares; ``"cauchy"`` reweights the frames by the
+    Cauchy loss (:func:`~vodrnn.drnn.drift.cauchy_weights`, :data:`IRLS_PASSES`
+    passes): a few gross VO failures (degrees, against hundredths of a degree for the
+    rest) otherwise decide the whole fit.  ``windows`` adds window-sum rows to the
+    objective (:func:`~vodrnn.drnn.drift.residual_operator`), ``context`` the causal
+    exponentially weighted means of the previous increments with these time constants
+    [frames] (:func:`~vodrnn.drnn.drift.ewma_context`; ``predict`` treats its rows as
+    one stream in time order).  With ``validate``, the window weight is chosen among
+    :data:`WINDOW_WEIGHTS` (and context among none or ``context``) by leave-one-sequence-out
+    on the training folds, then the shrink towards the VO (``xi_vo + s (y - xi_vo)``)
+    by :func:`~vodrnn.drnn.drift.validate_shrink`; the figures are in ``fit_info_``.
 
-    Attributes after :meth:`fit`: ``coef_`` (D_sel + 1, O), the stacked ``[A^T; b]``.
+    Attributes after :meth:`fit`: ``coef_`` (D_sel + 3 len(context) + 1, O); ``shrink_``;
+    ``fit_info_``.
     """
 
     def __init__(self, input_columns: tuple[int, ...] = ROTATION_COLUMNS, name: str = "affine",
-                 loss: str = "linear") -> None:
+                 loss: str = "linear", windows: tuple[int, ...] = (), window_weight: float = 1.0,
+                 context: tuple[float, ...] = (), validate: bool = False) -> None:
         if loss not in ("linear", "cauchy"):
             raise ValueError(f"loss must be 'linear' or 'cauchy', got {loss!r}")
         self.input_columns = tuple(int(c) for c in input_columns)
         self.name = name
         self.loss = loss
+        self.windows = tuple(int(w) for w in windows)
+        self.window_weight = float(window_weight)
+        self.context = tuple(float(t) for t in context)
+        self.validate = bool(validate)
 
-    def _design(self, X: ArrayLike) -> FloatArray:
-        Xs = np.asarray(X, dtype=np.float64)[:, list(self.input_columns)]
-        return np.hstack([Xs, np.ones((len(Xs), 1))])
+    @property
+    def needs_moments(self) -> bool:
+        return any(c not in ROTATION_COLUMNS for c in self.input_columns)
+
+    def get_params(self) -> dict[str, Any]:
+        """Hyper-parameters as given to ``__init__`` (JSON-serialisable)."""
+        return {"input_columns": list(self.input_columns), "name": self.name, "loss": self.loss,
+                "windows": list(self.windows), "window_weight": self.window_weight,
+                "context": list(self.context), "validate": self.validate}
+
+    def _design(self, X: ArrayLike, context: tuple[float, ...], groups: ArrayLike | None = None) -> FloatArray:
+        X = np.asarray(X, dtype=np.float64)
+        cols = [X[:, list(self.input_columns)]]
+        if context:
+            cols.append(drift.ewma_context(X[:, list(ROTATION_COLUMNS)], context, groups))
+        return np.hstack(cols + [np.ones((len(X), 1))])
+
+    def _solve(self, F: FloatArray, Y: FloatArray, groups: NDArray[np.int64], window_weight: float) -> FloatArray:
+        """Coefficients of the (reweighted) drift objective."""
+        weights = None
+        for _ in range(IRLS_PASSES if self.loss == "cauchy" else 1):
+            S = drift.residual_operator(groups, self.windows, window_weight, weights)
+            A, B = (F, Y) if S is None else (S @ F, S @ Y)
+            coef = np.linalg.lstsq(A, B, rcond=None)[0]
+            weights = drift.cauchy_weights(F @ coef - Y)
+        return coef
 
     def fit(self, X: ArrayLike, Y: ArrayLike, groups: ArrayLike | None = None,
-            progress: Progress | None = None) -> "AffineCorrector":
-        """Solve the (robust) linear least-squares problem (``groups`` is not used: no windows here)."""
-        D, Y = self._design(X), np.asarray(Y, dtype=np.float64)
-        coef = np.linalg.lstsq(D, Y, rcond=None)[0]
-        if self.loss == "cauchy":
-            shape = coef.shape
-            jac = np.kron(D, np.eye(shape[1]))  # d(D C - Y).ravel() / d C.ravel()
-            for _ in range(2):  # the second pass takes its scale from the robust residuals
-                scale = 1.4826 * float(np.median(np.abs(D @ coef - Y)))
-                coef = least_squares(lambda c: (D @ c.reshape(shape) - Y).ravel(), coef.ravel(),
-                                     jac=lambda c: jac, loss="cauchy", f_scale=max(scale, 1e-12)).x.reshape(shape)
-        self.coef_ = coef
+            progress: Progress | None = None, folds: ArrayLike | None = None) -> "AffineCorrector":
+        """Fit on X (M, D), targets Y (M, O); ``groups`` gap-free segments, ``folds`` training parts."""
+        X, Y = np.asarray(X, dtype=np.float64), np.asarray(Y, dtype=np.float64)
+        g = np.zeros(len(X), dtype=np.int64) if groups is None else np.asarray(groups)
+        configs = [(self.window_weight if self.windows else 0.0, self.context)]
+        self.shrink_, self.fit_info_ = 1.0, {"samples": len(X)}
+        if self.validate:
+            f = np.asarray(folds) if folds is not None else block_folds(len(X))
+            configs = [(ww, ctx) for ww in (WINDOW_WEIGHTS if self.windows else (0.0,))
+                       for ctx in ({(), self.context} if self.context else {()})]
+            best = None
+            for ww, ctx in configs:
+                def fit_predict(train: NDArray[np.bool_], test: NDArray[np.bool_]) -> FloatArray:
+                    coef = self._solve(self._design(X[train], ctx, g[train]), Y[train], g[train], ww)
+                    return self._design(X[test], ctx, g[test]) @ coef
+                preds = drift.loso_predictions(fit_predict, f)
+                shrink, table = drift.validate_shrink(X[:, :3], Y, f, preds)
+                score = float(np.mean(table[f"{shrink:g}"]))
+                self.fit_info_.setdefault("validation", []).append(
+                    {"window_weight": ww, "context": list(ctx), "shrink": shrink, "mean_reduction": score,
+                     "fold_reductions": table})
+                if best is None or score > best[0]:
+                    best = (score, ww, ctx, shrink)
+            _, ww, ctx, self.shrink_ = best
+            configs = [(ww, ctx)]
+        self.window_weight_, self.context_ = configs[0]
+        self.coef_ = self._solve(self._design(X, self.context_, g), Y, g, self.window_weight_)
+        self.fit_info_.update({"window_weight": self.window_weight_, "context": list(self.context_),
+                               "shrink": self.shrink_})
         if progress is not None:
             progress(1, 1)
         return self
 
     def predict(self, X: ArrayLike) -> FloatArray:
-        return self._design(X) @ self.coef_
+        """Corrected increments (M, O) [rad]; rows are one stream in time order (for the context)."""
+        X = np.asarray(X, dtype=np.float64)
+        y = self._design(X, self.context_) @ self.coef_
+        return X[:, :3] + self.shrink_ * (y - X[:, :3]) if self.shrink_ != 1.0 else y
 
     def save(self, path: str | os.PathLike[str]) -> None:
-        header = {"kind": AFFINE_KIND, "name": self.name, "input_columns": list(self.input_columns),
-                  "n_out": int(self.coef_.shape[1]), "loss": self.loss}
+        header = {"kind": AFFINE_KIND, "params": self.get_params(), "n_out": int(self.coef_.shape[1]),
+                  "fit_info": self.fit_info_}
         _store.save_model(path, header, {"coef": self.coef_})
 
     @classmethod
     def from_arrays(cls, path: str | os.PathLike[str], header: dict[str, Any],
                     arrays: dict[str, FloatArray]) -> "AffineCorrector":
         try:
-            model = cls(tuple(header["input_columns"]), str(header["name"]), str(header.get("loss", "linear")))
+            p = dict(header["params"])
+            model = cls(tuple(p["input_columns"]), str(p["name"]), str(p["loss"]), tuple(p["windows"]),
+                        float(p["window_weight"]), tuple(p["context"]), bool(p["validate"]))
+            info = dict(header["fit_info"])
+            model.shrink_, model.window_weight_ = float(info["shrink"]), float(info["window_weight"])
+            model.context_ = tuple(float(t) for t in info["context"])
             n_out = int(header["n_out"])
         except (KeyError, TypeError, ValueError) as exc:
             raise InputError(f"{path}: bad affine-corrector header ({exc})") from None
-        _store.require(path, arrays, {"coef": (len(model.input_columns) + 1, n_out)})
-        model.coef_ = arrays["coef"]
+        n_coef = len(model.input_columns) + 3 * len(model.context_) + 1
+        _store.require(path, arrays, {"coef": (n_coef, n_out)})
+        model.coef_, model.fit_info_ = arrays["coef"], info
         return model
 
 
 CORRECTORS: dict[str, Callable[..., Corrector]] = {
     "drnn": lambda **kw: DRNN(name="drnn", **kw),
     "drnn_robust": lambda **kw: DRNN(name="drnn_robust", normalisation="robust", **kw),
-    "drnn3": lambda **kw: DRNN(name="drnn3", input_columns=ROTATION_COLUMNS, **kw),
+    "drnn3": lambda **kw: DRNN(name="drnn3", input_columns=ROTATION_COLUMNS, robust=True, validate=True, **kw),
+    "drnn3_drift": lambda **kw: DRNN(name="drnn3_drift", input_columns=ROTATION_COLUMNS, robust=True,
+                                     validate=True, windows=DRIFT_WINDOWS, **kw),
     "drnn_drift": lambda **kw: DRNN(name="drnn_drift", normalisation="robust", windows=(10, 50), **kw),
     "affine": lambda **kw: AffineCorrector(name="affine"),
     "affine_robust": lambda **kw: AffineCorrector(name="affine_robust", loss="cauchy"),
+    "affine_drift": lambda **kw: AffineCorrector(name="affine_drift", loss="cauchy", windows=DRIFT_WINDOWS,
+                                                 context=CONTEXT_TAUS, validate=True),
 }
 
 

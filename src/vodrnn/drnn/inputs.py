@@ -53,11 +53,17 @@ def segment_labels(mask: NDArray[np.bool_]) -> NDArray[np.int64]:
 
 @dataclass
 class TrainingSet:
-    """Stacked training rows: X (M, 11), Y (M, 3), groups (M,) gap-free segment ids."""
+    """Stacked training rows: X (M, D), Y (M, 3), groups (M,) gap-free segment ids.
+
+    D is 11 for VO logs and 3 (the rotation increment alone) for trajectories
+    (:mod:`vodrnn.trajectories`).  ``folds`` (M,) numbers the training part each row
+    comes from (set by :func:`stack`): the folds of leave-one-sequence-out validation.
+    """
 
     X: FloatArray
     Y: FloatArray
     groups: NDArray[np.int64]
+    folds: NDArray[np.int64] | None = None
 
     def __len__(self) -> int:
         return len(self.X)
@@ -84,7 +90,7 @@ def training_rows(log: VOLog, gt_poses: FloatArray,
 
 
 def stack(sets: Sequence[TrainingSet]) -> TrainingSet:
-    """Concatenate training sets, keeping segments of different sets apart."""
+    """Concatenate training sets, keeping segments of different sets apart; set i is fold i."""
     groups, offset = [], 0
     for s in sets:
         groups.append(s.groups + offset)
@@ -92,4 +98,5 @@ def stack(sets: Sequence[TrainingSet]) -> TrainingSet:
     if not sets:
         return TrainingSet(np.zeros((0, N_INPUTS)), np.zeros((0, 3)), np.zeros(0, dtype=np.int64))
     return TrainingSet(np.vstack([s.X for s in sets]), np.vstack([s.Y for s in sets]),
-                       np.concatenate(groups))
+                       np.concatenate(groups),
+                       np.concatenate([np.full(len(s), i, dtype=np.int64) for i, s in enumerate(sets)]))

@@ -43,6 +43,8 @@ _CHUNK = 65536  # rows per inference block: keeps the hidden activations in cach
 _ROBUST_PERCENTILE = 1.0
 _ROBUST_CLIP = 2.0
 KIND = "mlp"  # the model-file kind of a DRNN
+IRLS_PASSES = 3  # LM-BR runs of a robust fit, sharing its epochs
+N_BLOCK_FOLDS = 5  # validation folds without part labels: contiguous blocks of rows
 
 
 @dataclass(frozen=True)
@@ -210,6 +212,11 @@ def window_matrix(groups: ArrayLike, windows: tuple[int, ...], weight: float = 1
                          shape=(n_rows, m))
 
 
+def block_folds(n_rows: int) -> NDArray[np.int64]:
+    """(n_rows,) labels of :data:`N_BLOCK_FOLDS` contiguous row blocks (validation folds without part labels)."""
+    return np.minimum(np.arange(n_rows) * N_BLOCK_FOLDS // max(n_rows, 1), N_BLOCK_FOLDS - 1)
+
+
 class DRNN:
     """The drift-reducing network (scikit-learn style estimator).
 
@@ -226,19 +233,27 @@ class DRNN:
     seed : seed of the Nguyen-Widrow initialisation.
     min_grad : gradient stop of the optimiser.
     name : corrector name stored with the model (see :mod:`vodrnn.drnn.correctors`).
+    robust : Cauchy-reweighted residuals (:func:`~vodrnn.drnn.drift.cauchy_weights`): the
+        epochs are shared by :data:`IRLS_PASSES` LM-BR runs, each warm-started from the
+        previous weights, with the frame weights of the previous run's residuals.
+    validate : choose the shrink towards the VO, ``xi = xi_vo + s (f(X) - xi_vo)``, by
+        leave-one-sequence-out (:func:`~vodrnn.drnn.drift.validate_shrink`), each fold
+        trained for ``validation_epochs`` epochs; needs X[:, :3] = xi_vo.
 
     Attributes (after :meth:`fit`)
     ------------------------------
     weights_ : (P,) parameter vector; x_scaler_, y_scaler_ : :class:`Scaler`;
     network_ : :class:`Network`; history_ : dict of per-epoch arrays;
-    fit_info_ : dict (status, message, epochs, gamma, alpha, beta, samples, windows).
+    fit_info_ : dict (status, message, epochs, gamma, alpha, beta, samples, windows, shrink,
+    validation); shrink_ : the validated shrink (1 without ``validate``).
     """
 
     def __init__(self, hidden: int = 30, activation: str = "logsig", epochs: int = 1500,
                  normalisation: str = "minmax", windows: tuple[int, ...] = (),
                  window_weight: float = 1.0, regularise: bool = True,
                  input_columns: tuple[int, ...] | None = None, seed: int = 0,
-                 min_grad: float = 1e-7, name: str = "drnn") -> None:
+                 min_grad: float = 1e-7, name: str = "drnn", robust: bool = False,
+                 validate: bool = False, validation_epochs: int = 100) -> None:
         if activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {ACTIVATIONS}, got {activation!r}")
         if normalisation not in NORMALISATIONS:
@@ -254,6 +269,9 @@ class DRNN:
         self.seed = seed
         self.min_grad = min_grad
         self.name = name
+        self.robust = bool(robust)
+        self.validate = bool(validate)
+        self.validation_epochs = int(validation_epochs)
 
     def get_params(self) -> dict[str, Any]:
         """Hyper-parameters as given to ``__init__`` (JSON-serialisable)."""
@@ -261,42 +279,69 @@ class DRNN:
                 "normalisation": self.normalisation, "windows": list(self.windows),
                 "window_weight": self.window_weight, "regularise": self.regularise,
                 "input_columns": None if self.input_columns is None else list(self.input_columns),
-                "seed": self.seed, "min_grad": self.min_grad, "name": self.name}
+                "seed": self.seed, "min_grad": self.min_grad, "name": self.name, "robust": self.robust,
+                "validate": self.validate, "validation_epochs": self.validation_epochs}
+
+    @property
+    def needs_moments(self) -> bool:
+        """Whether the network reads any column beyond the rotation increment (X[:, :3])."""
+        return self.input_columns is None or any(c > 2 for c in self.input_columns)
 
     def _select(self, X: ArrayLike) -> FloatArray:
         X = np.asarray(X, dtype=np.float64)
         return X if self.input_columns is None else X[:, list(self.input_columns)]
 
     def fit(self, X: ArrayLike, Y: ArrayLike, groups: ArrayLike | None = None,
-            progress: Progress | None = None) -> "DRNN":
+            progress: Progress | None = None, folds: ArrayLike | None = None) -> "DRNN":
         """Train on inputs X (M, D) and targets Y (M, O).
 
         ``groups`` (M,) labels consecutive rows that belong to one gap-free segment
-        (windows never cross a change of label); None = one segment.
+        (windows never cross a change of label); None = one segment.  ``folds`` (M,)
+        numbers the training part of each row, for ``validate``.
         """
-        Xs, Y = self._select(X), np.asarray(Y, dtype=np.float64)
+        from vodrnn.drnn import drift  # drift builds on window_matrix of this module
+
+        X, Y = np.asarray(X, dtype=np.float64), np.asarray(Y, dtype=np.float64)
+        Xs = self._select(X)
         if len(Xs) != len(Y) or not (np.all(np.isfinite(Xs)) and np.all(np.isfinite(Y))):
             raise ValueError("DRNN.fit needs finite X and Y with the same number of rows")
+        labels = np.zeros(len(Y), dtype=np.int64) if groups is None else np.asarray(groups)
+        self.shrink_, validation = 1.0, None
+        if self.validate:
+            f = np.asarray(folds) if folds is not None else block_folds(len(Y))
+            fold_model = DRNN(**{**self.get_params(), "validate": False,
+                                     "epochs": min(self.validation_epochs, self.epochs)})
+
+            def fit_predict(train: NDArray[np.bool_], test: NDArray[np.bool_]) -> FloatArray:
+                return fold_model.fit(X[train], Y[train], labels[train]).predict(X[test])
+            shrink, table = drift.validate_shrink(X[:, :3], Y, f, drift.loso_predictions(fit_predict, f))
+            self.shrink_, validation = shrink, table
         self.network_ = Network(Xs.shape[1], self.hidden, Y.shape[1], self.activation)
         self.x_scaler_ = Scaler.fit(Xs, self.normalisation)
         self.y_scaler_ = Scaler.fit(Y, "minmax")
         Xn, Yn = self.x_scaler_.forward(Xs), self.y_scaler_.forward(Y)
-        S = None
-        if self.windows:
-            labels = np.zeros(len(Y), dtype=np.int64) if groups is None else np.asarray(groups)
-            S = sp.vstack([sp.identity(len(Y), format="csr"),
-                           window_matrix(labels, self.windows, self.window_weight)], format="csr")
         net = self.network_
+        w, weights = net.nguyen_widrow(np.random.default_rng(self.seed)), None
+        passes = IRLS_PASSES if self.robust else 1
+        budget = [self.epochs // passes + (i < self.epochs % passes) for i in range(passes)]
+        done = 0
+        for epochs in budget:
+            S = drift.residual_operator(labels, self.windows, self.window_weight, weights)
 
-        def residuals(w: FloatArray) -> FloatArray:
-            E = net.forward(w, Xn) - Yn
-            return (E if S is None else S @ E).ravel()
-
-        w0 = net.nguyen_widrow(np.random.default_rng(self.seed))
-        result = lmbr(residuals, lambda w: net.normal_equations(w, Xn, Yn, S), w0,
-                      epochs=self.epochs, regularise=self.regularise, min_grad=self.min_grad,
-                      progress=progress)
+            def residuals(v: FloatArray, S: sp.csr_matrix | None = S) -> FloatArray:
+                E = net.forward(v, Xn) - Yn
+                return (E if S is None else S @ E).ravel()
+            report = None if progress is None else (lambda d, t, o=done: progress(o + d, self.epochs))
+            result = lmbr(residuals, lambda v, S=S: net.normal_equations(v, Xn, Yn, S), w,
+                          epochs=epochs, regularise=self.regularise, min_grad=self.min_grad,
+                          progress=report)
+            w, done = result.x, done + result.njev
+            weights = drift.cauchy_weights(net.forward(w, Xn) - Yn)
         self._set_result(result, len(Y), 0 if S is None else S.shape[0] - len(Y))
+        self.fit_info_.update({"epochs": done, "irls_passes": passes, "shrink": self.shrink_,
+                               "validation": validation})
+        if self.robust:
+            self.fit_info_["downweighted"] = int(np.sum(weights < 0.5))
         return self
 
     def _set_result(self, result: LMBRResult, n_samples: int, n_windows: int) -> None:
@@ -309,8 +354,10 @@ class DRNN:
 
     def predict(self, X: ArrayLike) -> FloatArray:
         """Corrected increments (M, O) [rad] for inputs X (M, D)."""
+        X = np.asarray(X, dtype=np.float64)
         Xn = self.x_scaler_.forward(self._select(X))
-        return self.y_scaler_.inverse(self.network_.forward(self.weights_, Xn))
+        y = self.y_scaler_.inverse(self.network_.forward(self.weights_, Xn))
+        return y if self.shrink_ == 1.0 else X[:, :3] + self.shrink_ * (y - X[:, :3])
 
     def jacobian(self, X: ArrayLike) -> FloatArray:
         """Jacobian (M, O, P) of the normalised outputs with respect to ``weights_``."""
@@ -348,6 +395,7 @@ class DRNN:
         model.y_scaler_ = Scaler(arrays["y_center"], arrays["y_gain"])
         model.history_ = {k: arrays.get(f"history_{k}", np.zeros(0)) for k in HISTORY_KEYS}
         model.fit_info_ = dict(header.get("fit_info", {}))
+        model.shrink_ = float(model.fit_info_.get("shrink", 1.0))
         return model
 
     def save(self, path: str | os.PathLike[str]) -> None:

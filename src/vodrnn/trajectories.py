@@ -1,0 +1,248 @@
+"""Trajectories of any VO as a source for the increment-only correctors.
+
+Formats read by :func:`read_trajectory` (one pose a line, blank lines and ``#`` comments skipped):
+
+* KITTI, 12 numbers: the row-major 3x4 ``T_wc``; line i (counting poses) is frame i;
+* KITTI, 13 numbers: a leading frame index (increasing integers), then the 3x4;
+* TUM, 8 numbers: ``timestamp tx ty tz qx qy qz qw`` (as ORB-SLAM and evo write it,
+  quaternion scalar last).  Each pose is given the KITTI frame whose ``times.txt``
+  timestamp is nearest, if it is within ``tolerance`` seconds (default
+  :data:`TUM_TOLERANCE_S`, a fifth of KITTI's 0.1 s frame spacing); a pose with no
+  frame that close, or two poses on one frame, is an :class:`InputError`.
+
+Every pose is checked: finite numbers, a rotation block with ``|R^T R - I| <``
+:data:`ORTHO_TOLERANCE` and ``det R > 0`` (published files round to 7-9 digits).
+
+From a trajectory T_k (frames k) the per-frame motion is ``T_rel,k = T_{k-1}^-1 T_k``
+(DESIGN.md): the rotation increment ``xi_k = log(R_rel,k)`` [rad] and the translation
+step ``d_k = R_rel,k^T t_rel,k`` [m], the displacement expressed in camera k (what
+:func:`vodrnn.geometry.integrate` takes).  A pair whose relative pose is exactly the
+identity (rotation and step below :data:`HELD_TOLERANCE`) is a frame where the VO did
+not update (e.g. the car stood still): legal input, its status is "not OK" (like a VO
+fallback in a :class:`~vodrnn.vo.log.VOLog`), so it is left out of training and left
+uncorrected.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from vodrnn.datasets.kitti import _parse_floats, _read_lines, read_poses, read_times
+from vodrnn.drnn.correctors import Corrector
+from vodrnn.drnn.inputs import TrainingSet, gt_increments, segment_labels, stack
+from vodrnn.errors import InputError, located
+from vodrnn.geometry import integrate, matrix_to_rotvec, relative_poses
+from vodrnn.splits import Part, Split
+
+PathLike = str | os.PathLike[str]
+FloatArray = NDArray[np.float64]
+
+#: Largest accepted |R^T R - I| (max abs entry) of a pose's rotation block.
+ORTHO_TOLERANCE = 1e-3
+#: Default TUM-to-KITTI association tolerance [s].
+TUM_TOLERANCE_S = 0.02
+#: A relative pose whose rotation angle [rad] and step [m] are both below this is "held".
+HELD_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Poses of one sequence as a VO wrote them.
+
+    Attributes
+    ----------
+    poses : (N, 4, 4) T_wc [m].
+    frames : (N,) increasing dataset frame indices.
+    path : the file read.
+    """
+
+    poses: FloatArray
+    frames: NDArray[np.int64]
+    path: Path
+
+    def covering(self, first: int, stop: int) -> FloatArray:
+        """Poses (stop - first, 4, 4) of frames ``first .. stop-1``; InputError if any is missing."""
+        lo, hi = np.searchsorted(self.frames, [first, stop])
+        if hi - lo != stop - first:
+            missing = sorted(set(range(first, stop)) - set(self.frames[lo:hi].tolist()))
+            raise InputError(f"{self.path}: no pose for frame(s) {_frame_list(missing)}, needed by "
+                             f"frames {first}..{stop - 1}")
+        return self.poses[lo:hi]
+
+
+def _frame_list(frames: list[int]) -> str:
+    shown = ", ".join(str(f) for f in frames[:5])
+    return shown + (f" and {len(frames) - 5} more" if len(frames) > 5 else "")
+
+
+def _check_rotation(path: PathLike, lineno: int, R: FloatArray) -> None:
+    err = float(np.max(np.abs(R.T @ R - np.eye(3))))
+    if err > ORTHO_TOLERANCE or np.linalg.det(R) <= 0:
+        raise located(path, lineno, f"rotation block is not a rotation (|R^T R - I| = {err:.2g}, "
+                                    f"det = {np.linalg.det(R):.4f})")
+
+
+def read_trajectory(path: PathLike, times: PathLike | FloatArray | None = None,
+                    tolerance: float = TUM_TOLERANCE_S) -> Trajectory:
+    """Read a KITTI (12/13 columns) or TUM (8 columns) trajectory file, checking every line.
+
+    Parameters
+    ----------
+    path : the trajectory file.
+    times : the sequence's ``times.txt`` (or its timestamps [s]); needed for TUM files only.
+    tolerance : largest |t_pose - t_frame| [s] of a TUM pose and its KITTI frame.
+    """
+    rows, linenos = [], []
+    for lineno, line in enumerate(_read_lines(path), start=1):
+        text = line.strip()
+        if not text or text.startswith("#"):
+            continue
+        values = _parse_floats(path, lineno, text)
+        if values.size not in (8, 12, 13):
+            raise located(path, lineno, f"{values.size} columns, expected 12 or 13 (KITTI) or 8 (TUM)")
+        if rows and values.size != rows[0].size:
+            raise located(path, lineno, f"{values.size} columns, earlier lines have {rows[0].size}")
+        rows.append(values)
+        linenos.append(lineno)
+    if not rows:
+        raise InputError(f"{path}: no poses")
+    V = np.asarray(rows)
+    poses = np.tile(np.eye(4), (len(V), 1, 1))
+    if V.shape[1] == 8:
+        norm = np.linalg.norm(V[:, 4:], axis=1)
+        bad = np.flatnonzero(np.abs(norm - 1.0) > ORTHO_TOLERANCE)
+        if bad.size:
+            raise located(path, linenos[bad[0]], f"quaternion norm {norm[bad[0]]:.4f}, expected 1")
+        poses[:, :3, :3] = Rotation.from_quat(V[:, 4:]).as_matrix()
+        poses[:, :3, 3] = V[:, 1:4]
+        frames = _associate(path, linenos, V[:, 0], times, tolerance)
+    else:
+        poses[:, :3, :] = V[:, -12:].reshape(-1, 3, 4)
+        for R, lineno in zip(poses[:, :3, :3], linenos):
+            _check_rotation(path, lineno, R)
+        frames = np.arange(len(V), dtype=np.int64)
+        if V.shape[1] == 13:
+            frames = V[:, 0].astype(np.int64)
+            bad = np.flatnonzero((V[:, 0] != frames) | (frames < 0))
+            if bad.size:
+                raise located(path, linenos[bad[0]], f"frame index {V[bad[0], 0]!r} is not a "
+                                                     f"non-negative integer")
+            bad = np.flatnonzero(np.diff(frames) <= 0)
+            if bad.size:
+                raise located(path, linenos[bad[0] + 1], f"frame index {frames[bad[0] + 1]} does not increase")
+    return Trajectory(poses, frames, Path(path))
+
+
+def _associate(path: PathLike, linenos: list[int], stamps: FloatArray,
+               times: PathLike | FloatArray | None, tolerance: float) -> NDArray[np.int64]:
+    """KITTI frame of each TUM timestamp: the nearest of ``times`` within ``tolerance`` [s]."""
+    if times is None:
+        raise InputError(f"{path}: a TUM trajectory needs the sequence's times.txt to find its frames")
+    t = read_times(times) if isinstance(times, (str, os.PathLike)) else np.asarray(times, dtype=np.float64)
+    if t.size == 0 or np.any(np.diff(t) <= 0):
+        raise InputError(f"{times if isinstance(times, (str, os.PathLike)) else 'times'}: "
+                         f"timestamps must be increasing")
+    right = np.clip(np.searchsorted(t, stamps), 1, len(t) - 1) if len(t) > 1 else np.zeros(len(stamps), int)
+    left = np.maximum(right - 1, 0)
+    frames = np.where(np.abs(t[left] - stamps) <= np.abs(t[right] - stamps), left, right)
+    gap = np.abs(t[frames] - stamps)
+    bad = np.flatnonzero(gap > tolerance)
+    if bad.size:
+        raise located(path, linenos[bad[0]], f"timestamp {stamps[bad[0]]:.6f} s is {gap[bad[0]]:.3f} s "
+                                             f"from the nearest frame (tolerance {tolerance} s)")
+    bad = np.flatnonzero(np.diff(frames) <= 0)
+    if bad.size:
+        raise located(path, linenos[bad[0] + 1], f"timestamp {stamps[bad[0] + 1]:.6f} s maps to frame "
+                                                 f"{frames[bad[0] + 1]}, not after the previous pose's")
+    return frames.astype(np.int64)
+
+
+def motion(poses: FloatArray) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """Per-frame motion of poses (N, 4, 4) T_wc.
+
+    Returns
+    -------
+    rotvec : (N-1, 3) rotation increments [rad] of ``T_{k-1}^-1 T_k``.
+    steps : (N-1, 3) translation steps [m] in camera k, ``R_rel^T t_rel``.
+    ok : (N-1,) False where the VO did not update (identity relative pose).
+    """
+    rel = relative_poses(poses)
+    rotvec = matrix_to_rotvec(rel[:, :3, :3])
+    steps = np.einsum("kji,kj->ki", rel[:, :3, :3], rel[:, :3, 3])
+    held = (np.linalg.norm(rotvec, axis=1) < HELD_TOLERANCE) & (np.linalg.norm(steps, axis=1) < HELD_TOLERANCE)
+    return rotvec, steps, ~held
+
+
+def integrate_steps(rotvec: FloatArray, steps: FloatArray, start: FloatArray) -> FloatArray:
+    """Poses (N+1, 4, 4) from increments (N, 3) [rad] and camera-k steps (N, 3) [m], from ``start``."""
+    return integrate(rotvec, steps, np.linalg.norm(steps, axis=1), start)
+
+
+def check_corrector(corrector: Corrector, what: str) -> None:
+    """InputError unless ``corrector`` runs on rotation increments alone (no feature moments)."""
+    if corrector.needs_moments:
+        raise InputError(f"{what}: corrector {corrector.name!r} needs the VO's feature-motion moments, "
+                         f"which a trajectory does not have; use an increment-only corrector")
+
+
+def correct_trajectory(poses: FloatArray, corrector: Corrector,
+                       start: FloatArray | None = None) -> FloatArray:
+    """The corrected trajectory (N, 4, 4): the corrector's rotation increments, the VO's steps.
+
+    Each frame's translation step stays what the VO measured in its own camera frame
+    (camera k); the rotation increments of frames where the VO updated are replaced by
+    ``corrector.predict`` (one call per run of such frames, in time order, so a causal
+    corrector sees each run as one stream), the others are kept.  ``start`` (4, 4) is
+    the first pose (default: the VO's).
+    """
+    check_corrector(corrector, "correct_trajectory")
+    poses = np.asarray(poses, dtype=np.float64)
+    rotvec, steps, ok = motion(poses)
+    xi = rotvec.copy()
+    labels = segment_labels(ok)
+    for label in np.unique(labels[ok]):
+        rows = ok & (labels == label)
+        xi[rows] = corrector.predict(rotvec[rows])
+    return integrate_steps(xi, steps, poses[0] if start is None else start)
+
+
+def part_rows(est: Trajectory, gt: FloatArray, part: Part) -> TrainingSet:
+    """Training rows of one part: X = xi_vo (M, 3), Y = xi_gt (M, 3) of frames the VO updated.
+
+    ``gt`` (N, 4, 4) is the ground truth of every frame of the sequence.
+    """
+    first, stop = part.frame_range(len(gt))
+    rotvec, _, ok = motion(est.covering(first, stop))
+    Y = gt_increments(gt[first:stop])
+    mask = ok & np.all(np.isfinite(Y), axis=1)
+    return TrainingSet(rotvec[mask], Y[mask], segment_labels(mask)[mask])
+
+
+def read_sequence(directory: PathLike, sequence: str, times_dir: PathLike | None = None) -> Trajectory:
+    """``directory/NN.txt`` (or ``NN.tum``), TUM timestamps from ``times_dir/NN/times.txt``."""
+    directory = Path(directory)
+    for name in (f"{sequence}.txt", f"{sequence}.tum"):
+        if (directory / name).is_file():
+            times = None if times_dir is None else Path(times_dir) / sequence / "times.txt"
+            return read_trajectory(directory / name, times)
+    raise InputError(f"{directory / (sequence + '.txt')}: trajectory of sequence {sequence} not found")
+
+
+def training_set(est_dir: PathLike, gt_dir: PathLike, split: Split,
+                 times_dir: PathLike | None = None) -> TrainingSet:
+    """Rows of every training part of ``split``, stacked; ``folds`` numbers the parts.
+
+    Every input is checked (all trajectories and ground truths read) before any row is built.
+    """
+    parts = [(p, read_sequence(est_dir, p.sequence, times_dir),
+              read_poses(Path(gt_dir) / f"{p.sequence}.txt")) for p in split.train]
+    data = stack([part_rows(est, gt, p) for p, est, gt in parts])
+    if len(data) == 0:
+        raise InputError(f"{est_dir}: no usable training frames for split {split.name!r}")
+    return data
