@@ -145,9 +145,9 @@ class AffineCorrector:
                     return self._design(X[test], ctx, g[test]) @ coef
                 preds = drift.loso_predictions(fit_predict, f)
                 shrink, table = drift.validate_shrink(X[:, :3], Y, f, preds)
-                score = float(np.mean(table[f"{shrink:g}"]))
+                score = table["score"][drift.SHRINKS.index(shrink)]
                 self.fit_info_.setdefault("validation", []).append(
-                    {"window_weight": ww, "context": list(ctx), "shrink": shrink, "mean_reduction": score,
+                    {"window_weight": ww, "context": list(ctx), "shrink": shrink, "score": score,
                      "fold_reductions": table})
                 if best is None or score > best[0]:
                     best = (score, ww, ctx, shrink)

@@ -14,7 +14,8 @@
 * :func:`integrated_rmse` and :func:`validate_shrink`: leave-one-sequence-out scores on
   the integrated orientation, and the choice of how far a corrector may move away from
   the plain VO (``xi = xi_vo + s (f(X) - xi_vo)``, s in :data:`SHRINKS`): the s of the
-  largest mean held-out reduction (the smaller s on ties), so s = 0 (the identity) when
+  largest held-out reduction, averaged over folds weighted by their frames (the smaller s
+  on ties), so s = 0 (the identity) when
   no correction helps on average.  (Requiring no held-out sequence to get worse left
   s = 0 on every real VO tried: sequences differ too much for that.)
 """
@@ -125,10 +126,15 @@ def validate_shrink(xi_vo: FloatArray, Y: FloatArray, folds: ArrayLike,
                     predictions: dict[int, FloatArray]) -> tuple[float, dict[str, list[float]]]:
     """The shrink factor s (module docstring) and the held-out reductions for every candidate.
 
+    A candidate's score is the mean of its fold reductions weighted by the folds' frame
+    counts (a short part should not weigh as much as a long one); returned under ``"score"``.
     Without held-out predictions (fewer than two folds) nothing is validated: s = 1.
     """
     if not predictions:
         return 1.0, {}
+    f = np.asarray(folds)
+    sizes = np.array([np.sum(f == k) for k in predictions], dtype=np.float64)
     table = {f"{s:g}": fold_reductions(xi_vo, Y, folds, predictions, s).tolist() for s in SHRINKS}
-    best = max(SHRINKS, key=lambda s: (round(float(np.mean(table[f"{s:g}"])), 6), -s))
-    return best, table
+    scores = {key: float(np.average(v, weights=sizes)) for key, v in table.items()}
+    best = max(SHRINKS, key=lambda s: (round(scores[f"{s:g}"], 6), -s))
+    return best, {**table, "score": [scores[f"{s:g}"] for s in SHRINKS]}
