@@ -1,9 +1,12 @@
 """The family of rotation-increment correctors: one interface, one training path.
 
-Every corrector maps the per-frame DRNN inputs X (M, 11) = [xi_vo (3), moments (8)]
-(:mod:`vodrnn.drnn.inputs`) to a corrected increment (M, 3) [rad] and has
-``name``, ``fit(X, Y, groups=None, progress=None) -> self``, ``predict(X)``,
-``save(path)`` and is read back by :func:`load_corrector`.
+Every corrector maps the per-frame inputs X (M, D) to a corrected increment (M, 3)
+[rad]: X = [xi_vo (3), moments (8)] for VO logs (:mod:`vodrnn.drnn.inputs`), X = xi_vo
+(3) for trajectories of any VO (:mod:`vodrnn.trajectories`).  Each has ``name``,
+``needs_moments`` (True: it cannot run on trajectories), ``get_params()``,
+``fit(X, Y, groups=None, progress=None, folds=None) -> self`` (``folds``: the training
+part of each row, for leave-one-sequence-out validation), ``fit_info_``,
+``predict(X)`` and ``save(path)``, and is read back by :func:`load_corrector`.
 
 Registry (:data:`CORRECTORS`, build one with :func:`make_corrector`):
 
@@ -12,7 +15,11 @@ Registry (:data:`CORRECTORS`, build one with :func:`make_corrector`):
 ``drnn_robust``
     The same with robust (percentile, clipped) input scaling.
 ``drnn3``
-    The same network on the rotation increment alone (3-30-3).
+    The paper's network in increment-only form (3-30-3, per-frame LM-BR), trained with
+    Cauchy-reweighted residuals and shrunk towards the VO by leave-one-sequence-out
+    validation, so that it falls back to the VO where its correction does not carry over.
+``drnn3_drift``
+    ``drnn3`` with window sums over 10, 50 and 200 frames in the objective.
 ``drnn_drift``
     Robust scaling and the drift-aware objective: per-frame residuals plus window
     sums over W = 10 and 50 frames (:mod:`vodrnn.drnn.model`).
@@ -21,6 +28,10 @@ Registry (:data:`CORRECTORS`, build one with :func:`make_corrector`):
 ``affine_robust``
     The same map fitted with a Cauchy loss, so that rare gross VO failures in the
     training data do not decide it.
+``affine_drift``
+    The affine map with a Cauchy loss, window sums over 10, 50, 200 frames and a causal
+    context (mean of the past increments over 30 frames), window weight, context and
+    shrink towards the VO chosen by leave-one-sequence-out validation (:mod:`vodrnn.drnn.drift`).
 """
 
 from __future__ import annotations
