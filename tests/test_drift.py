@@ -105,3 +105,13 @@ def test_validation_falls_back_to_the_vo_when_correction_does_not_generalise(tmp
     affine = make_corrector("affine_drift").fit(X, Y, groups=folds, folds=folds)
     assert affine.fit_info_["shrink"] == 1.0
     assert integrated_rmse(affine.predict(X), Y) < 0.2 * integrated_rmse(X, Y)
+
+
+def test_affine_model_files_of_the_first_format_still_load(tmp_path):
+    from vodrnn.drnn import _store
+
+    coef = np.vstack([np.eye(3), [1e-3, 0, 0]])
+    _store.save_model(tmp_path / "old.npz", {"kind": "affine", "name": "affine", "input_columns": [0, 1, 2],
+                                             "n_out": 3, "loss": "linear"}, {"coef": coef})
+    X = np.random.default_rng(4).normal(size=(5, 3))
+    np.testing.assert_allclose(load_corrector(tmp_path / "old.npz").predict(X), X + [1e-3, 0, 0])

@@ -187,10 +187,12 @@ class AffineCorrector:
     def from_arrays(cls, path: str | os.PathLike[str], header: dict[str, Any],
                     arrays: dict[str, FloatArray]) -> "AffineCorrector":
         try:
-            p = dict(header["params"])
-            model = cls(tuple(p["input_columns"]), str(p["name"]), str(p["loss"]), tuple(p["windows"]),
-                        float(p["window_weight"]), tuple(p["context"]), bool(p["validate"]))
-            info = dict(header["fit_info"])
+            # files of the first format held input_columns, name and loss at the top level
+            p = dict(header.get("params") or {k: header[k] for k in ("input_columns", "name", "loss")})
+            model = cls(tuple(p["input_columns"]), str(p["name"]), str(p["loss"]), tuple(p.get("windows", ())),
+                        float(p.get("window_weight", 1.0)), tuple(p.get("context", ())),
+                        bool(p.get("validate", False)))
+            info = dict(header.get("fit_info") or {"shrink": 1.0, "window_weight": 0.0, "context": []})
             model.shrink_, model.window_weight_ = float(info["shrink"]), float(info["window_weight"])
             model.context_ = tuple(float(t) for t in info["context"])
             n_out = int(header["n_out"])
