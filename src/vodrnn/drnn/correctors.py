@@ -144,7 +144,9 @@ class AffineCorrector:
         X, Y = np.asarray(X, dtype=np.float64), np.asarray(Y, dtype=np.float64)
         g = np.zeros(len(X), dtype=np.int64) if groups is None else np.asarray(groups)
         configs = [(self.window_weight if self.windows else 0.0, self.context)]
-        self.shrink_, self.fit_info_ = 1.0, {"samples": len(X)}
+        self.shrink_ = 1.0
+        self.fit_info_ = {"status": 0, "message": f"{self.loss} least squares solved", "epochs": 1,
+                          "samples": len(X)}
         if self.validate:
             f = np.asarray(folds) if folds is not None else block_folds(len(X))
             configs = [(ww, ctx) for ww in (WINDOW_WEIGHTS if self.windows else (0.0,))
