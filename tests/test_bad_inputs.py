@@ -132,8 +132,8 @@ def test_bad_numbers_and_cluster(tmp_path, capsys):
     assert "--epochs: must be a whole number >= 1, got '-3'" in capsys.readouterr().err
     assert main(["vo", "--dataset", str(root), "--seq", "06", "--workers", "0", "--out", str(tmp_path / "o")]) == 2
     assert "--workers: must be a whole number >= 1, got '0'" in capsys.readouterr().err
-    assert main(["vo", "--dataset", str(root), "--seq", "06", "--cluster", "ray", "--out", str(tmp_path / "o")]) == 2
-    one_line_error(capsys, "--cluster 'ray': not available")
+    assert main(["vo", "--dataset", str(root), "--seq", "06", "--cluster", "ray:6379", "--out", str(tmp_path / "o")]) == 2
+    one_line_error(capsys, "unknown cluster 'ray:6379'; use ray or ray=ADDRESS")
     assert main(["train", "--runs", str(tmp_path), "--gt", str(tmp_path), "--corrector", "dnn",
                  "--model", str(tmp_path / "m.npz")]) == 2
     one_line_error(capsys, "unknown corrector 'dnn' (did you mean 'drnn'?)")

@@ -53,7 +53,7 @@ def run_experiment(source, config: ExperimentConfig, out: PathLike, progress: St
     The results dict written to ``out/results.json``.
     """
     from vodrnn import __version__
-    from vodrnn.drnn.correctors import make_corrector, uses_moments
+    from vodrnn.drnn.correctors import make_corrector
     from vodrnn.parallel import cluster_session
     from vodrnn.run.evaluate import evaluate_parts, write_run_report
     from vodrnn.run.sources import require_sequences
@@ -67,7 +67,7 @@ def run_experiment(source, config: ExperimentConfig, out: PathLike, progress: St
         folder.check_writable()
         logs = run_vo(source, {seq: None for seq in sequences}, config.vo, folder, workers,
                       _stage(progress, "vo"), notice, cluster)
-        names = tuple(n for n in config.correctors if source.has_moments or not uses_moments(make_corrector(n)))
+        names = tuple(n for n in config.correctors if source.has_moments or not make_corrector(n).needs_moments)
         for skipped in sorted(set(config.correctors) - set(names)):
             tell(notice, f"corrector {skipped} reads the feature moments, which {source.description} lacks: skipped")
         data = training_set(logs, source, config.split)

@@ -55,7 +55,8 @@ def run(args: argparse.Namespace) -> int:
     options = TrainingOptions(epochs=args.epochs, seed=args.seed)
     data = training_set(load_logs(RunFolder(args.runs)), PoseFolder(Path(args.gt)), split)
     with progress_bar(f"train {args.corrector}", unit="epoch") as progress:
-        corrector, record = fit_worker((args.corrector, options.to_dict(), data.X, data.Y, data.groups), progress)
+        corrector, record = fit_worker((args.corrector, options.to_dict(), data.X, data.Y, data.groups, data.folds),
+                                      progress)
     corrector.save(model_path)
     print(f"trained {corrector.name} on {len(data)} frames of split {split.name!r} ({record['stop']}): {model_path}")
     return 0

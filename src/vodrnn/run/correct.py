@@ -12,7 +12,7 @@ from pathlib import Path
 
 from vodrnn.datasets.kitti import write_poses
 from vodrnn.drnn.correct import corrected_increments
-from vodrnn.drnn.correctors import Corrector, uses_moments
+from vodrnn.drnn.correctors import Corrector
 from vodrnn.errors import InputError
 from vodrnn.run.layout import RunFolder
 from vodrnn.run.sources import GroundTruth
@@ -37,7 +37,7 @@ def correct_logs(folder: RunFolder, logs: Mapping[str, VOLog], corrector: Correc
     ground-truth pose of the log's first frame.  A corrector that reads the feature
     moments cannot correct logs without them (``has_moments=False``).
     """
-    if uses_moments(corrector) and not has_moments:
+    if corrector.needs_moments and not has_moments:
         raise InputError(f"corrector {corrector.name!r} reads the feature moments, which these logs lack")
     written = []
     for i, (seq, log) in enumerate(logs.items()):

@@ -68,10 +68,10 @@ def training_set(logs: Mapping[str, VOLog], gt: GroundTruth, split: Split) -> Tr
 
 def fit_worker(job: tuple, report: Callable[[int, int], None] | None) -> tuple[Corrector, dict[str, Any]]:
     """Fit one corrector (in a worker process); returns it and its training record."""
-    name, options, X, Y, groups = job
+    name, options, X, Y, groups, folds = job
     model = make_corrector(name, **options)
     t0 = time.perf_counter()
-    model.fit(X, Y, groups=groups, progress=report)
+    model.fit(X, Y, groups=groups, progress=report, folds=folds)
     record = {"samples": len(X), "seconds": round(time.perf_counter() - t0, 2), **model.fit_info_,
               "stop": describe_fit(model.fit_info_)}
     return model, record
@@ -120,10 +120,11 @@ def train_correctors(folder: RunFolder, names: tuple[str, ...], options: dict[st
     Returns the models and their training records (``stop`` says in words why each fit stopped).
     """
     params = {name: make_corrector(name, **options).get_params() for name in names}
-    keys = {name: fingerprint({"corrector": name, "params": params[name]}, data.X, data.Y, data.groups)
+    keys = {name: fingerprint({"corrector": name, "params": params[name]}, data.X, data.Y, data.groups,
+                               *(() if data.folds is None else (data.folds,)))
             for name in names}
     done = {name: _cached(folder, name, keys[name], params[name], notice) for name in names}
-    jobs = {name: (name, options, data.X, data.Y, data.groups) for name in names if done[name] is None}
+    jobs = {name: (name, options, data.X, data.Y, data.groups, data.folds) for name in names if done[name] is None}
     for name, (model, record) in run_jobs(fit_worker, jobs, workers, progress, cluster=cluster).items():
         model.save(folder.model(name))
         write_text_atomic(folder.model_record(name), json.dumps(
