@@ -1,4 +1,9 @@
-"""The VO pipeline: accuracy on real KITTI frames, hard frames, the log it writes."""
+"""The VO pipeline: accuracy on real KITTI frames, hard frames, the log it writes.
+
+Only the accuracy target and the low-contrast corner count need the real frames (``real_seq``); the
+other tests run on ``kitti_snippet``: the real snippet where ../shared has it, else the first 8 frames
+of 06 rendered as synthetic KITTI (see conftest.py).
+"""
 
 import cv2
 import numpy as np
@@ -19,8 +24,15 @@ def trajectory_rmse(est: np.ndarray, gt: np.ndarray) -> tuple[float, float]:
 
 
 @pytest.fixture(scope="module")
-def seq(real_snippet):
-    return Sequence(real_snippet, "06")
+def seq(kitti_snippet):
+    return Sequence(kitti_snippet, "06")
+
+
+@pytest.fixture(scope="module")
+def real_seq(real_snippet, seq):
+    """``seq`` where it holds the real frames; skips, saying why, where ../shared lacks them."""
+    assert seq.root == real_snippet  # kitti_snippet is the real snippet wherever that exists
+    return seq
 
 
 @pytest.fixture(scope="module")
@@ -28,8 +40,8 @@ def default_log(seq):
     return MonocularVO(seq.calibration, VOConfig()).run(seq)
 
 
-def test_default_configuration_meets_accuracy_target(seq, default_log):
-    rot_deg, trans_m = trajectory_rmse(default_log.trajectory(), seq.poses)
+def test_default_configuration_meets_accuracy_target(real_seq, default_log):
+    rot_deg, trans_m = trajectory_rmse(default_log.trajectory(), real_seq.poses)
     assert rot_deg <= 1.0, rot_deg
     assert trans_m <= 0.5, trans_m
     assert np.all(default_log.status == FrameStatus.OK)
@@ -57,10 +69,11 @@ def test_log_contents_and_round_trip(seq, default_log, tmp_path):
 
 
 def test_frames_subrange_starts_at_its_ground_truth_pose(seq):
-    log = MonocularVO(seq.calibration, VOConfig()).run(seq, frames=range(10, 16))
-    assert np.array_equal(log.frames, np.arange(10, 16))
-    assert np.allclose(log.trajectory()[0], seq.poses[10])
-    rot_deg, trans_m = trajectory_rmse(log.trajectory(), seq.poses[10:16])
+    first = len(seq) - 5  # the last five frames (46-50 real, 3-7 synthetic)
+    log = MonocularVO(seq.calibration, VOConfig()).run(seq, frames=range(first, len(seq)))
+    assert np.array_equal(log.frames, np.arange(first, len(seq)))
+    assert np.allclose(log.trajectory()[0], seq.poses[first])
+    rot_deg, trans_m = trajectory_rmse(log.trajectory(), seq.poses[first:])
     assert rot_deg < 0.3 and trans_m < 0.1
 
 
@@ -94,9 +107,10 @@ def test_hard_frames_give_status_and_the_run_goes_on(seq, detector):
     assert vo.step(seq.image(4)).status == FrameStatus.OK  # recovers
 
 
-def test_low_contrast_frames_still_give_corners_and_motion(seq):
-    dim = [(seq.image(i) // 6).astype(np.uint8) for i in range(3)]  # contrast / 6
-    vo = MonocularVO(seq.calibration, VOConfig())
+def test_low_contrast_frames_still_give_corners_and_motion(real_seq):
+    """Real frames only: at contrast / 6 the synthetic renders keep about 450 FAST corners of 1500."""
+    dim = [(real_seq.image(i) // 6).astype(np.uint8) for i in range(3)]  # contrast / 6
+    vo = MonocularVO(real_seq.calibration, VOConfig())
     results = [vo.step(img) for img in dim][1:]
     assert all(r.status == FrameStatus.OK and r.n_keypoints >= 0.5 * VOConfig().n_features for r in results)
 
