@@ -1,6 +1,7 @@
 """The evaluator against published figures and against a plain re-statement of the devkit."""
 
 import bisect
+import itertools
 
 import numpy as np
 import pytest
@@ -62,7 +63,7 @@ def oracle(gt_all, est_poses, est_frames, alignment):
     ("orb_kitti00", 0.6997, 0.2533, 7.790),  # figures in ../shared/README.md (devkit definitions)
     ("sptam_kitti00", 1.487, 0.558, None),
 ])
-def test_published_slam_results_on_00(kitti_poses_dir, published_results, folder, t_rel, r_rel, ate):
+def test_published_slam_results_on_00(published_results, kitti_poses_dir, folder, t_rel, r_rel, ate):
     gt = read_poses(kitti_poses_dir / "00.txt")
     est = read_pose_file(published_results / folder / "00.txt")
     m = evaluate(gt, est.poses, est.frames).metrics
@@ -76,20 +77,23 @@ def test_published_slam_results_on_00(kitti_poses_dir, published_results, folder
     assert m["distance_m"] == pytest.approx(3724.19, abs=0.01)
 
 
-@pytest.mark.parametrize("folder", ["dfvo_example_0", "dfvo_example_1"])
-@pytest.mark.parametrize("seq", ["09", "10"])
-@pytest.mark.parametrize("alignment", [a.value for a in Alignment])
-def test_agrees_with_plain_devkit_statement(kitti_poses_dir, published_results, folder, seq, alignment):
-    gt = read_poses(kitti_poses_dir / f"{seq}.txt")
-    est = read_pose_file(published_results / folder / f"{seq}.txt")
-    ours = evaluate(gt, est.poses, est.frames, alignment).metrics
-    ref = oracle(gt, est.poses, est.frames, alignment)
-    for key, value in ref.items():
-        assert ours[key] == pytest.approx(value, rel=1e-9), key
+def test_agrees_with_plain_devkit_statement(published_results, kitti_poses_dir):
+    """Every DF-VO file x alignment in one test (one skip without ../shared); lists each mismatch."""
+    mismatches = []
+    for folder, seq, alignment in itertools.product(("dfvo_example_0", "dfvo_example_1"), ("09", "10"),
+                                                    [a.value for a in Alignment]):
+        gt = read_poses(kitti_poses_dir / f"{seq}.txt")
+        est = read_pose_file(published_results / folder / f"{seq}.txt")
+        ours = evaluate(gt, est.poses, est.frames, alignment).metrics
+        ref = oracle(gt, est.poses, est.frames, alignment)
+        mismatches += [f"{folder}/{seq}.txt, alignment {alignment}: {key} = {float(ours[key])!r}, "
+                       f"devkit {float(value)!r}" for key, value in ref.items()
+                       if ours[key] != pytest.approx(value, rel=1e-9)]
+    assert not mismatches, "\n".join(mismatches)
 
 
 @pytest.mark.parametrize("folder", ["dfvo_example_0", "dfvo_example_1"])
-def test_published_dfvo_results_are_plausible(kitti_poses_dir, published_results, folder):
+def test_published_dfvo_results_are_plausible(published_results, kitti_poses_dir, folder):
     """A learned mono VO with Sim(3) alignment: a few percent drift, a fraction of a degree per 100 m."""
     for seq in ("09", "10"):
         gt = read_poses(kitti_poses_dir / f"{seq}.txt")
@@ -101,7 +105,7 @@ def test_published_dfvo_results_are_plausible(kitti_poses_dir, published_results
         assert m["frames"] == len(est.frames)
 
 
-def test_indexed_file_skips_frames(kitti_poses_dir, published_results):
+def test_indexed_file_skips_frames(published_results, kitti_poses_dir):
     est = read_pose_file(published_results / "dfvo_example_0" / "10.txt")
     assert est.frames[0] == 4  # frames 0-3 missing: the evaluation starts at frame 4
     gt = read_poses(kitti_poses_dir / "10.txt")
