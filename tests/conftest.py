@@ -12,18 +12,18 @@ SHARED = next((p / "shared" for p in Path(__file__).resolve().parents[1:4] if (p
               Path(__file__).resolve().parents[1].parent / "shared")
 
 
-def shared_path(*parts: str) -> Path:
-    """A path inside ../shared, skipping the test with a clear reason when it is absent."""
+def shared_path(*parts: str, what: str) -> Path:
+    """A path inside ../shared, skipping the test, naming ``what`` it needs, when it is absent."""
     path = SHARED.joinpath(*parts)
     if not path.exists():
-        pytest.skip(f"{path} is absent (the project's ../shared folder is needed for this test)")
+        pytest.skip(f"needs {what}: {path} is absent (the project's ../shared folder)")
     return path
 
 
 @pytest.fixture(scope="session")
 def kitti_poses_dir() -> Path:
     """Folder of the real KITTI ground-truth poses 00.txt .. 10.txt (full text precision)."""
-    return shared_path("kitti", "poses")
+    return shared_path("kitti", "poses", what="the real KITTI pose files at full text precision")
 
 
 @pytest.fixture(scope="session")
@@ -45,7 +45,7 @@ def shipped_poses_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="session")
 def real_snippet() -> Path:
     """Root of the 51 real KITTI frames of sequence 06 (KITTI layout)."""
-    return shared_path("kitti", "real_snippet")
+    return shared_path("kitti", "real_snippet", what="the 51 real KITTI frames of 06")
 
 
 @pytest.fixture(scope="session")
@@ -75,4 +75,4 @@ def kitti_snippet(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="session")
 def published_results() -> Path:
     """Folder of trajectories published by others on KITTI."""
-    return shared_path("reference", "published_results")
+    return shared_path("reference", "published_results", what="the trajectories published by others on KITTI")
