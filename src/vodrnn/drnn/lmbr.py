@@ -33,10 +33,11 @@ The model enters only through two callables: ``residuals(x) -> e`` and
 latter from a plain Jacobian function with one BLAS product; models with
 structure (the DRNN) provide a faster one.
 
-Speed note: per epoch the work is one ``J^T J`` product and a few 453 x 453
-Cholesky factorisations.  On a 2-core machine shared with other work, a
-multi-threaded OpenBLAS spends more time waiting than computing (measured 4x
-slower than single-threaded); run training with ``OPENBLAS_NUM_THREADS=1`` there.
+Per epoch the work is one ``J^T J`` product, one Cholesky factorisation per
+``mu`` tried and one for the trace (``tr(A^-1) = |L^-1|_F^2``), all in
+preallocated work arrays.  The fit runs with the BLAS thread count of
+:mod:`vodrnn.threads` (one thread by default: on problems of this size a
+multi-threaded OpenBLAS spends more time waiting than computing).
 """
 
 from __future__ import annotations
@@ -47,6 +48,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import lapack
+
+from vodrnn.threads import blas_threads
 
 FloatArray = NDArray[np.float64]
 Residuals = Callable[[FloatArray], FloatArray]
@@ -98,21 +101,38 @@ def from_jacobian(residuals: Residuals, jacobian: Callable[[FloatArray], FloatAr
     return normal
 
 
-def _inverse_trace(JtJ: FloatArray, alpha: float, beta: float) -> float:
-    """tr((beta J^T J + alpha I)^-1), via a Cholesky factor (eigenvalues if rounding spoils it)."""
-    L, info = lapack.dpotrf(beta * JtJ + alpha * np.eye(len(JtJ)), lower=1)
+def _inverse_trace(A: FloatArray, alpha: float, work: FloatArray) -> float:
+    """tr((A + alpha I)^-1) for a symmetric PSD A, via a Cholesky factor (eigenvalues if rounding spoils it).
+
+    ``work`` is an (N, N) scratch array.
+    """
+    _shifted(A, alpha, work)
+    L, info = lapack.dpotrf(work.T, lower=1, clean=1, overwrite_a=1)  # .T: the Fortran view, no copy
     if info == 0:
-        Linv, info = lapack.dtrtri(L, lower=1)
+        L, info = lapack.dtrtri(L, lower=1, overwrite_c=1)
     if info == 0:
-        return float(np.sum(np.tril(Linv) ** 2))  # A = L L^T  =>  tr(A^-1) = |L^-1|_F^2
-    lam = np.clip(np.linalg.eigvalsh(JtJ), 0.0, None)  # J^T J is PSD up to rounding
-    return float(np.sum(1.0 / (beta * lam + alpha)))
+        return float(np.einsum("ij,ij->", L, L))  # A = L L^T  =>  tr(A^-1) = |L^-1|_F^2
+    lam = np.clip(np.linalg.eigvalsh(A), 0.0, None)  # A is PSD up to rounding
+    return float(np.sum(1.0 / (lam + alpha)))
 
 
-def _damped_step(A: FloatArray, damping: float, grad: FloatArray) -> FloatArray | None:
-    """``-(A + damping I)^-1 grad`` by Cholesky, or None if the matrix is not positive definite."""
-    M = A + damping * np.eye(len(A))
-    _, step, info = lapack.dposv(M, grad, lower=1)
+def _shifted(A: FloatArray, damping: float, out: FloatArray) -> FloatArray:
+    """``A + damping I`` written into ``out``."""
+    np.copyto(out, A)
+    out.flat[::len(A) + 1] += damping
+    return out
+
+
+def _damped_step(A: FloatArray, damping: float, grad: FloatArray, work: FloatArray) -> FloatArray | None:
+    """``-(A + damping I)^-1 grad`` by Cholesky, or None if the matrix is not positive definite.
+
+    ``work`` is an (N, N) scratch array.
+    """
+    _shifted(A, damping, work)
+    L, info = lapack.dpotrf(work.T, lower=1, clean=0, overwrite_a=1)
+    if info != 0:
+        return None
+    step, info = lapack.dpotrs(L, grad, lower=1)
     return None if info != 0 else -step
 
 
@@ -129,6 +149,7 @@ def lmbr(
     mu_max: float = 1e10,
     min_grad: float = 1e-7,
     progress: Progress | None = None,
+    threads: int | None = None,
 ) -> LMBRResult:
     """Minimise ``beta E_D + alpha E_W`` by Levenberg-Marquardt with Bayesian regularisation.
 
@@ -142,12 +163,22 @@ def lmbr(
     mu, mu_dec, mu_inc, mu_max : LM damping start, decrease and increase factors, limit.
     min_grad : stop when the gradient norm of F is below this.
     progress : optional callback ``progress(done, total)`` called after each epoch.
+    threads : BLAS threads during the fit; None = the default of :mod:`vodrnn.threads`
+        (one), 0 = leave the process's setting.
 
     Returns
     -------
     LMBRResult
     """
-    x = np.array(x0, dtype=np.float64)
+    with blas_threads(threads):
+        return _minimise(residuals, normal_equations, np.array(x0, dtype=np.float64), epochs, regularise,
+                         mu, mu_dec, mu_inc, mu_max, min_grad, progress)
+
+
+def _minimise(residuals: Residuals, normal_equations: NormalEquations, x: FloatArray, epochs: int,
+              regularise: bool, mu: float, mu_dec: float, mu_inc: float, mu_max: float,
+              min_grad: float, progress: Progress | None) -> LMBRResult:
+    """The iterations of :func:`lmbr`."""
     n_par = x.size
     alpha, beta = 0.0, 1.0
     gamma = float(n_par)
@@ -156,6 +187,7 @@ def lmbr(
     E_D, E_W = float(e @ e), float(x @ x)
     F = beta * E_D + alpha * E_W
     history: dict[str, list[float]] = {k: [] for k in HISTORY_KEYS}
+    A, work = np.empty((n_par, n_par)), np.empty((n_par, n_par))
     status, message = 0, "maximum number of epochs reached"
     nfev, njev = 1, 0
     for epoch in range(epochs):
@@ -165,9 +197,9 @@ def lmbr(
         if 2.0 * np.linalg.norm(grad) < min_grad:
             status, message = 1, "gradient norm below min_grad"
             break
-        A = beta * JtJ
+        np.multiply(JtJ, beta, out=A)
         while mu <= mu_max:
-            step = _damped_step(A, alpha + mu, grad)
+            step = _damped_step(A, alpha + mu, grad, work)
             if step is None:
                 mu *= mu_inc
                 continue
@@ -186,7 +218,7 @@ def lmbr(
             break
         if regularise:
             # trainbr re-estimates with the Hessian of the epoch's Jacobian and the new errors.
-            gamma = n_par - alpha * _inverse_trace(JtJ, alpha, beta) if alpha > 0 else float(n_par)
+            gamma = n_par - alpha * _inverse_trace(A, alpha, work) if alpha > 0 else float(n_par)
             alpha = gamma / (2.0 * E_W) if E_W > 0 else 1.0
             beta = (n_res - gamma) / (2.0 * E_D) if E_D > 0 else 1.0
         F = beta * E_D + alpha * E_W
