@@ -33,6 +33,7 @@ import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
 from vodrnn.drnn import _store
+from vodrnn.drnn.gram import kron_gram
 from vodrnn.drnn.lmbr import HISTORY_KEYS, LMBRResult, Progress, lmbr
 from vodrnn.errors import InputError
 
@@ -137,32 +138,50 @@ class Network:
         """``J^T J``, ``J^T r`` and r for the residuals r = S (f(Xn) - Yn), flattened (G, O).
 
         Uses the structure of the network instead of forming J: for residual row
-        (g, o) the first-layer block of J is ``W2[o, h] * Zg[g, h, :]`` and the second
-        ``e_o (x) A~g[g]``, with ``Zg = S Z`` and ``A~g = S A~``.  So
-        ``J^T J = [(W2^T W2 (x) 1) o Zg^T Zg, ...]`` needs one (G x H(D+1)) product
-        instead of one of (G O x P): three times fewer flops for three outputs.
+        (g, o) the first-layer block of J is ``W2[o, h] * (S Z)[g, h, :]`` and the
+        second ``e_o (x) (S A~)[g]``, with the per-sample factors Z (rows s'_m (x) x~_m)
+        and A~ = [a, 1].  So every block of ``J^T J`` is a product through the
+        metric ``C = S^T S``; the first-layer block is ``(W2^T W2 (x) 1) o Z^T C Z``.
+        C is split into the diagonal d of the rows of S with one entry (all of them
+        for S = None or a diagonal S), whose ``Z^T diag(d) Z`` exploits the Kronecker
+        rows (:func:`~vodrnn.drnn.gram.kron_gram`), and the rows with several
+        entries (windows), whose products are formed explicitly.
         """
-        Z, At = self._factors(w, Xn)
-        _, W2 = self.unpack(w)
+        W1, W2 = self.unpack(w)
         m, h, d1, o = len(Xn), self.hidden, self.n_in + 1, self.n_out
-        Z = Z.reshape(m, h * d1)
-        E = At @ W2.T - Yn
-        if S is not None:
-            Z, At, E = S @ Z, S @ At, S @ E
-        Wrep = np.repeat(W2[:, :-1], d1, axis=1)  # (O, H(D+1)): W2[o, h] for each (h, d)
+        Xt = np.empty((d1, m))  # one column a sample throughout: contiguous rows for the products
+        Xt[:-1], Xt[-1] = Xn.T, 1.0
+        B = np.empty((h + 1 + o, m))  # [a; 1; e]: the right-hand side of every cross product
+        A = B[:h + 1]
+        self._act(np.matmul(W1, Xt, out=A[:h]))
+        A[h] = 1.0
+        E0 = np.matmul(W2, A, out=B[h + 1:])
+        E0 -= Yn.T
+        slope = self._act_slope(A[:h])
+        weights, multi = _split_metric(S, m)
+        ZtZ, ZB = kron_gram(slope, Xt, weights, B)
+        AB = (A if weights is None else A * weights) @ B.T
+        if multi is not None:
+            Zm = multi @ (slope.T[:, :, None] * Xt.T[:, None, :]).reshape(m, h * d1)
+            Bm = multi @ B.T
+            ZtZ += Zm.T @ Zm
+            ZB += Zm.T @ Bm
+            AB += Bm[:, :h + 1].T @ Bm
+        W2h = W2[:, :-1]
+        Wrep = np.repeat(W2h, d1, axis=1)  # (O, H(D+1)): W2[o, h] for each (h, d)
         k = h * d1
+        ZA, ZE, AA, AE = ZB[:, :h + 1], ZB[:, h + 1:], AB[:, :h + 1], AB[:, h + 1:]
         JtJ = np.zeros((self.n_params, self.n_params))
-        JtJ[:k, :k] = (Wrep.T @ Wrep) * (Z.T @ Z)
-        ZAE = Z.T @ np.hstack([At, E])  # one pass over Z for the cross block and the gradient
-        ZA, ZE = ZAE[:, :h + 1], ZAE[:, h + 1:]
-        AA = At.T @ At
+        JtJ[:k, :k] = ZtZ
+        JtJ[:k, :k] *= Wrep.T @ Wrep
         for j in range(o):
             cols = slice(k + j * (h + 1), k + (j + 1) * (h + 1))
             JtJ[:k, cols] = Wrep[j][:, None] * ZA
             JtJ[cols, :k] = JtJ[:k, cols].T
             JtJ[cols, cols] = AA
-        Jtr = np.concatenate([(ZE * Wrep.T).sum(axis=1), (E.T @ At).ravel()])
-        return JtJ, Jtr, E.ravel()
+        Jtr = np.concatenate([(ZE * Wrep.T).sum(axis=1), AE.T.ravel()])
+        r = E0.T if S is None else S @ E0.T
+        return JtJ, Jtr, np.ascontiguousarray(r).ravel()
 
     def nguyen_widrow(self, rng: np.random.Generator) -> FloatArray:
         """Nguyen-Widrow initial weights for inputs in [-1, 1].
@@ -178,6 +197,21 @@ class Network:
         b = magnitude * np.linspace(-1.0, 1.0, self.hidden) * np.sign(W[:, 0])
         out = rng.uniform(-0.5, 0.5, (self.n_out, self.hidden + 1))
         return np.concatenate([np.hstack([W, b[:, None]]).ravel(), out.ravel()])
+
+
+def _split_metric(S: sp.csr_matrix | None, m: int) -> tuple[FloatArray | None, sp.csr_matrix | None]:
+    """``S^T S = diag(d) + R^T R``: d from the rows of S with one entry, R the other rows.
+
+    Returns (d or None when S is None, R or None when there is no such row).
+    """
+    if S is None:
+        return None, None
+    S = sp.csr_matrix(S)
+    counts = np.diff(S.indptr)
+    first = S.indptr[:-1][counts == 1]
+    d = np.bincount(S.indices[first], weights=S.data[first] ** 2, minlength=m)
+    several = counts > 1
+    return d, (S[several] if several.any() else None)
 
 
 def window_matrix(groups: ArrayLike, windows: tuple[int, ...], weight: float = 1.0) -> sp.csr_matrix:
