@@ -1,15 +1,22 @@
-"""DRNN benchmarks: LM-BR training speed, inference speed, and corrector accuracy on simulated VO.
+"""DRNN benchmarks: LM-BR training speed beside its floor, inference speed, corrector accuracy.
 
 Usage (from the repository root)::
 
-    PYTHONPATH=src python benchmarks/drnn_train.py [--threads 1,2] [--epochs 1500]
-        [--accuracy-epochs 300] [--seeds 0] [--poses DIR] [--skip-speed] [--skip-accuracy]
+    PYTHONPATH=src python benchmarks/drnn_train.py [--epochs 1500] [--threads default]
+        [--accuracy-epochs 300] [--seeds 0] [--poses DIR] [--skip-speed] [--skip-accuracy] [--json FILE]
 
-Speed: 1500 LM-BR epochs of the 11-30-3 DRNN on 10,000 samples, once per BLAS
-thread count (each in a fresh process, since OpenBLAS reads OPENBLAS_NUM_THREADS at
-start); prints s/epoch, the flops the structured normal equations actually do,
-the naive J^T J floor (30,000 x 453 residual Jacobian, syrk: n P^2 flops) and peak
-memory.  Then batched inference frames/s.
+Speed: ``--epochs`` LM-BR epochs of the 11-30-3 DRNN on 10,000 samples in the
+default environment (the trainer chooses its BLAS threads; ``--threads 1,2`` also
+times other counts through ``vodrnn.threads.configure``), wall and CPU time.
+Beside it, in the same run, the floor: the epoch's dominant products timed alone
+on the trained weights, i.e. the Jacobian factors (hidden layer and slopes) and the
+structured Gram and cross products of the normal equations (``kron_gram``, which
+builds its own pair products); the ratio epoch / floor says how much the rest of
+the epoch (solves, trace, residual evaluations, assembly) costs.  For reference:
+the same two matrix products on prebuilt operands, and the plain ``Z^T Z`` (syrk)
+of the first-layer factors that the structured product replaces.  CPU times
+(``time.process_time``; the fit is single-threaded) estimate the idle-machine
+figures when the machine is shared.  Then batched inference frames/s.
 
 Accuracy: a simulated VO on the real KITTI ground truth (shared/kitti/poses): the
 rotation increments get a gain of 1.016, a pitch offset of 1e-4 rad, noise whose
@@ -23,22 +30,21 @@ ground-truth pose of the test part's first frame), against the plain VO.
 
 from __future__ import annotations
 
-import argparse
-import json
-import os
 import resource
-import subprocess
-import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from _harness import Bench
 
+from vodrnn import threads
 from vodrnn.datasets.kitti import read_poses
 from vodrnn.drnn.correct import corrected_increments, part_pairs, part_trajectory
 from vodrnn.drnn.correctors import make_corrector
+from vodrnn.drnn.gram import kron_gram, pair_products
 from vodrnn.drnn.inputs import gt_increments, stack, training_rows
-from vodrnn.drnn.model import DRNN
+from vodrnn.drnn.model import DRNN, Network
 from vodrnn.geometry import matrix_to_rotvec, relative_poses, rotation_angle
 from vodrnn.splits import PAPER_SPLIT
 from vodrnn.vo.log import FrameStatus, VOLog
@@ -47,23 +53,62 @@ FOCAL = 718.856  # px, KITTI 00-02 (enough for simulated pixel motions)
 N_SAMPLES, HIDDEN = 10_000, 30
 
 
-def speed_run(epochs: int) -> dict[str, float]:
-    """Train once on 10,000 synthetic samples; the figures as a dict (run in a child process)."""
+def training_data() -> tuple[np.ndarray, np.ndarray]:
+    """10,000 synthetic samples (11 inputs, 3 targets)."""
     rng = np.random.default_rng(0)
     X = rng.normal(size=(N_SAMPLES, 11))
     Y = np.column_stack([1.016 * X[:, 0], X[:, 1] + 0.01, np.tanh(X[:, 2] + X[:, 3])])
-    Y += rng.normal(0, 0.05, Y.shape)
-    t0 = time.perf_counter()
+    return X, Y + rng.normal(0, 0.05, Y.shape)
+
+
+def best_of(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
+    """Best wall and best CPU time [ms] of ``repeats`` calls (after one warm-up call)."""
+    fn()
+    wall = cpu = np.inf
+    for _ in range(repeats):
+        t, c = time.perf_counter(), time.process_time()
+        fn()
+        wall, cpu = min(wall, time.perf_counter() - t), min(cpu, time.process_time() - c)
+    return 1e3 * wall, 1e3 * cpu
+
+
+def train(X: np.ndarray, Y: np.ndarray, epochs: int) -> tuple[DRNN, dict[str, float]]:
+    """One fit in the current thread settings; the model and its timings."""
+    t, c = time.perf_counter(), time.process_time()
     model = DRNN(hidden=HIDDEN, epochs=epochs, min_grad=0.0, seed=0).fit(X, Y)
-    seconds = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t, time.process_time() - c
     done = model.fit_info_["epochs"]
-    k, a = HIDDEN * 12, HIDDEN + 1 + 3
-    flops = N_SAMPLES * k * (k + 1) + 2 * N_SAMPLES * k * a  # Z^T Z (syrk) + Z^T [A, E]
-    floor = 3 * N_SAMPLES * model.weights_.size ** 2  # naive J^T J (syrk) on the 30,000 x 453 Jacobian
-    return {"epochs": done, "seconds": seconds, "s_per_epoch": seconds / done,
-            "gflop_epoch": flops / 1e9, "floor_gflop_epoch": floor / 1e9,
-            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-            "gamma": model.fit_info_["gamma"], "message": model.fit_info_["message"]}
+    return model, {"epochs": done, "wall_s": wall, "cpu_s": cpu, "ms_epoch": 1e3 * wall / done,
+                   "cpu_ms_epoch": 1e3 * cpu / done, "s_per_1500": 1500 * wall / done,
+                   "cpu_s_per_1500": 1500 * cpu / done, "gamma": model.fit_info_["gamma"],
+                   "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+
+
+def floor(model: DRNN, X: np.ndarray, repeats: int) -> dict[str, float]:
+    """The epoch's dominant products on the trained weights, each timed alone [ms]."""
+    net: Network = model.network_
+    w, Xn = model.weights_, model.x_scaler_.forward(X)
+    W1, W2 = net.unpack(w)
+    Xt = np.vstack([Xn.T, np.ones(len(Xn))])
+    B = np.vstack([net.hidden_layer(w, Xn).T, np.ones(len(Xn)), np.zeros((net.n_out, len(Xn)))])
+
+    def factors() -> np.ndarray:
+        return net._act_slope(net._act(W1 @ Xt))
+
+    slope = factors()
+    Q, P = pair_products(Xt), pair_products(slope)
+    Z = (slope[:, None, :] * Xt[None, :, :]).reshape(-1, len(Xn))
+    k, a = Z.shape[0], B.shape[0]
+    fig: dict[str, float] = {}
+    for name, fn in (("factors", factors), ("gram_cross", lambda: kron_gram(slope, Xt, None, B)),
+                     ("gemm_alone", lambda: (Q @ P.T, Z @ B.T)), ("syrk_ZtZ", lambda: Z @ Z.T)):
+        fig[f"{name}_ms"], fig[f"{name}_cpu_ms"] = best_of(fn, repeats)
+    fig["floor_ms"] = fig["factors_ms"] + fig["gram_cross_ms"]
+    fig["floor_cpu_ms"] = fig["factors_cpu_ms"] + fig["gram_cross_cpu_ms"]
+    fig["gflop_epoch"] = 2 * len(Xn) * (Q.shape[0] * P.shape[0] + k * a) / 1e9
+    fig["gemm_gflop_s"] = fig["gflop_epoch"] / fig["gemm_alone_ms"] * 1e3
+    fig["syrk_gflop"] = len(Xn) * k * (k + 1) / 1e9
+    return fig
 
 
 def inference_rate() -> float:
@@ -156,50 +201,45 @@ def accuracy(poses_dir: Path, epochs: int, seed: int) -> dict[str, dict[str, flo
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--threads", default="1,2", help="OpenBLAS thread counts to time")
-    parser.add_argument("--epochs", type=int, default=1500)
-    parser.add_argument("--accuracy-epochs", type=int, default=300)
-    parser.add_argument("--seeds", default="0", help="noise realisations for the accuracy part")
-    parser.add_argument("--poses", type=Path,
-                        default=Path(__file__).resolve().parents[2] / "shared" / "kitti" / "poses",
-                        help="KITTI ground-truth folder (default: repo/../shared/kitti/poses)")
-    parser.add_argument("--skip-speed", action="store_true")
-    parser.add_argument("--skip-accuracy", action="store_true")
-    parser.add_argument("--child", type=int, help=argparse.SUPPRESS)
-    args = parser.parse_args()
-    if args.child is not None:
-        print(json.dumps(speed_run(args.child)))
-        return
+    bench = Bench("drnn_train", __doc__)
+    p = bench.parser
+    p.add_argument("--epochs", type=int, default=1500)
+    p.add_argument("--threads", default="default",
+                   help="BLAS thread counts to time, e.g. default,1,2 (default: the library's choice)")
+    p.add_argument("--repeats", type=int, default=10, help="repetitions of each floor product (best kept)")
+    p.add_argument("--accuracy-epochs", type=int, default=300)
+    p.add_argument("--seeds", default="0", help="noise realisations for the accuracy part")
+    p.add_argument("--poses", type=Path,
+                   default=Path(__file__).resolve().parents[2] / "shared" / "kitti" / "poses",
+                   help="KITTI ground-truth folder (default: repo/../shared/kitti/poses)")
+    p.add_argument("--skip-speed", action="store_true")
+    p.add_argument("--skip-accuracy", action="store_true")
+    args = bench.parse()
     if not args.skip_speed:
-        print(f"training: {args.epochs} LM-BR epochs, 11-{HIDDEN}-3, {N_SAMPLES} samples")
+        X, Y = training_data()
+        library_default = threads.defaults()["blas"]
         for n in args.threads.split(","):
-            env = {**os.environ, "OPENBLAS_NUM_THREADS": n}
-            out = subprocess.run([sys.executable, __file__, "--child", str(args.epochs)], env=env,
-                                 check=True, capture_output=True, text=True).stdout
-            r = json.loads(out.strip().splitlines()[-1])
-            print(f"  OPENBLAS_NUM_THREADS={n}: {r['epochs']} epochs ({r['message']}) in {r['seconds']:.1f} s, "
-                  f"{r['s_per_epoch'] * 1e3:.1f} ms/epoch = {r['s_per_epoch'] * 1500:.0f} s per 1500 epochs; "
-                  f"{r['gflop_epoch']:.2f} GFLOP/epoch done = {r['gflop_epoch'] / r['s_per_epoch']:.1f} GFLOP/s; "
-                  f"naive J^T J floor {r['floor_gflop_epoch']:.2f} GFLOP/epoch -> "
-                  f"{r['floor_gflop_epoch'] / r['s_per_epoch']:.1f} GFLOP/s equivalent; "
-                  f"peak RSS {r['peak_rss_mb']:.0f} MB; gamma {r['gamma']:.0f}")
-        print(f"inference: {inference_rate() / 1e6:.2f} M frames/s (batch of 10^6, 11-30-3)")
-    if args.skip_accuracy:
-        return
-    if not args.poses.is_dir():
-        print(f"accuracy: skipped, no KITTI ground truth at {args.poses}")
-        return
-    for seed in (int(s) for s in args.seeds.split(",")):
-        res = accuracy(args.poses, args.accuracy_epochs, seed)
-        vo = res["vo"]
-        print(f"accuracy (seed {seed}, {args.accuracy_epochs} epochs), paper split test parts:")
-        print("  corrector    inc RMSE [deg]  vs VO   rot RMSE [deg]  vs VO   train [s]   per-seq rot RMSE")
-        for name, r in res.items():
-            seq = " ".join(f"{r[k]:.2f}" for k in r if k.startswith("rot_"))
-            print(f"  {name:12s} {r['increment_rmse_deg']:.5f}      {100 * (r['increment_rmse_deg'] / vo['increment_rmse_deg'] - 1):+6.1f}%"
-                  f"  {r['rotation_rmse_deg']:8.3f}     {100 * (r['rotation_rmse_deg'] / vo['rotation_rmse_deg'] - 1):+6.1f}%"
-                  f"  {r['train_s']:8.1f}   {seq}")
+            threads.configure(blas=library_default if n == "default" else int(n))
+            model, fig = train(X, Y, args.epochs)
+            with threads.blas_threads():
+                base = floor(model, X, args.repeats)
+            fig.update(base)
+            fig["ratio"] = fig["ms_epoch"] / base["floor_ms"]
+            fig["cpu_ratio"] = fig["cpu_ms_epoch"] / base["floor_cpu_ms"]
+            bench.record(f"train 11-{HIDDEN}-3 {N_SAMPLES} samples blas={threads.defaults()['blas']}", fig)
+        bench.record("inference 11-30-3", {"M_frames_s": inference_rate() / 1e6})
+    if not args.skip_accuracy:
+        if not args.poses.is_dir():
+            print(f"accuracy: skipped, no KITTI ground truth at {args.poses}")
+        else:
+            for seed in (int(s) for s in args.seeds.split(",")):
+                res = accuracy(args.poses, args.accuracy_epochs, seed)
+                vo = res["vo"]
+                for name, r in res.items():
+                    bench.record(f"accuracy seed={seed} epochs={args.accuracy_epochs} {name}", {
+                        **r, "inc_vs_vo_percent": 100 * (r["increment_rmse_deg"] / vo["increment_rmse_deg"] - 1),
+                        "rot_vs_vo_percent": 100 * (r["rotation_rmse_deg"] / vo["rotation_rmse_deg"] - 1)})
+    bench.finish()
 
 
 if __name__ == "__main__":
