@@ -158,8 +158,10 @@ class KLTTracker(FeatureTracker):
 
     Fresh corners are detected in every frame (bucketed) and tracked into the
     next one; a track is kept when tracking it back lands within
-    ``fb_threshold`` pixels of its start (forward-backward check).  (OpenCV's
-    Python binding does not take prebuilt pyramids, so each call builds its own.)
+    ``fb_threshold`` pixels of its start (forward-backward check).  Only the
+    tracks that the forward pass found inside the image are tracked back (each
+    point is tracked independently, so this only saves the work on lost ones).
+    (OpenCV's Python binding does not take prebuilt pyramids, so each call builds its own.)
     """
 
     def __init__(self, config: VOConfig) -> None:
@@ -180,7 +182,7 @@ class KLTTracker(FeatureTracker):
                 keypoints = self.fast.detect(image, None)
                 if len(keypoints) >= c.n_features:
                     break
-            pts = np.array([kp.pt for kp in keypoints], dtype=np.float32).reshape(-1, 2)
+            pts = np.asarray(cv2.KeyPoint_convert(keypoints), dtype=np.float32).reshape(-1, 2)  # () when empty
             scores = np.array([kp.response for kp in keypoints], dtype=np.float32)
         else:
             found = cv2.goodFeaturesToTrack(image, maxCorners=3 * c.n_features, qualityLevel=0.01,
@@ -199,11 +201,14 @@ class KLTTracker(FeatureTracker):
             return Correspondences(empty, empty, len(pts), 1e3 * (t1 - t0), 1e3 * (time.perf_counter() - t1))
         prev_image, p0 = prev
         p1, st1, _ = cv2.calcOpticalFlowPyrLK(prev_image, image, p0, None, **self.lk)
-        p0b, st2, _ = cv2.calcOpticalFlowPyrLK(image, prev_image, p1, None, **self.lk)
         h, w = image.shape
-        inside = (p1[:, 0] >= 0) & (p1[:, 0] < w) & (p1[:, 1] >= 0) & (p1[:, 1] < h)
-        fb = np.linalg.norm(p0 - p0b, axis=1)
-        keep = (st1.ravel() == 1) & (st2.ravel() == 1) & inside & (fb < self.config.fb_threshold)
+        tracked = np.flatnonzero((st1.ravel() == 1) & (p1[:, 0] >= 0) & (p1[:, 0] < w)
+                                 & (p1[:, 1] >= 0) & (p1[:, 1] < h))
+        keep = tracked[:0]
+        if len(tracked):
+            p0b, st2, _ = cv2.calcOpticalFlowPyrLK(image, prev_image, p1[tracked], None, **self.lk)
+            fb = np.linalg.norm(p0[tracked] - p0b, axis=1)
+            keep = tracked[(st2.ravel() == 1) & (fb < self.config.fb_threshold)]
         t2 = time.perf_counter()
         return Correspondences(p0[keep], p1[keep], len(pts), 1e3 * (t1 - t0), 1e3 * (t2 - t1))
 

@@ -36,7 +36,8 @@ Memory stays flat: only the previous frame's features are kept.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -47,6 +48,7 @@ from numpy.typing import NDArray
 from vodrnn import __version__
 from vodrnn.datasets.kitti import Calibration, Sequence
 from vodrnn.geometry import matrix_to_rotvec, rotation_angle
+from vodrnn.threads import opencv_threads
 from vodrnn.vo.config import VOConfig
 from vodrnn.vo.features import make_tracker
 from vodrnn.vo.log import FrameStatus, VOLog
@@ -90,11 +92,16 @@ class MonocularVO:
     ----------
     calibration : camera calibration (``K`` is used; images are assumed rectified).
     config : VO parameters; defaults to ``VOConfig()``.
+    threads : OpenCV threads while a frame is processed; None = the default of
+        :mod:`vodrnn.threads` (one), 0 = leave OpenCV's setting.  The results do
+        not depend on it.
     """
 
-    def __init__(self, calibration: Calibration, config: VOConfig | None = None) -> None:
+    def __init__(self, calibration: Calibration, config: VOConfig | None = None,
+                 threads: int | None = None) -> None:
         self.calibration = calibration
         self.config = config or VOConfig()
+        self.threads = threads
         self.tracker = make_tracker(self.config)
         self.params = usac_params(self.config)
         self._last_rotvec = np.zeros(3)
@@ -103,6 +110,10 @@ class MonocularVO:
 
     def step(self, image: NDArray[np.uint8]) -> FrameResult | None:
         """Process the next frame (8-bit grayscale, or BGR converted here); None for the very first frame."""
+        with opencv_threads(self.threads):
+            return self._step(image)
+
+    def _step(self, image: NDArray[np.uint8]) -> FrameResult | None:
         if image.ndim == 3:
             image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
         corr = self.tracker.process(image)
@@ -174,7 +185,7 @@ class MonocularVO:
         if len(frames) < 2 or frames.step != 1 or frames.start < 0 or frames.stop > len(sequence):
             raise ValueError(f"frames {frames} must be >= 2 consecutive frames of the {len(sequence)} available")
         source = {"root": str(sequence.root.resolve()), "frames": [frames.start, frames.stop]}
-        return self.run_stream((sequence.image(i) for i in frames), frames, sequence.name, source,
+        return self.run_stream(_read_ahead(sequence.image, frames), frames, sequence.name, source,
                                sequence.poses, progress, scale)
 
     def run_stream(self, images: Iterable[NDArray[np.uint8]], frames: range, name: str,
@@ -230,3 +241,19 @@ class MonocularVO:
         return VOLog(header=header, frames=frame_idx, rotvec=rotvec, direction=direction,
                      scale=scale.scales(frame_idx), moments=moments, n_keypoints=counts[:, 0],
                      n_matches=counts[:, 1], n_inliers=counts[:, 2], status=counts[:, 3], time_ms=time_ms)
+
+
+def _read_ahead(read: Callable[[int], NDArray[np.uint8]], indices: range) -> Iterator[NDArray[np.uint8]]:
+    """``read(i)`` for each index in order, the next image decoded in a background thread meanwhile.
+
+    OpenCV releases the GIL while it decodes, so decoding overlaps with the VO work
+    on the previous frame; a read error is raised when its image is reached.
+    """
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        ahead = None
+        for i in indices:
+            current, ahead = ahead, pool.submit(read, i)
+            if current is not None:
+                yield current.result()
+        if ahead is not None:
+            yield ahead.result()
