@@ -1,27 +1,32 @@
-"""Speed (and accuracy) of the VO configurations: milliseconds per stage, frames per second.
+"""Speed (and accuracy) of the VO configurations beside the image-decoding floor.
 
 Usage::
 
     PYTHONPATH=src python benchmarks/vo_speed.py [--dataset ROOT --seq NN] [--configs default fast ...]
+        [--threads N] [--json FILE]
 
-Defaults to the real KITTI snippet in ../shared (sequence 06, 51 frames).  The
-frame rate is the wall time of ``MonocularVO.run`` over the sequence, image
-decoding included; the stage columns are means per frame.  Accuracy (no
-alignment, ground-truth scale, both trajectories start at the ground-truth
-first pose) is printed when the sequence has ground truth.  Then: matching
-of 2000 SIFT descriptors (ours against OpenCV's brute-force cross-check), and
-the resident memory while streaming many frames (it must stay flat).
+Defaults to the real KITTI snippet in ../shared (sequence 06, 51 frames).  First the
+floor of any VO here: decoding the same PNGs with ``cv2.imread`` (grayscale), in
+the same run.  Then, per configuration, the frame rate: the wall time of
+``MonocularVO.run`` over the sequence, image decoding included (run() decodes the
+next image in a background thread), the CPU time of the process per frame (all
+threads; ``1000 / cpu_ms_frame`` is the rate one idle core would give, an estimate
+that a shared machine does not spoil), the stage columns (means per frame, wall),
+and accuracy (no alignment, ground-truth scale, both trajectories start at the
+ground-truth first pose) when the sequence has ground truth.  ``--threads`` sets
+the VO's OpenCV threads (default: the library's choice).  Then: matching of 2000
+SIFT descriptors (ours against OpenCV's brute-force cross-check), and the resident
+memory while streaming many frames (it must stay flat).
 """
 
 from __future__ import annotations
 
-import argparse
-import os
 import time
 from pathlib import Path
 
 import cv2
 import numpy as np
+from _harness import Bench
 
 from vodrnn.datasets.kitti import Sequence
 from vodrnn.geometry import rotation_angle
@@ -42,25 +47,43 @@ def rss_mb() -> float:
     return float("nan")
 
 
-def bench_config(seq: Sequence, name: str, repeats: int) -> None:
-    best = np.inf
+def bench_decode(bench: Bench, seq: Sequence, repeats: int) -> float:
+    """Decoding the sequence's PNGs (the floor): best wall and CPU ms per frame; returns the wall figure."""
+    wall = cpu = np.inf
+    paths = [str(p) for p in seq.image_paths]
     for _ in range(repeats):
-        vo = MonocularVO(seq.calibration, PRESETS[name])
-        t0 = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
+        for path in paths:
+            cv2.imread(path, cv2.IMREAD_GRAYSCALE)
+        wall, cpu = min(wall, time.perf_counter() - t), min(cpu, time.process_time() - c)
+    n = len(paths)
+    bench.record("decode (cv2.imread, floor)", {"frames_s": n / wall, "ms_frame": 1e3 * wall / n,
+                                                "cpu_ms_frame": 1e3 * cpu / n})
+    return 1e3 * wall / n
+
+
+def bench_config(bench: Bench, seq: Sequence, name: str, repeats: int, threads: int | None,
+                 decode_ms: float) -> None:
+    wall = cpu = np.inf
+    for _ in range(repeats):
+        vo = MonocularVO(seq.calibration, PRESETS[name], threads=threads)
+        t, c = time.perf_counter(), time.process_time()
         log = vo.run(seq)
-        best = min(best, time.perf_counter() - t0)
-    stages = "  ".join(f"{s} {v:6.1f}" for s, v in zip(STAGES, log.time_ms.mean(axis=0)))
-    line = f"{name:8s} {len(seq) / best:6.1f} frames/s  {1e3 * best / len(seq):6.1f} ms/frame  [{stages}]"
+        wall, cpu = min(wall, time.perf_counter() - t), min(cpu, time.process_time() - c)
+    n = len(seq)
+    fig = {"frames_s": n / wall, "ms_frame": 1e3 * wall / n, "cpu_ms_frame": 1e3 * cpu / n,
+           "one_core_frames_s": n / cpu, "ratio_to_decode": 1e3 * wall / n / decode_ms,
+           **{f"{s}_ms": float(v) for s, v in zip(STAGES, log.time_ms.mean(axis=0))}}
     if seq.poses is not None:
         est, gt = log.trajectory(), seq.poses
         ang = np.degrees(rotation_angle(np.swapaxes(gt[:, :3, :3], 1, 2) @ est[:, :3, :3]))
         pos = np.linalg.norm(gt[:, :3, 3] - est[:, :3, 3], axis=1)
-        line += f"  rot RMSE {np.sqrt(np.mean(ang ** 2)):.3f} deg  trans RMSE {np.sqrt(np.mean(pos ** 2)):.3f} m"
-    line += f"  inliers {log.n_inliers.mean():.0f}  not OK {int((~log.ok).sum())}"
-    print(line, flush=True)
+        fig.update(rot_rmse_deg=float(np.sqrt(np.mean(ang ** 2))), trans_rmse_m=float(np.sqrt(np.mean(pos ** 2))))
+    fig.update(inliers=float(log.n_inliers.mean()), not_ok=int((~log.ok).sum()))
+    bench.record(f"vo {name}", fig)
 
 
-def bench_matching(seq: Sequence) -> None:
+def bench_matching(bench: Bench, seq: Sequence) -> None:
     sift = cv2.SIFT_create(nfeatures=2000)
     _, da = sift.detectAndCompute(seq.image(0), None)
     _, db = sift.detectAndCompute(seq.image(1), None)
@@ -73,37 +96,39 @@ def bench_matching(seq: Sequence) -> None:
         t0 = time.perf_counter()
         for _ in range(5):
             n = len(fn() if label.startswith("BF") else fn()[0])
-        print(f"match {len(da)}x{len(db)} SIFT  {label:22s} {1e3 * (time.perf_counter() - t0) / 5:6.1f} ms  "
-              f"{n} matches", flush=True)
+        bench.record(f"match {len(da)}x{len(db)} SIFT {label}",
+                     {"ms": 1e3 * (time.perf_counter() - t0) / 5, "matches": n})
 
 
-def bench_memory(seq: Sequence, frames: int) -> None:
+def bench_memory(bench: Bench, seq: Sequence, frames: int) -> None:
     vo = MonocularVO(seq.calibration, PRESETS["default"])
     images = [seq.image(i) for i in range(len(seq))]
-    marks = []
+    marks = {}
     for k in range(frames):
         vo.step(images[k % len(images)] if (k // len(images)) % 2 == 0 else images[-1 - k % len(images)])
-        if (k + 1) % (frames // 5) == 0:
-            marks.append(f"{k + 1}: {rss_mb():.0f} MB")
-    print("memory (RSS) while streaming frames:", ", ".join(marks), flush=True)
+        if (k + 1) % max(frames // 5, 1) == 0:
+            marks[f"rss_mb_after_{k + 1}"] = rss_mb()
+    bench.record("memory while streaming frames", marks)
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--dataset", default=str(SNIPPET))
-    parser.add_argument("--seq", default="06")
-    parser.add_argument("--configs", nargs="+", default=list(PRESETS))
-    parser.add_argument("--repeats", type=int, default=2, help="runs per configuration (best is shown)")
-    parser.add_argument("--memory-frames", type=int, default=1000)
-    args = parser.parse_args()
+    bench = Bench("vo_speed", __doc__)
+    p = bench.parser
+    p.add_argument("--dataset", default=str(SNIPPET))
+    p.add_argument("--seq", default="06")
+    p.add_argument("--configs", nargs="+", default=list(PRESETS))
+    p.add_argument("--repeats", type=int, default=2, help="runs per configuration (best is shown)")
+    p.add_argument("--threads", type=int, default=None, help="OpenCV threads of the VO (default: the library's)")
+    p.add_argument("--memory-frames", type=int, default=1000)
+    args = bench.parse()
     seq = Sequence(args.dataset, args.seq)
-    print(f"{seq}: {seq.image_size[0]}x{seq.image_size[1]}, OpenCV {cv2.__version__}, "
-          f"{cv2.getNumThreads()} OpenCV threads, load average {os.getloadavg()[0]:.1f} "
-          f"on {os.cpu_count()} cores", flush=True)
+    print(f"{seq}: {seq.image_size[0]}x{seq.image_size[1]}, OpenCV {cv2.__version__}", flush=True)
+    decode_ms = bench_decode(bench, seq, args.repeats)
     for name in args.configs:
-        bench_config(seq, name, args.repeats)
-    bench_matching(seq)
-    bench_memory(seq, args.memory_frames)
+        bench_config(bench, seq, name, args.repeats, args.threads, decode_ms)
+    bench_matching(bench, seq)
+    bench_memory(bench, seq, args.memory_frames)
+    bench.finish()
 
 
 if __name__ == "__main__":

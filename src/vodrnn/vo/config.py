@@ -142,7 +142,9 @@ class VOConfig:
 #: Named configurations measured in benchmarks/vo_speed.py.
 PRESETS: dict[str, VOConfig] = {
     "default": VOConfig(),
-    "fast": VOConfig(n_features=600),
+    # a 9 px Lucas-Kanade window: a third less CPU than 11 px, as accurate on the real snippet and on
+    # synthetic 00/07 (benchmarks/vo_speed.py)
+    "fast": VOConfig(n_features=600, klt_window=9),
     "orb": VOConfig(detector="orb", n_features=2000, ratio=0.8),
     "akaze": VOConfig(detector="akaze", n_features=2000, ratio=0.8),
     "sift": VOConfig(detector="sift", n_features=2000, ratio=0.8, detect_scale=0.5),
