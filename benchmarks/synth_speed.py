@@ -1,16 +1,20 @@
 """Speed, memory and trackability figures of the synthetic KITTI renderer (prints, never asserts).
 
-Usage: PYTHONPATH=src python benchmarks/synth_speed.py [--frames N]
+Usage: PYTHONPATH=src python benchmarks/synth_speed.py [--frames N] [--skip-tracking] [--json FILE]
 
 - rendering alone at 1241x376 (KITTI 00 calibration) along trajectory 00, nuisances none and default;
-- the whole ``write_sequence`` (rendering + PNG writing threads);
+- the whole ``write_sequence`` (rendering + PNG writing threads), what ``vodrnn synth`` does;
+- PNG encoding of one rendered frame alone: the writer's parameters against level 1 alone
+  (the earlier setting) and OpenCV's default (CPU ms, file size, decode ms);
 - resident memory and live world chunks early and late in the 3.7 km trajectory 00;
 - ORB cross-checked matches and essential-matrix rotation error on KITTI 07 (nuisances none/default).
+
+Rates: frames/s of wall time, the CPU time per frame of all threads, and the idle 2-core
+bound 2 / CPU time (on a shared machine the wall rate drops while the CPU time stays).
 """
 
 from __future__ import annotations
 
-import argparse
 import resource
 import tempfile
 import time
@@ -18,8 +22,11 @@ import time
 import cv2
 import numpy as np
 
+from _harness import Bench
+
 from vodrnn.datasets.kitti import kitti_camera
 from vodrnn.datasets.synthetic import DEFAULT, NONE, StreetRenderer, load_kitti_trajectory, write_sequence
+from vodrnn.datasets.synthetic.writer import PNG_PARAMS
 from vodrnn.geometry import relative_poses, rotation_angle
 
 
@@ -31,14 +38,12 @@ def rss_mb() -> float:
     return float("nan")
 
 
-def rate(n: int, wall: float, cpu: float) -> str:
-    """Frames/s measured, and the CPU time per frame of all threads (on a shared machine the wall
-    rate drops while the CPU time stays: 2 cores / CPU time is the rate on an idle 2-core machine)."""
-    return (f"{n / wall:6.1f} frames/s wall, {1000 * cpu / n:6.1f} ms CPU/frame "
-            f"(idle 2-core bound {2 * n / cpu:6.1f} frames/s)")
+def rate(n: int, wall: float, cpu: float) -> dict[str, float]:
+    """Frames/s measured, the CPU time per frame of all threads, and the idle 2-core bound."""
+    return {"frames_s": n / wall, "cpu_ms_frame": 1000 * cpu / n, "idle_2core_frames_s": 2 * n / cpu}
 
 
-def render_rate(poses, cal, size, nuisances, frames: range) -> str:
+def render_rate(poses, cal, size, nuisances, frames: range) -> dict[str, float]:
     with StreetRenderer(poses, cal, size, nuisances, seed=0) as street:
         street.frame(frames[0])  # warm up: shaders, first chunks
         t, c = time.perf_counter(), time.process_time()
@@ -47,7 +52,23 @@ def render_rate(poses, cal, size, nuisances, frames: range) -> str:
         return rate(len(frames), time.perf_counter() - t, time.process_time() - c)
 
 
-def trackability(nuisances, label: str) -> None:
+def png_encoding(bench: Bench, image: np.ndarray, repeats: int = 20) -> None:
+    """CPU time of encoding ``image``: the writer's PNG parameters, level 1 alone, OpenCV's default."""
+    for label, params in (("writer", PNG_PARAMS), ("level 1 alone", [cv2.IMWRITE_PNG_COMPRESSION, 1]),
+                          (f"opencv {cv2.__version__} default", [])):
+        c = time.process_time()
+        for _ in range(repeats):
+            ok, buf = cv2.imencode(".png", image, params)
+        encode = (time.process_time() - c) / repeats
+        c = time.process_time()
+        for _ in range(repeats):
+            cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+        decode = (time.process_time() - c) / repeats
+        bench.record(f"png {label}", {"encode_cpu_ms": 1e3 * encode, "kb": len(buf) / 1024,
+                                      "decode_cpu_ms": 1e3 * decode})
+
+
+def trackability(bench: Bench, nuisances, label: str) -> None:
     T = load_kitti_trajectory("07")
     cal, size = kitti_camera("07")
     rel = relative_poses(T)
@@ -72,35 +93,39 @@ def trackability(nuisances, label: str) -> None:
                 _, R, _, _ = cv2.recoverPose(E, p1, p2, cal.K, mask=mask)
                 counts.append(len(m))
                 errors.append(np.degrees(rotation_angle(R @ rel[k - 1, :3, :3])))
-            print(f"07 {label:8s} {name:15s}: ORB cross-checked matches min {min(counts)} median "
-                  f"{int(np.median(counts))}; rotation error median {np.median(errors):.3f} deg, "
-                  f"max {max(errors):.3f} deg ({len(ks)} pairs)")
+            bench.record(f"07 {label} {name}", {
+                "orb_matches_min": min(counts), "orb_matches_median": int(np.median(counts)),
+                "rotation_error_median_deg": float(np.median(errors)),
+                "rotation_error_max_deg": float(max(errors)), "pairs": len(ks)})
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--frames", type=int, default=300)
-    args = parser.parse_args()
+    bench = Bench("synth_speed", __doc__)
+    bench.parser.add_argument("--frames", type=int, default=300)
+    bench.parser.add_argument("--skip-tracking", action="store_true", help="leave out the ORB trackability rows")
+    args = bench.parse()
     T = load_kitti_trajectory("00")
     cal, size = kitti_camera("00")
     frames = range(1000, 1000 + args.frames)
-    print(f"load average before: {open('/proc/loadavg').read().split()[:3]}")
     for label, nz in (("none", NONE), ("default", DEFAULT)):
-        print(f"render only {size[0]}x{size[1]}, nuisances {label:8s}: {render_rate(T, cal, size, nz, frames)}")
+        bench.record(f"render only {size[0]}x{size[1]} nuisances {label}", render_rate(T, cal, size, nz, frames))
     with tempfile.TemporaryDirectory() as tmp:
         t, c = time.perf_counter(), time.process_time()
         write_sequence(tmp, "00", T, cal, size, DEFAULT, seed=0, frames=frames)
-        print(f"write_sequence with PNGs, nuisances default: "
-              f"{rate(len(frames), time.perf_counter() - t, time.process_time() - c)} (with start-up)")
+        bench.record("write_sequence with PNGs, nuisances default (with start-up)",
+                     rate(len(frames), time.perf_counter() - t, time.process_time() - c))
+        png_encoding(bench, cv2.imread(f"{tmp}/sequences/00/image_0/000000.png", cv2.IMREAD_UNCHANGED))
     with StreetRenderer(T, cal, size, DEFAULT, seed=0) as street:
         for start in (0, 2000, 4400):
             for k in range(start, start + 100):
                 street.frame(k)
-            print(f"after frames {start}-{start + 99} of 00 (s = {street.path.frame_s[k]:6.0f} m): "
-                  f"{street.live_chunks} live chunks, RSS {rss_mb():.0f} MB, "
-                  f"peak {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
-    trackability(NONE, "none")
-    trackability(DEFAULT, "default")
+            bench.record(f"after frames {start}-{start + 99} of 00", {
+                "s_m": float(street.path.frame_s[k]), "live_chunks": street.live_chunks, "rss_mb": rss_mb(),
+                "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024})
+    if not args.skip_tracking:
+        trackability(bench, NONE, "none")
+        trackability(bench, DEFAULT, "default")
+    bench.finish()
 
 
 if __name__ == "__main__":

@@ -37,6 +37,13 @@ from vodrnn.fileio import atomic_path, write_text_atomic
 
 #: PNG compression level (0-9): 1 is several times faster than the default 3 and ~10 % larger.
 PNG_COMPRESSION = 1
+#: PNG encoding of the images: the "sub" row filter and run-length deflate encode a rendered
+#: 1241x376 frame in a third to a half of the time of level 1 alone (adaptive filters, full
+#: deflate), 8 % smaller, and decode 30 % faster (benchmarks/synth_speed.py).  Spelled out
+#: because OpenCV's own default changed between versions.
+PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, PNG_COMPRESSION,
+              cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE,
+              cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB]
 #: KITTI's stereo baseline [m], used for the nominal P1..P3 (camera 0 is the one rendered).
 _BASELINES = {"P0": 0.0, "P1": -0.54, "P2": 0.06, "P3": -0.48}
 
@@ -49,7 +56,7 @@ def kitti_projections(calibration: Calibration) -> dict[str, NDArray[np.float64]
 
 def _write_png(path: Path, image: NDArray[np.uint8]) -> None:
     with atomic_path(path) as tmp:
-        if not cv2.imwrite(os.fspath(tmp), image, [cv2.IMWRITE_PNG_COMPRESSION, PNG_COMPRESSION]):
+        if not cv2.imwrite(os.fspath(tmp), image, PNG_PARAMS):
             raise InputError(f"{path}: cannot write image")
 
 
