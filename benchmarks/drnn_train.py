@@ -81,6 +81,7 @@ def train(X: np.ndarray, Y: np.ndarray, epochs: int) -> tuple[DRNN, dict[str, fl
     return model, {"epochs": done, "wall_s": wall, "cpu_s": cpu, "ms_epoch": 1e3 * wall / done,
                    "cpu_ms_epoch": 1e3 * cpu / done, "s_per_1500": 1500 * wall / done,
                    "cpu_s_per_1500": 1500 * cpu / done, "gamma": model.fit_info_["gamma"],
+                   "stop": model.fit_info_["message"],
                    "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 

@@ -25,7 +25,8 @@ from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
-#: samples per chunk: the pair products of a chunk (465 x 1024 doubles) stay in a 4 MB L2 cache
+#: samples per chunk: the pair products of a chunk (465 x 1024 doubles) stay in the cache
+#: hierarchy between being built and used (256 to 2048 measured alike on the 2-core machine)
 CHUNK = 1024
 
 

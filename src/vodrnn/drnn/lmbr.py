@@ -107,11 +107,12 @@ def _inverse_trace(A: FloatArray, alpha: float, work: FloatArray) -> float:
     ``work`` is an (N, N) scratch array.
     """
     _shifted(A, alpha, work)
-    L, info = lapack.dpotrf(work.T, lower=1, clean=1, overwrite_a=1)  # .T: the Fortran view, no copy
+    # .T: the Fortran view, no copy; the upper-triangle routines run faster in OpenBLAS than the lower
+    U, info = lapack.dpotrf(work.T, lower=0, clean=1, overwrite_a=1)
     if info == 0:
-        L, info = lapack.dtrtri(L, lower=1, overwrite_c=1)
+        U, info = lapack.dtrtri(U, lower=0, overwrite_c=1)
     if info == 0:
-        return float(np.einsum("ij,ij->", L, L))  # A = L L^T  =>  tr(A^-1) = |L^-1|_F^2
+        return float(np.einsum("ij,ij->", U, U))  # A = U^T U  =>  tr(A^-1) = |U^-1|_F^2
     lam = np.clip(np.linalg.eigvalsh(A), 0.0, None)  # A is PSD up to rounding
     return float(np.sum(1.0 / (lam + alpha)))
 
@@ -129,10 +130,10 @@ def _damped_step(A: FloatArray, damping: float, grad: FloatArray, work: FloatArr
     ``work`` is an (N, N) scratch array.
     """
     _shifted(A, damping, work)
-    L, info = lapack.dpotrf(work.T, lower=1, clean=0, overwrite_a=1)
+    U, info = lapack.dpotrf(work.T, lower=0, clean=0, overwrite_a=1)
     if info != 0:
         return None
-    step, info = lapack.dpotrs(L, grad, lower=1)
+    step, info = lapack.dpotrs(U, grad, lower=0)
     return None if info != 0 else -step
 
 
