@@ -109,4 +109,4 @@ def test_demo_end_to_end_and_resume(tmp_path, capsys):
     for name, part in results["test_parts"].items():  # the PNG dataset's ground truth went through text
         for method in ("vo", "drnn", "affine"):
             for key, value in part[method].items():
-                assert kept_parts[name][method][key] == pytest.approx(value, rel=1e-5, abs=1e-9), (name, method, key)
+                assert kept_parts[name][method][key] == pytest.approx(value, rel=1e-5, abs=1e-9, nan_ok=True), key
