@@ -279,3 +279,40 @@ def test_train_and_correct_commands_on_a_run_folder(tiny_dataset, tmp_path, caps
     one_line_error(capsys, "model: truncated or corrupt model file")
     assert main(["correct", "--runs", str(tmp_path / "empty"), "--model", str(tmp_path / "none.npz")]) == 2
     one_line_error(capsys, "none.npz: model file not found")
+
+
+def test_moment_correctors_refuse_logs_without_moments(tmp_path):
+    from vodrnn.drnn.correctors import make_corrector, uses_moments
+    from vodrnn.errors import InputError
+    from vodrnn.run.correct import correct_logs
+    from vodrnn.run.layout import RunFolder
+
+    assert uses_moments(make_corrector("drnn")) and not uses_moments(make_corrector("drnn3"))
+    assert not uses_moments(make_corrector("affine"))
+    with pytest.raises(InputError, match="reads the feature moments"):
+        correct_logs(RunFolder(tmp_path), {}, make_corrector("drnn_robust"), has_moments=False)
+
+
+def test_early_stop_is_said_in_words_and_noticed(tmp_path):
+    from vodrnn.drnn.correctors import describe_fit
+    from vodrnn.drnn.inputs import TrainingSet
+    from vodrnn.run.layout import RunFolder
+    from vodrnn.run.train import train_correctors
+
+    assert describe_fit({"status": 2, "epochs": 1094, "message": "mu exceeded mu_max"}) == \
+        "converged: mu above 1e10 at epoch 1094"
+    assert describe_fit({"status": 0, "epochs": 300, "message": "maximum number of epochs reached"}) == \
+        "ran all 300 epochs"
+    from threadpoolctl import threadpool_limits
+
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(805, 11)) * 0.01
+    data = TrainingSet(X, rng.normal(size=(805, 3)) * 0.01, np.zeros(805, dtype=np.int64))  # noise: stops early
+    notices: list[str] = []
+    with threadpool_limits(1):
+        models, records = train_correctors(RunFolder(tmp_path), ("drnn3",), {"epochs": 300}, data, workers=1,
+                                           notice=notices.append)
+    assert records["drnn3"]["epochs"] < 300 and records["drnn3"]["stop"].startswith("converged")
+    assert notices == [f"drnn3: {records['drnn3']['stop']}"]
+    again, records = train_correctors(RunFolder(tmp_path), ("drnn3",), {"epochs": 300}, data, workers=1)
+    assert records["drnn3"]["reused"] and np.array_equal(again["drnn3"].predict(X), models["drnn3"].predict(X))

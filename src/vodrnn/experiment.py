@@ -63,11 +63,11 @@ def run_experiment(source, config: ExperimentConfig, out: PathLike, progress: St
     sequences = split_sequences(config.split)
     require_sequences(source, sequences)
     folder.check_writable()
-    logs = run_vo(source, {seq: None for seq in sequences}, config.vo, folder, workers,
-                  _stage(progress, "vo"), notice, cluster)
     names = tuple(n for n in config.correctors if source.has_moments or not uses_moments(make_corrector(n)))
     for skipped in sorted(set(config.correctors) - set(names)):
         tell(notice, f"corrector {skipped} reads the feature moments, which {source.description} lacks: skipped")
+    logs = run_vo(source, {seq: None for seq in sequences}, config.vo, folder, workers,
+                  _stage(progress, "vo"), notice, cluster)
     data = training_set(logs, source, config.split)
     models, records = train_correctors(folder, names, config.training.to_dict(), data, workers,
                                        _stage(progress, "train"), notice, cluster)

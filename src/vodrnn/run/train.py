@@ -130,4 +130,6 @@ def train_correctors(folder: RunFolder, names: tuple[str, ...], options: dict[st
             {"fingerprint": keys[name], "sha256": file_digest(folder.model(name)), "record": record},
             default=float) + "\n")
         done[name] = (model, record)
+        if record.get("status") in (1, 2):  # stopped before its epochs: say why, not just "1094/1500"
+            tell(notice, f"{name}: {record['stop']}")
     return {n: done[n][0] for n in names}, {n: done[n][1] for n in names}
