@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from vodrnn.errors import InputError
 from vodrnn.experiment import StageProgress, run_experiment, split_sequences
@@ -21,6 +21,9 @@ from vodrnn.parallel import run_jobs
 from vodrnn.run.cache import Notice
 from vodrnn.run.config import DemoOptions, ExperimentConfig, load_config
 from vodrnn.run.layout import RunFolder
+
+if TYPE_CHECKING:
+    from vodrnn.run.sources import SyntheticSource
 
 PathLike = str | os.PathLike[str]
 
@@ -74,7 +77,7 @@ def render_demo_dataset(root: PathLike, config: ExperimentConfig, workers: int |
     return root
 
 
-def demo_source(config: ExperimentConfig):
+def demo_source(config: ExperimentConfig) -> SyntheticSource:
     """The demo's stretches as a :class:`~vodrnn.run.sources.SyntheticSource` (rendered on the fly)."""
     from vodrnn.run.sources import SyntheticSource
 

@@ -11,11 +11,15 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 from vodrnn.run.cache import Notice, tell
 from vodrnn.run.config import ExperimentConfig, load_config
 from vodrnn.run.layout import RunFolder
 from vodrnn.splits import Split
+
+if TYPE_CHECKING:
+    from vodrnn.run.sources import Source
 
 __all__ = ["ExperimentConfig", "StageProgress", "load_config", "run_experiment", "split_sequences"]
 
@@ -33,9 +37,9 @@ def _stage(progress: StageProgress | None, stage: str) -> Callable[[str, int, in
     return None if progress is None else (lambda item, done, total: progress(stage, item, done, total))
 
 
-def run_experiment(source, config: ExperimentConfig, out: PathLike, progress: StageProgress | None = None,
+def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, progress: StageProgress | None = None,
                    workers: int | None = None, notice: Notice | None = None, cluster: str | None = None,
-                   notes: list[str] | None = None) -> dict:
+                   notes: list[str] | None = None) -> dict[str, Any]:
     """Run the whole protocol on ``source`` (:class:`~vodrnn.run.sources.Source`) into ``out``.
 
     Parameters

@@ -52,8 +52,6 @@ def run_jobs(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, Any],
     """
     if cluster is not None:
         raise InputError(f"--cluster {cluster!r}: not available in this build (only the local process pool)")
-    if not jobs:
-        return {}
     workers = min(len(jobs), workers or os.cpu_count() or 1)
     if workers <= 1:
         return {name: worker(job, None if progress is None else
