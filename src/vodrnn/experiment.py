@@ -70,8 +70,10 @@ def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, prog
         require_sequences(source, sequences)
         folder.check_writable()
         names = tuple(n for n in config.correctors if source.has_moments or not make_corrector(n).needs_moments)
-        for skipped in sorted(set(config.correctors) - set(names)):
-            tell(notice, f"corrector {skipped} reads the feature moments, which {source.description} lacks: skipped")
+        skipped = {n: f"reads the feature moments; {source.description} has none"
+                   for n in config.correctors if n not in names}
+        for name, reason in skipped.items():
+            tell(notice, f"corrector {name} {reason}: skipped")
         logs = run_vo(source, {seq: None for seq in sequences}, config.vo, folder, workers,
                       _stage(progress, "vo"), notice, cluster)
         data = training_set(logs, source, config.split)
@@ -85,8 +87,9 @@ def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, prog
             folder, parts, records, {**config.to_dict(), "version": __version__},
             title=f"vodrnn experiment '{config.name}'",
             notes=(notes or []) + [f"Source: {source.description}.",
-                                   f"VO detector {config.vo.detector}; ground-truth scale (paper protocol); "
-                                   f"{len(data)} training frames."])
+                                   (f"VO detector {config.vo.detector}; ground-truth scale (paper protocol); "
+                                    if source.runs_vo else "The other VO's own rotation increments and steps; ")
+                                   + f"{len(data)} training frames."], skipped=skipped)
         if report is not None:
             report("figures", 1, 1)
         return results

@@ -33,7 +33,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from vodrnn.datasets.kitti import _parse_floats, _read_lines, read_poses, read_times
+from vodrnn.datasets.kitti import _parse_floats, _read_lines, read_poses, read_times, write_poses
+from vodrnn.drnn.correct import predict_runs
 from vodrnn.drnn.correctors import Corrector
 from vodrnn.drnn.inputs import TrainingSet, gt_increments, segment_labels, stack
 from vodrnn.errors import InputError, located
@@ -204,11 +205,7 @@ def correct_trajectory(poses: FloatArray, corrector: Corrector,
     check_corrector(corrector, "correct_trajectory")
     poses = np.asarray(poses, dtype=np.float64)
     rotvec, steps, ok = motion(poses)
-    xi = rotvec.copy()
-    labels = segment_labels(ok)
-    for label in np.unique(labels[ok]):
-        rows = ok & (labels == label)
-        xi[rows] = corrector.predict(rotvec[rows])
+    xi = predict_runs(corrector, rotvec, rotvec, ok)
     return integrate_steps(xi, steps, poses[0] if start is None else start)
 
 
@@ -246,3 +243,41 @@ def training_set(est_dir: PathLike, gt_dir: PathLike, split: Split,
     if len(data) == 0:
         raise InputError(f"{est_dir}: no usable training frames for split {split.name!r}")
     return data
+
+
+def correct_folder(est_dir: PathLike, corrector: Corrector, out_dir: PathLike, gt_dir: PathLike | None = None,
+                   times_root: PathLike | None = None) -> list[Path]:
+    """Correct every trajectory ``est_dir/NN.txt`` (or ``NN.tum``) into ``out_dir/NN.txt``; returns the paths.
+
+    Every trajectory is read and checked before anything is written.  Its frames must be
+    consecutive; the output has one pose per input frame, in the 12-column KITTI format
+    when the frames start at 0 and in the 13-column format (frame index first) otherwise.
+    Each corrected trajectory starts at the VO's first pose or, with ``gt_dir``, at the
+    ground-truth pose of its first frame (``gt_dir/NN.txt``).
+    """
+    check_corrector(corrector, f"{corrector.name} model")
+    est_dir = Path(est_dir)
+    if not est_dir.is_dir():
+        raise InputError(f"{est_dir}: --est folder not found")
+    names = sorted({p.stem for p in est_dir.iterdir() if p.suffix in (".txt", ".tum")})
+    if not names:
+        raise InputError(f"{est_dir}: no trajectories (NN.txt or NN.tum)")
+    times = None if times_root is None else Path(times_root) / "sequences"
+    work = []
+    for name in names:
+        trajectory = read_sequence(est_dir, name, times)
+        poses = trajectory.covering(int(trajectory.frames[0]), int(trajectory.frames[-1]) + 1)
+        start = None
+        if gt_dir is not None:
+            gt_poses = read_poses(Path(gt_dir) / f"{name}.txt")
+            if len(gt_poses) <= trajectory.frames[-1]:
+                raise InputError(f"ground truth of {name}: does not cover frames {trajectory.frames[0]}.."
+                                 f"{trajectory.frames[-1]} of {trajectory.path}")
+            start = gt_poses[trajectory.frames[0]]
+        work.append((name, trajectory.frames, correct_trajectory(poses, corrector, start)))
+    written = []
+    for name, frames, poses in work:
+        path = Path(out_dir) / f"{name}.txt"
+        write_poses(path, poses, None if frames[0] == 0 else frames)
+        written.append(path)
+    return written

@@ -6,10 +6,17 @@ import argparse
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("correct", help="write corrected trajectories of a run folder",
+    p = subparsers.add_parser("correct", help="write corrected trajectories of a run folder or of any VO",
                               description="Write OUT/<corrector>_poses/NN.txt for every "
-                              "OUT/logs/NN.npz, the same frames as OUT/vo_poses/NN.txt.")
-    p.add_argument("--runs", required=True, metavar="OUT", help="run folder holding logs/NN.npz")
+                              "OUT/logs/NN.npz, the same frames as OUT/vo_poses/NN.txt; or, with --est, "
+                              "DIR/NN.txt for every trajectory EST_DIR/NN.txt of another VO (its "
+                              "translation steps kept, its rotation increments corrected).")
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--runs", metavar="OUT", help="run folder holding logs/NN.npz")
+    where.add_argument("--est", metavar="EST_DIR",
+                       help="folder of another VO's trajectories NN.txt (KITTI) or NN.tum (TUM, with --times)")
+    p.add_argument("--out", metavar="DIR", help="with --est: folder for the corrected NN.txt (KITTI, 12 columns)")
+    p.add_argument("--times", metavar="ROOT", help="KITTI root whose sequences/NN/times.txt date TUM files")
     p.add_argument("--model", required=True, help="model file written by 'vodrnn train'")
     p.add_argument("--gt", metavar="POSES_DIR",
                    help="start each trajectory at the ground-truth pose of its first frame")
@@ -26,13 +33,22 @@ def run(args: argparse.Namespace) -> int:
     from vodrnn.run.layout import RunFolder
     from vodrnn.run.sources import PoseFolder
 
+    if (args.est is None) != (args.out is None):
+        raise InputError("--out goes with --est (a run folder's corrected poses go into the run folder)")
     corrector = load_corrector(args.model)
     if args.gt is not None and not Path(args.gt).is_dir():
         raise InputError(f"{args.gt}: ground-truth folder not found (--gt needs a folder of NN.txt)")
+    gt = None if args.gt is None else PoseFolder(Path(args.gt))
+    if args.est is not None:
+        from vodrnn.trajectories import correct_folder
+
+        written = correct_folder(args.est, corrector, args.out, args.gt, args.times)
+        print(f"wrote {len(written)} corrected trajectories to {Path(args.out)}")
+        return 0
     folder = RunFolder(args.runs)
     logs = load_logs(folder)
+    has_moments = all(log.header.get("moments", True) for log in logs.values())
     with progress_bar(f"correct {corrector.name}", unit="sequence") as progress:
-        written = correct_logs(folder, logs, corrector, None if args.gt is None else PoseFolder(Path(args.gt)),
-                               progress=progress)
+        written = correct_logs(folder, logs, corrector, gt, has_moments, progress=progress)
     print(f"wrote {len(written)} trajectories to {written[0].parent}")
     return 0

@@ -13,8 +13,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Run the VO on every sequence of the split (cached), train the correctors on the "
                     "training parts, correct and evaluate the test parts, and write results.json, "
                     "report.md and index.html in OUT. Rerunning reuses what matches.")
-    p.add_argument("--dataset", required=True, metavar="ROOT",
-                   help="KITTI odometry root with sequences/ and poses/ (real or synthetic)")
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--dataset", metavar="ROOT",
+                       help="KITTI odometry root with sequences/ and poses/ (real or synthetic)")
+    where.add_argument("--trajectories", metavar="EST_DIR",
+                       help="folder of another VO's trajectories NN.txt (KITTI 12/13 columns) or NN.tum (TUM, "
+                            "with --times), one a sequence of the split: the increment-only correctors are "
+                            "trained and evaluated on them (needs --gt)")
+    p.add_argument("--gt", metavar="GT_DIR", help="with --trajectories: folder of ground-truth NN.txt")
+    p.add_argument("--times", metavar="ROOT", help="KITTI root whose sequences/NN/times.txt date TUM files")
     p.add_argument("--config", default="paper", metavar="FILE",
                    help="experiment configuration: a TOML file or a shipped name, 'paper' or 'demo' "
                         "(default: paper)")
@@ -32,8 +39,19 @@ def run(args: argparse.Namespace) -> int:
     from vodrnn.experiment import load_config, run_experiment, split_sequences
     from vodrnn.run.sources import KittiSource
 
+    from vodrnn.errors import InputError
+
+    if (args.trajectories is None) != (args.gt is None):
+        raise InputError("--gt goes with --trajectories (a dataset root has its own poses/)")
+    if args.times is not None and args.trajectories is None:
+        raise InputError("--times goes with --trajectories (it dates TUM trajectories)")
     config = load_config(args.config)
-    source = KittiSource(args.dataset, split_sequences(config.split))
+    if args.trajectories is not None:
+        from vodrnn.run.trajectory_source import TrajectorySource
+
+        source = TrajectorySource(args.trajectories, args.gt, split_sequences(config.split), args.times)
+    else:
+        source = KittiSource(args.dataset, split_sequences(config.split))
     with stage_bars() as progress:
         results = run_experiment(source, config, args.out, progress, args.workers, notice_printer("experiment"),
                                  args.cluster)

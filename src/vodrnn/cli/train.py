@@ -12,7 +12,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("train", help="train a drift-reducing corrector on VO logs",
                               description="Train a corrector (default: the paper's DRNN) on "
                               "OUT/logs/NN.npz against ground-truth poses.")
-    p.add_argument("--runs", required=True, metavar="OUT", help="run folder holding logs/NN.npz")
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--runs", metavar="OUT", help="run folder holding logs/NN.npz")
+    where.add_argument("--est", metavar="EST_DIR",
+                       help="folder of another VO's trajectories NN.txt (KITTI 12/13 columns) or NN.tum "
+                            "(TUM, with --times); increment-only correctors")
+    p.add_argument("--times", metavar="ROOT", help="KITTI root whose sequences/NN/times.txt date TUM files")
     p.add_argument("--gt", required=True, metavar="POSES_DIR", help="folder of ground-truth NN.txt")
     p.add_argument("--split", default="paper", help="'paper' or a TOML/JSON split file")
     p.add_argument("--corrector", default="drnn", help="registry name (drnn, drnn3, affine, ...; default drnn)")
@@ -34,7 +39,7 @@ def check_output_file(path: Path, what: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from vodrnn.cli._progress import progress_bar
-    from vodrnn.drnn.correctors import CORRECTORS
+    from vodrnn.drnn.correctors import CORRECTORS, make_corrector
     from vodrnn.errors import InputError
     from vodrnn.run.config import TrainingOptions
     from vodrnn.run.correct import load_logs
@@ -49,11 +54,25 @@ def run(args: argparse.Namespace) -> int:
                          .replace("unknown key", "unknown corrector"))
     model_path = Path(args.model)
     check_output_file(model_path, "model")
+    if args.times is not None and args.est is None:
+        raise InputError("--times goes with --est (it dates TUM trajectories)")
     if not Path(args.gt).is_dir():
         raise InputError(f"{args.gt}: ground-truth folder not found (--gt needs a folder of NN.txt)")
     split = get_split(args.split)
     options = TrainingOptions(epochs=args.epochs, seed=args.seed)
-    data = training_set(load_logs(RunFolder(args.runs)), PoseFolder(Path(args.gt)), split)
+    corrector = make_corrector(args.corrector)
+    if args.est is not None:
+        from vodrnn.run.trajectory_source import TrajectorySource, trajectory_logs
+
+        source = TrajectorySource(args.est, args.gt, sorted({p.sequence for p in split.train}), args.times)
+        logs, gt = trajectory_logs(source), source
+    else:
+        logs, gt = load_logs(RunFolder(args.runs)), PoseFolder(Path(args.gt))
+    if corrector.needs_moments and not all(log.header.get("moments", True) for log in logs.values()):
+        raise InputError(f"corrector {args.corrector!r} reads the VO's feature moments, which trajectories "
+                         "lack; choose an increment-only corrector (affine, affine_robust, affine_drift, drnn3, "
+                         "drnn3_drift)")
+    data = training_set(logs, gt, split)
     with progress_bar(f"train {args.corrector}", unit="epoch") as progress:
         corrector, record = fit_worker((args.corrector, options.to_dict(), data.X, data.Y, data.groups, data.folds),
                                       progress)

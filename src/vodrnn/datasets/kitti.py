@@ -207,18 +207,22 @@ def read_poses(path: PathLike) -> NDArray[np.float64]:
     return read_pose_file(path).poses
 
 
-def format_poses(poses: NDArray[np.float64]) -> str:
-    """KITTI text for poses (N, 4, 4): 12 numbers a line, no trailing space."""
+def format_poses(poses: NDArray[np.float64], frames: NDArray[np.int64] | None = None) -> str:
+    """KITTI text for poses (N, 4, 4): 12 numbers a line, no trailing space.
+
+    With ``frames`` (N,) each line starts with its frame index (the 13-column format).
+    """
     poses = np.asarray(poses, dtype=np.float64)
     if poses.ndim != 3 or poses.shape[1:] != (4, 4):
         raise ValueError(f"expected poses of shape (N, 4, 4), got {poses.shape}")
     rows = poses[:, :3, :].reshape(len(poses), 12)
-    return "".join(" ".join(f"{v:.9e}" for v in row) + "\n" for row in rows)
+    lead = [""] * len(rows) if frames is None else [f"{int(f)} " for f in frames]
+    return "".join(head + " ".join(f"{v:.9e}" for v in row) + "\n" for head, row in zip(lead, rows))
 
 
-def write_poses(path: PathLike, poses: NDArray[np.float64]) -> None:
-    """Write poses (N, 4, 4) as a 12-column KITTI pose file, atomically."""
-    write_text_atomic(path, format_poses(poses))
+def write_poses(path: PathLike, poses: NDArray[np.float64], frames: NDArray[np.int64] | None = None) -> None:
+    """Write poses (N, 4, 4) as a KITTI pose file (13 columns with ``frames``), atomically."""
+    write_text_atomic(path, format_poses(poses, frames))
 
 
 def read_image(path: PathLike) -> NDArray[np.uint8]:

@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vodrnn.drnn.correctors import Corrector
-from vodrnn.drnn.inputs import correctable, features
+from vodrnn.drnn.inputs import correctable, features, segment_labels
 from vodrnn.geometry import integrate
 from vodrnn.splits import Part
 from vodrnn.vo.log import VOLog
@@ -21,13 +21,24 @@ from vodrnn.vo.log import VOLog
 FloatArray = NDArray[np.float64]
 
 
+def predict_runs(corrector: Corrector, X: FloatArray, xi: FloatArray, ok: NDArray[np.bool_]) -> FloatArray:
+    """Increments (M, 3) [rad]: ``xi`` with the rows ``ok`` replaced by the corrector's prediction.
+
+    The prediction is made once per gap-free run of ``ok`` rows, in time order, so that a
+    corrector with a causal context sees each run as one stream, as in training (where
+    the context restarts at every gap).
+    """
+    out = np.array(xi, dtype=np.float64)
+    labels = segment_labels(ok)
+    for label in np.unique(labels[ok]):
+        rows = ok & (labels == label)
+        out[rows] = corrector.predict(X[rows])
+    return out
+
+
 def corrected_increments(log: VOLog, corrector: Corrector) -> FloatArray:
     """Rotation increments (M, 3) [rad]: the corrector's where allowed, the VO's elsewhere."""
-    xi = np.array(log.rotvec, dtype=np.float64)
-    ok = correctable(log)
-    if ok.any():
-        xi[ok] = corrector.predict(features(log)[ok])
-    return xi
+    return predict_runs(corrector, features(log), log.rotvec, correctable(log))
 
 
 def part_pairs(log: VOLog, part: Part, n_frames: int) -> slice:

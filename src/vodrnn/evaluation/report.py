@@ -41,10 +41,12 @@ BASELINE = "vo"
 CORRECTOR_LABELS = {
     "drnn": "DRNN, the paper's network (11-30-3, min-max scaling)",
     "drnn_robust": "DRNN with robust input scaling",
-    "drnn3": "DRNN on the rotation increment alone (3-30-3)",
+    "drnn3": "DRNN on the rotation increment alone (3-30-3; Cauchy-reweighted, shrunk by validation)",
+    "drnn3_drift": "drnn3 with window sums of 10, 50 and 200 frames in the objective",
     "drnn_drift": "DRNN with the drift-aware objective (windows of 10 and 50 frames)",
     "affine": "affine map of the rotation increment (least squares, no network)",
     "affine_robust": "affine map of the rotation increment (Cauchy loss, no network)",
+    "affine_drift": "affine map with a Cauchy loss, window sums, causal context and validated shrink",
 }
 
 #: Table I of H. Wagih, M. Osman, M. I. Awad, S. Hammad, "Drift Reduction for Monocular

@@ -41,8 +41,12 @@ def evaluate_parts(logs: Mapping[str, VOLog], gt: GroundTruth, split: Split,
 
 
 def write_run_report(folder: RunFolder, parts: list[Any], records: dict[str, Any], config: dict[str, Any],
-                     title: str, notes: list[str]) -> dict[str, Any]:
-    """Write the report (results.json, report.md, index.html, figures) into ``folder``; returns the results."""
+                     title: str, notes: list[str], skipped: dict[str, str] | None = None) -> dict[str, Any]:
+    """Write the report (results.json, report.md, index.html, figures) into ``folder``; returns the results.
+
+    ``skipped`` names the correctors of the configuration that did not run, with the reason.
+    """
     from vodrnn.evaluation.report import write_report
 
-    return write_report(folder.root, parts, training=records, config=config, title=title, notes=notes)
+    return write_report(folder.root, parts, training=records, config=config, title=title, notes=notes,
+                        skipped=skipped)

@@ -23,7 +23,7 @@ Sources here:
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 from vodrnn.datasets.kitti import Calibration, Sequence as KittiSequence, read_image, read_poses
 from vodrnn.errors import InputError
 from vodrnn.run.cache import file_digest, fingerprint
+from vodrnn.vo.log import VOLog
 
 PathLike = str | os.PathLike[str]
 FloatArray = NDArray[np.float64]
@@ -41,11 +42,17 @@ _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
 class VOJob(Protocol):
-    """A picklable description of one sequence's VO work (what a worker process receives)."""
+    """A picklable description of one sequence's VO work (what a worker process receives).
+
+    ``run(report)`` does the work and returns the log; for image sources it runs the
+    images through :class:`~vodrnn.vo.pipeline.MonocularVO` (:func:`run_images`).
+    """
 
     name: str
     frames: range
     config: dict[str, Any]
+
+    def run(self, report: Callable[[int, int], None] | None) -> VOLog: ...
 
     def calibration(self) -> Calibration: ...
 
@@ -69,6 +76,8 @@ class Source(GroundTruth, Protocol):
     description: str
     #: Whether its VO logs carry the feature moments (inputs 4-11 of the DRNN).
     has_moments: bool
+    #: Whether its logs come from vodrnn's own VO (False: another VO's trajectories).
+    runs_vo: bool
 
     def sequences(self) -> tuple[str, ...]: ...
 
@@ -113,6 +122,15 @@ def _check_sizes(seq: KittiSequence) -> None:
                              "have one size)")
 
 
+def run_images(job: "KittiVOJob | SyntheticVOJob", report: Callable[[int, int], None] | None) -> VOLog:
+    """The VO on a job's images (in whichever process runs the job)."""
+    from vodrnn.vo.config import VOConfig
+    from vodrnn.vo.pipeline import MonocularVO
+
+    vo = MonocularVO(job.calibration(), VOConfig.from_dict(job.config))
+    return vo.run_stream(job.images(), job.frames, job.name, job.source(), job.poses(), report)
+
+
 @dataclass(frozen=True)
 class KittiVOJob:
     """VO work on frames of a checked KITTI sequence (image paths already listed)."""
@@ -127,6 +145,9 @@ class KittiVOJob:
 
     def calibration(self) -> Calibration:
         return self.camera
+
+    def run(self, report: Callable[[int, int], None] | None) -> VOLog:
+        return run_images(self, report)
 
     def images(self) -> Iterator[NDArray[np.uint8]]:
         for path in self.image_paths:
@@ -155,6 +176,7 @@ class KittiSource:
     """
 
     has_moments = True
+    runs_vo = True
 
     def __init__(self, root: PathLike, sequences: Iterable[str] | None = None, need_poses: bool = True) -> None:
         self.root = Path(root)
@@ -227,6 +249,9 @@ class SyntheticVOJob:
 
         return kitti_camera(self.name)[0]
 
+    def run(self, report: Callable[[int, int], None] | None) -> VOLog:
+        return run_images(self, report)
+
     def images(self) -> Iterator[NDArray[np.uint8]]:
         from vodrnn.datasets.kitti import kitti_camera
         from vodrnn.datasets.synthetic import load_kitti_trajectory, render_sequence
@@ -268,6 +293,7 @@ class SyntheticSource:
     """
 
     has_moments = True
+    runs_vo = True
 
     def __init__(self, stretches: dict[str, range], seed: int, nuisances: Any) -> None:
         from vodrnn.datasets.synthetic import require_renderer

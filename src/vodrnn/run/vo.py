@@ -29,11 +29,8 @@ LOST_WARNING = 0.5
 
 
 def vo_worker(job: VOJob, report: Callable[[int, int], None] | None) -> VOLog:
-    """Run one VO job (in a worker process): the job's images through :class:`MonocularVO`."""
-    from vodrnn.vo.pipeline import MonocularVO
-
-    vo = MonocularVO(job.calibration(), VOConfig.from_dict(job.config))
-    return vo.run_stream(job.images(), job.frames, job.name, job.source(), job.poses(), report)
+    """Run one VO job (in a worker process): ``job.run``, e.g. its images through the VO."""
+    return job.run(report)
 
 
 def _cached(folder: RunFolder, seq: str, key: str, notice: Notice | None) -> VOLog | None:

@@ -1,0 +1,156 @@
+"""Trajectories of another VO as a source: the correctors trained and evaluated on any VO's output.
+
+:class:`TrajectorySource` reads, for every sequence, a trajectory written by some VO
+(KITTI 12/13 columns or TUM, :func:`vodrnn.trajectories.read_trajectory`) and the
+ground truth, checks them all when it is made (before any work), and turns each
+trajectory into a :class:`~vodrnn.vo.log.VOLog` in its "VO" job, so that the stages
+of :mod:`vodrnn.run` (training, correction, evaluation, report) run on it unchanged:
+
+* ``rotvec`` = the trajectory's rotation increments ``log(R_{k-1}^T R_k)`` [rad];
+* ``direction`` and ``scale`` = the unit and the length [m] of the step
+  ``R_rel^T t_rel`` in camera k, so the log integrates back to the trajectory;
+* ``status`` OK, or DEGENERATE where the VO did not update (identity relative pose):
+  those frames are left out of training and left uncorrected;
+* ``moments`` zero: a trajectory has no feature moments (``has_moments`` is False),
+  so the stages never hand these logs to a corrector that reads them.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vodrnn.errors import InputError
+from vodrnn.run.cache import file_digest
+from vodrnn.vo.log import MOMENT_NAMES, FrameStatus, VOLog
+
+PathLike = str | os.PathLike[str]
+FloatArray = NDArray[np.float64]
+
+
+def trajectory_log(poses: FloatArray, frames: range, name: str, identity: dict[str, Any]) -> VOLog:
+    """A VO log (M = len(frames) - 1 pairs) of a trajectory's poses (len(frames), 4, 4) T_wc."""
+    from vodrnn import __version__
+    from vodrnn.trajectories import motion
+
+    rotvec, steps, updated = motion(poses)
+    length = np.linalg.norm(steps, axis=1)
+    direction = np.divide(steps, length[:, None], out=np.zeros_like(steps), where=length[:, None] > 0)
+    m = len(rotvec)
+    zeros = np.zeros(m, dtype=np.int64)
+    header = {"sequence": name, "source": identity, "config": {}, "versions": {"vodrnn": __version__},
+              "start_pose": np.asarray(poses[0]).tolist(), "scale": "trajectory", "stages": [],
+              "moments": False}
+    return VOLog(header=header, frames=np.asarray(frames, dtype=np.int64), rotvec=rotvec, direction=direction,
+                 scale=length, moments=np.zeros((m, len(MOMENT_NAMES))), n_keypoints=zeros, n_matches=zeros,
+                 n_inliers=zeros,
+                 status=np.where(updated, FrameStatus.OK, FrameStatus.DEGENERATE).astype(np.int64))
+
+
+@dataclass(frozen=True)
+class TrajectoryJob:
+    """The "VO" work of a trajectory source: its poses of ``frames`` turned into a log."""
+
+    name: str
+    frames: range
+    config: dict[str, Any]
+    poses: FloatArray
+    identity: dict[str, Any]
+
+    def run(self, report: Callable[[int, int], None] | None) -> VOLog:
+        log = trajectory_log(self.poses, self.frames, self.name, self.identity)
+        if report is not None:
+            report(len(self.frames), len(self.frames))
+        return log
+
+
+class TrajectorySource:
+    """A folder of another VO's trajectories ``EST/NN.txt`` (or ``NN.tum``) and a ground-truth folder.
+
+    Parameters
+    ----------
+    est : folder of trajectories, one file a sequence.
+    gt : folder of ground-truth KITTI poses ``NN.txt`` (one pose a frame).
+    sequences : the sequences to open (default: every trajectory in ``est``).
+    times : KITTI root whose ``sequences/NN/times.txt`` associate TUM timestamps with frames
+        (needed for TUM files only).
+
+    Raises
+    ------
+    InputError
+        One line naming every missing file, malformed line or trajectory that does not
+        cover the frames of its ground truth.
+    """
+
+    has_moments = False
+    runs_vo = False
+
+    def __init__(self, est: PathLike, gt: PathLike, sequences: Iterable[str] | None = None,
+                 times: PathLike | None = None) -> None:
+        from vodrnn.datasets.kitti import read_poses
+        from vodrnn.trajectories import read_sequence
+
+        self.est, self.gt = Path(est), Path(gt)
+        for folder, what in ((self.est, "--trajectories"), (self.gt, "--gt")):
+            if not folder.is_dir():
+                raise InputError(f"{folder}: {what} folder not found")
+        if sequences is None:
+            sequences = sorted({p.stem for p in self.est.iterdir() if p.suffix in (".txt", ".tum")})
+            if not sequences:
+                raise InputError(f"{self.est}: no trajectories (NN.txt or NN.tum)")
+        self.description = f"the trajectories of another VO in {self.est.name}/"
+        times_dir = None if times is None else Path(times) / "sequences"
+        self._poses: dict[str, FloatArray] = {}
+        self._gt: dict[str, FloatArray] = {}
+        self._files: dict[str, Path] = {}
+        problems = []
+        for seq in sequences:
+            try:
+                gt_poses = read_poses(self.gt / f"{seq}.txt")
+                trajectory = read_sequence(self.est, seq, times_dir)
+                self._poses[seq] = trajectory.covering(0, len(gt_poses))
+            except InputError as exc:
+                problems.append(str(exc))
+                continue
+            self._gt[seq] = gt_poses
+            self._files[seq] = next(self.est / f"{seq}{ext}" for ext in (".txt", ".tum")
+                                    if (self.est / f"{seq}{ext}").is_file())
+        if problems:
+            raise InputError("; ".join(problems))
+
+    def sequences(self) -> tuple[str, ...]:
+        return tuple(self._poses)
+
+    def _get(self, table: dict[str, FloatArray], seq: str) -> FloatArray:
+        try:
+            return table[seq]
+        except KeyError:
+            raise InputError(f"{self.description} has no sequence {seq!r} (it has "
+                             f"{', '.join(self._poses)})") from None
+
+    def n_frames(self, seq: str) -> int:
+        return len(self._get(self._gt, seq))
+
+    def ground_truth(self, seq: str) -> FloatArray:
+        return self._get(self._gt, seq)
+
+    def identity(self, seq: str, frames: range) -> dict[str, Any]:
+        """Sequence, frames and the SHA-256 of the trajectory file (never its path)."""
+        self._get(self._poses, seq)
+        return {"kind": "trajectory", "sequence": seq, "frames": [frames.start, frames.stop],
+                "trajectory": file_digest(self._files[seq])}
+
+    def vo_job(self, seq: str, frames: range, config: dict[str, Any]) -> TrajectoryJob:
+        poses = self._get(self._poses, seq)[frames.start:frames.stop]
+        return TrajectoryJob(seq, frames, config, poses, self.identity(seq, frames))
+
+
+def trajectory_logs(source: TrajectorySource) -> dict[str, VOLog]:
+    """The log of every sequence of ``source`` (all its frames), made in this process."""
+    return {seq: source.vo_job(seq, range(source.n_frames(seq)), {}).run(None) for seq in source.sequences()}

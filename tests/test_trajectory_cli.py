@@ -1,0 +1,160 @@
+"""Another VO's trajectories through the CLI: experiment --trajectories, train --est, correct --est."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from vodrnn.cli import main
+from vodrnn.datasets.kitti import read_pose_file, read_poses, write_poses
+from vodrnn.drnn.correctors import load_corrector
+from vodrnn.geometry import integrate, matrix_to_rotvec, relative_poses
+from vodrnn.trajectories import correct_trajectory
+
+SPLIT = """name = "two"
+[[train]]
+sequence = "04"
+[[train]]
+sequence = "03"
+stop = 0.6
+[[test]]
+sequence = "03"
+start = 0.6
+"""
+YAW_BIAS = np.radians(0.02)  # rad a frame: the planted systematic error of the "other VO"
+
+
+def _other_vo(gt: np.ndarray) -> np.ndarray:
+    """A VO's trajectory of ground truth ``gt``: every rotation increment yawed by YAW_BIAS, exact steps."""
+    rel = relative_poses(gt)
+    xi = matrix_to_rotvec(rel[:, :3, :3]) + [0.0, YAW_BIAS, 0.0]
+    steps = np.einsum("kji,kj->ki", rel[:, :3, :3], rel[:, :3, 3])
+    return integrate(xi, steps, np.linalg.norm(steps, axis=1), gt[0])
+
+
+@pytest.fixture()
+def run_inputs(tmp_path, shipped_poses_dir):
+    gt_dir, est_dir = tmp_path / "gt", tmp_path / "est"
+    for seq in ("03", "04"):
+        gt = read_poses(shipped_poses_dir / f"{seq}.txt")
+        write_poses(gt_dir / f"{seq}.txt", gt)
+        write_poses(est_dir / f"{seq}.txt", _other_vo(gt))
+    (tmp_path / "two.toml").write_text(SPLIT)
+    (tmp_path / "cfg.toml").write_text('name = "traj"\nsplit = "two.toml"\ncorrectors = ["drnn", "affine"]\n'
+                                       "[training]\nepochs = 3\n")
+    return tmp_path, gt_dir, est_dir
+
+
+def _error_line(capsys) -> str:
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    lines = [line for line in err.splitlines() if "error:" in line]
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+def test_experiment_on_trajectories_skips_moment_correctors_and_removes_a_planted_bias(run_inputs, capsys):
+    tmp, gt_dir, est_dir = run_inputs
+    out = tmp / "run"
+    assert main(["experiment", "--trajectories", str(est_dir), "--gt", str(gt_dir),
+                 "--config", str(tmp / "cfg.toml"), "--out", str(out), "--workers", "1"]) == 0
+    captured = capsys.readouterr()
+    assert "corrector drnn reads the feature moments" in captured.err and "skipped" in captured.err
+    results = json.loads((out / "results.json").read_text())
+    part = results["test_parts"]["03"]
+    assert "drnn" not in part
+    assert part["affine"]["rmse_rot_deg"] < 0.1 * part["vo"]["rmse_rot_deg"]  # the bias is systematic
+    assert (out / "index.html").is_file() and (out / "report.md").is_file()
+    assert "drnn" in (out / "report.md").read_text()  # the report lists it as skipped
+    # a rerun reuses the logs made from the trajectories
+    stamp = (out / "logs" / "03.npz").stat().st_mtime_ns
+    assert main(["experiment", "--trajectories", str(est_dir), "--gt", str(gt_dir),
+                 "--config", str(tmp / "cfg.toml"), "--out", str(out), "--workers", "1"]) == 0
+    assert (out / "logs" / "03.npz").stat().st_mtime_ns == stamp
+
+
+def test_train_and_correct_one_step_each(run_inputs, capsys):
+    tmp, gt_dir, est_dir = run_inputs
+    model = tmp / "affine.npz"
+    assert main(["train", "--est", str(est_dir), "--gt", str(gt_dir), "--split", str(tmp / "two.toml"),
+                 "--corrector", "affine", "--model", str(model)]) == 0
+    corrector = load_corrector(model)
+    assert corrector.coef_[-1, 1] == pytest.approx(-YAW_BIAS, rel=0.05)  # the learnt offset undoes the bias
+    # a 13-column trajectory that starts late keeps its frame numbers
+    est = read_poses(est_dir / "03.txt")
+    late = tmp / "late"
+    late.mkdir()
+    (late / "03.txt").write_text("".join(f"{k} " + " ".join(f"{v:.9e}" for v in est[k, :3].ravel()) + "\n"
+                                         for k in range(100, 400)))
+    assert main(["correct", "--est", str(late), "--model", str(model), "--out", str(tmp / "fixed"),
+                 "--gt", str(gt_dir)]) == 0
+    written = read_pose_file(tmp / "fixed" / "03.txt")
+    np.testing.assert_array_equal(written.frames, np.arange(100, 400))
+    gt = read_poses(gt_dir / "03.txt")
+    expected = correct_trajectory(est[100:400], corrector, gt[100])
+    np.testing.assert_allclose(written.poses, expected, atol=1e-8)
+    np.testing.assert_allclose(np.diff(written.poses[:, :3, 3], axis=0), np.diff(gt[100:400, :3, 3], axis=0),
+                               atol=0.05)  # the bias removed, the trajectory follows the ground truth
+
+
+def test_correct_refuses_a_moment_model_and_bad_trajectories(run_inputs, capsys, tmp_path):
+    tmp, gt_dir, est_dir = run_inputs
+    from vodrnn.drnn.correctors import make_corrector
+
+    rng = np.random.default_rng(0)
+    drnn = make_corrector("drnn", epochs=1).fit(rng.normal(size=(40, 11)), rng.normal(size=(40, 3)))
+    drnn.save(tmp / "drnn.npz")
+    assert main(["correct", "--est", str(est_dir), "--model", str(tmp / "drnn.npz"), "--out", str(tmp / "o")]) == 2
+    assert "needs the VO's feature-motion moments" in _error_line(capsys)
+    assert not (tmp / "o").exists()  # nothing half-written
+
+    bad = tmp / "bad"
+    bad.mkdir()
+    lines = (est_dir / "03.txt").read_text().splitlines()
+    lines[7] = lines[7].replace(lines[7].split()[3], "nan", 1)
+    (bad / "03.txt").write_text("\n".join(lines) + "\n")
+    (bad / "04.txt").write_text((est_dir / "04.txt").read_text())
+    assert main(["experiment", "--trajectories", str(bad), "--gt", str(gt_dir), "--config", str(tmp / "cfg.toml"),
+                 "--out", str(tmp / "r2")]) == 2
+    line = _error_line(capsys)
+    assert "03.txt:8" in line and "finite" in line
+
+    (bad / "03.txt").write_text("\n".join((est_dir / "03.txt").read_text().splitlines()[:500]) + "\n")
+    assert main(["experiment", "--trajectories", str(bad), "--gt", str(gt_dir), "--config", str(tmp / "cfg.toml"),
+                 "--out", str(tmp / "r2")]) == 2
+    assert "03.txt: no pose for frame(s) 500" in _error_line(capsys)
+
+    (bad / "03.txt").unlink()
+    assert main(["experiment", "--trajectories", str(bad), "--gt", str(gt_dir), "--config", str(tmp / "cfg.toml"),
+                 "--out", str(tmp / "r2")]) == 2
+    assert "trajectory of sequence 03 not found" in _error_line(capsys)
+    assert main(["experiment", "--dataset", str(tmp), "--gt", str(gt_dir), "--out", str(tmp / "r3")]) == 2
+    assert "--gt goes with --trajectories" in _error_line(capsys)
+    assert not (tmp / "r2").exists() and not (tmp / "r3").exists()
+
+
+def test_tum_trajectories_dated_by_times_txt(run_inputs, capsys):
+    tmp, gt_dir, est_dir = run_inputs
+    times_root = tmp / "kitti"
+    tum = tmp / "tum"
+    tum.mkdir()
+    for seq in ("03", "04"):
+        poses = read_poses(est_dir / f"{seq}.txt")
+        stamps = 0.1037 * np.arange(len(poses))
+        (times_root / "sequences" / seq).mkdir(parents=True)
+        (times_root / "sequences" / seq / "times.txt").write_text("".join(f"{t:.6e}\n" for t in stamps))
+        q = Rotation.from_matrix(poses[:, :3, :3]).as_quat()
+        (tum / f"{seq}.tum").write_text("".join(
+            f"{t + 0.003:.6f} {p[0, 3]:.9f} {p[1, 3]:.9f} {p[2, 3]:.9f} {a:.9f} {b:.9f} {c:.9f} {d:.9f}\n"
+            for t, p, (a, b, c, d) in zip(stamps, poses, q)))
+    model = tmp / "m.npz"
+    assert main(["train", "--est", str(tum), "--times", str(times_root), "--gt", str(gt_dir),
+                 "--split", str(tmp / "two.toml"), "--corrector", "affine", "--model", str(model)]) == 0
+    assert load_corrector(model).coef_[-1, 1] == pytest.approx(-YAW_BIAS, rel=0.05)
+    assert main(["train", "--est", str(tum), "--gt", str(gt_dir), "--split", str(tmp / "two.toml"),
+                 "--corrector", "affine", "--model", str(model)]) == 2
+    assert "times" in _error_line(capsys)
