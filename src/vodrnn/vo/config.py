@@ -12,6 +12,10 @@ from vodrnn.errors import InputError
 
 #: Feature back ends (see :mod:`vodrnn.vo.features`).
 DETECTORS = ("klt", "orb", "sift", "akaze")
+#: Scale sources: ground truth (the paper protocol) or the camera height over the road.
+SCALES = ("gt", "camera-height")
+#: KITTI camera 0's height above the road [m].
+KITTI_CAMERA_HEIGHT = 1.65
 
 
 @dataclass(frozen=True)
@@ -52,6 +56,11 @@ class VOConfig:
         than this is rejected (FALLBACK) [deg]; KITTI's ground truth changes by at
         most 2.5 deg from one frame to the next.
     seed : seed of the MSAC sampler (runs are deterministic).
+    scale : where the step lengths come from, one of SCALES: ``"gt"`` the ground
+        truth (paper protocol), ``"camera-height"`` the road and the camera height
+        (:class:`~vodrnn.vo.scale.CameraHeightScale`; no ground truth needed).
+        ``"camera-height=H"`` is accepted and sets ``camera_height``.
+    camera_height : camera height above the road [m] (``scale = "camera-height"``).
     """
 
     detector: str = "klt"
@@ -76,8 +85,22 @@ class VOConfig:
     max_rotation_disagreement_deg: float = 0.5
     max_rotation_change_deg: float = 3.0
     seed: int = 0
+    scale: str = "gt"
+    camera_height: float = KITTI_CAMERA_HEIGHT
 
     def __post_init__(self) -> None:
+        scale, _, height = str(self.scale).partition("=")
+        if scale not in SCALES or (height and scale != "camera-height"):
+            raise ValueError(f"scale {self.scale!r} is not one of 'gt', 'camera-height', 'camera-height=H'")
+        if height:
+            try:
+                object.__setattr__(self, "camera_height", float(height))
+            except ValueError:
+                raise ValueError(f"scale {self.scale!r}: camera height {height!r} is not a number") from None
+        object.__setattr__(self, "scale", scale)
+        if isinstance(self.camera_height, bool) or not (isinstance(self.camera_height, (int, float)) and 0.1 <= self.camera_height <= 10.0):
+            raise ValueError(f"camera_height {self.camera_height!r} must be a number in [0.1, 10] m")
+        object.__setattr__(self, "camera_height", float(self.camera_height))
         if self.detector not in DETECTORS:
             raise ValueError(f"detector {self.detector!r} is not one of {DETECTORS}")
         if self.corner not in ("fast", "shi-tomasi"):
@@ -89,9 +112,15 @@ class VOConfig:
         object.__setattr__(self, "grid", tuple(int(g) for g in self.grid))
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain JSON/TOML-compatible dict (the grid as a list)."""
+        """Plain JSON/TOML-compatible dict (the grid as a list).
+
+        The scale options are left out at their defaults (ground truth), so that the
+        dict, the cache key of VO logs, is the one of logs made before they existed.
+        """
         d = dataclasses.asdict(self)
         d["grid"] = list(self.grid)
+        if self.scale == "gt" and self.camera_height == KITTI_CAMERA_HEIGHT:
+            del d["scale"], d["camera_height"]
         return d
 
     @classmethod

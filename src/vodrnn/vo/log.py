@@ -23,11 +23,21 @@ Per-pair arrays (M = N - 1 rows):
     A :class:`FrameStatus` code.
 ``time_ms`` (M, len(header["stages"]))
     Wall time per pipeline stage [ms].
+``scale_source`` (M,) int
+    Where ``scale`` came from: a :class:`vodrnn.vo.scale.ScaleSource` code (0 ground
+    truth, 1 constant, 2 the road and the camera height, 3 the camera-height
+    filter's prediction: no usable road, the last speed kept).
+``scale_confidence`` (M,)
+    Confidence in [0, 1] of ``scale`` (1 for ground truth; see
+    :class:`vodrnn.vo.scale.ScaleStep`).  Both are absent from logs written before
+    they existed: they are then filled in from the header's ``scale``.
 
 Per-frame array: ``frames`` (N,) int, the dataset frame indices.
 Header keys: ``format`` (= LOG_FORMAT), ``sequence``, ``source``, ``config``,
 ``versions``, ``K`` (3x3 nominal intrinsics), ``image_size``, ``start_pose``
-(4x4 T_wc of the first frame used when integrating), ``stages``.
+(4x4 T_wc of the first frame used when integrating), ``stages``, ``scale`` (the
+scale provider: ``ground_truth``, ``constant`` or ``camera_height``) and, with
+``camera_height``, ``camera_height_m``.
 """
 
 from __future__ import annotations
@@ -51,7 +61,10 @@ MOMENT_NAMES = ("mean_u", "mean_v", "var_u", "var_v", "skew_u", "skew_v", "rms_u
 PAIR_ARRAYS = {
     "rotvec": (3,), "direction": (3,), "scale": (), "moments": (8,),
     "n_keypoints": (), "n_matches": (), "n_inliers": (), "status": (),
+    "scale_source": (), "scale_confidence": (),
 }
+#: Per-pair arrays that logs written before them lack (filled in from the header on loading).
+ADDED_ARRAYS = ("scale_source", "scale_confidence")
 
 
 class FrameStatus(enum.IntEnum):
@@ -89,9 +102,16 @@ class VOLog:
     n_inliers: NDArray[np.int64]
     status: NDArray[np.int64]
     time_ms: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0)))
+    scale_source: NDArray[np.int64] | None = None
+    scale_confidence: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         m = len(self.frames) - 1
+        ground_truth = self.header.get("scale", "ground_truth") == "ground_truth"
+        if self.scale_source is None:  # source codes of vodrnn.vo.scale.ScaleSource
+            self.scale_source = np.full(m, 0 if ground_truth else 1, dtype=np.int64)
+        if self.scale_confidence is None:
+            self.scale_confidence = np.full(m, 1.0 if ground_truth else 0.0)
         for name, tail in PAIR_ARRAYS.items():
             arr = np.asarray(getattr(self, name))
             if arr.shape != (m, *tail):
@@ -137,7 +157,8 @@ class VOLog:
         try:
             with np.load(path, allow_pickle=False) as data:
                 header = json.loads(bytes(data["header"]).decode("utf-8"))
-                arrays = {name: data[name] for name in (*PAIR_ARRAYS, "frames", "time_ms")}
+                arrays = {name: data[name] for name in (*PAIR_ARRAYS, "frames", "time_ms")
+                          if name in data.files or name not in ADDED_ARRAYS}
         except FileNotFoundError:
             raise InputError(f"{path}: VO log not found") from None
         except (OSError, KeyError, ValueError, zipfile.BadZipFile, UnicodeDecodeError) as exc:

@@ -27,6 +27,11 @@ Hard frames never stop the pipeline.  Checks, in order:
    frame-to-frame change of the KITTI ground-truth increments (00-10, 10 Hz) is at
    most 2.5 deg, while gross essential-matrix failures jump by several degrees.
 
+Step lengths: with ``config.scale == "gt"`` the VO has none of its own
+(:attr:`FrameResult.scale` is None) and :meth:`MonocularVO.run_stream` takes them
+from the ground truth; with ``"camera-height"`` every step measures it from the
+road (:class:`~vodrnn.vo.scale.CameraHeightScale`), no ground truth needed.
+
 "Previous increment" is the last one reported (constant-velocity model); before
 any, it is zero rotation and a zero (unknown) direction.  Moments are taken on
 the inlier matches when the estimate is accepted, else on all matches.
@@ -51,10 +56,11 @@ from vodrnn.vo.config import VOConfig
 from vodrnn.vo.features import make_tracker
 from vodrnn.vo.log import FrameStatus, VOLog
 from vodrnn.vo.motion import estimate_motion, motion_moments, rotation_only, usac_params
-from vodrnn.vo.scale import ConstantScale, GroundTruthScale, ScaleProvider
+from vodrnn.vo.scale import CameraHeightScale, ConstantScale, GroundTruthScale, ScaleProvider, ScaleSource
 
-#: Pipeline stages timed per frame (columns of VOLog.time_ms); "read" is image decoding in run().
-STAGES = ("read", "detect", "match", "motion")
+#: Pipeline stages timed per frame (columns of VOLog.time_ms); "read" is image decoding in run(),
+#: "scale" the camera-height scale (0 with ground-truth scale).
+STAGES = ("read", "detect", "match", "motion", "scale")
 
 ProgressCallback = Callable[[int, int], None]
 
@@ -71,6 +77,10 @@ class FrameResult:
     n_keypoints, n_matches, n_inliers : features in frame k, matches, inliers.
     status : FrameStatus.
     time_ms : stage name -> wall time [ms] (stages of STAGES except "read").
+    scale : step length [m] measured by the VO, None when it has no scale of its own
+        (``config.scale == "gt"``: the caller supplies it).
+    scale_source : a ScaleSource code (meaningful when ``scale`` is not None).
+    scale_confidence : in [0, 1] (see :class:`~vodrnn.vo.scale.ScaleStep`).
     """
 
     rotvec: NDArray[np.float64]
@@ -81,6 +91,9 @@ class FrameResult:
     n_inliers: int
     status: FrameStatus
     time_ms: dict[str, float] = field(default_factory=dict)
+    scale: float | None = None
+    scale_source: ScaleSource = ScaleSource.GROUND_TRUTH
+    scale_confidence: float = 1.0
 
 
 class MonocularVO:
@@ -100,6 +113,8 @@ class MonocularVO:
         self._last_rotvec = np.zeros(3)
         self._last_direction = np.zeros(3)
         self.n_frames = 0
+        self.scale_filter = (CameraHeightScale(calibration.K, self.config.camera_height)
+                             if self.config.scale == "camera-height" else None)
 
     def step(self, image: NDArray[np.uint8]) -> FrameResult | None:
         """Process the next frame (8-bit grayscale, or BGR converted here); None for the very first frame."""
@@ -108,18 +123,26 @@ class MonocularVO:
         corr = self.tracker.process(image)
         self.n_frames += 1
         if self.n_frames == 1:
+            if self.scale_filter is not None:
+                self.scale_filter.start(image)
             return None
         t0 = time.perf_counter()
         status, rotvec, direction, inliers = self._motion(corr.prev, corr.cur)
         sel = slice(None) if inliers is None else inliers
         moments = motion_moments(corr.prev[sel], corr.cur[sel])
         self._last_rotvec, self._last_direction = rotvec, direction
-        motion_ms = 1e3 * (time.perf_counter() - t0)
+        t1 = time.perf_counter()
+        scale = {}
+        if self.scale_filter is not None:
+            sc = self.scale_filter.update(image, corr.prev, corr.cur, rotvec, direction, status == FrameStatus.OK)
+            scale = {"scale": sc.scale, "scale_source": sc.source, "scale_confidence": sc.confidence}
+        t2 = time.perf_counter()
         return FrameResult(
             rotvec=np.array(rotvec, dtype=np.float64), direction=np.array(direction, dtype=np.float64),
             moments=moments, n_keypoints=corr.n_keypoints, n_matches=len(corr),
             n_inliers=0 if inliers is None else int(inliers.sum()), status=status,
-            time_ms={"detect": corr.detect_ms, "match": corr.match_ms, "motion": motion_ms})
+            time_ms={"detect": corr.detect_ms, "match": corr.match_ms, "motion": 1e3 * (t1 - t0),
+                     "scale": 1e3 * (t2 - t1)}, **scale)
 
     def _motion(self, prev: NDArray[np.float32], cur: NDArray[np.float32]
                 ) -> tuple[FrameStatus, NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_] | None]:
@@ -162,8 +185,9 @@ class MonocularVO:
         sequence : the KITTI-layout sequence (images decoded one at a time).
         progress : called as ``progress(done, total)`` after each frame.
         frames : dataset frame indices (consecutive, step 1); default all.
-        scale : step lengths; default ground truth when the sequence has poses,
-            else 1 m a step.
+        scale : step lengths with ``config.scale == "gt"``; default ground truth
+            when the sequence has poses, else 1 m a step.  Not allowed with
+            ``"camera-height"``, where the VO measures them.
 
         Returns
         -------
@@ -193,10 +217,14 @@ class MonocularVO:
         poses : ground-truth T_wc indexed by dataset frame, or None.
         progress, scale : as in :meth:`run`.
         """
-        if scale is None:
+        if self.scale_filter is not None and scale is not None:
+            raise ValueError("a scale provider cannot be given when the VO measures the scale (camera-height)")
+        if scale is None and self.scale_filter is None:
             scale = GroundTruthScale(poses) if poses is not None else ConstantScale()
         m = len(frames) - 1
         rotvec, direction, moments = np.zeros((m, 3)), np.zeros((m, 3)), np.zeros((m, 8))
+        steps, step_confidence = np.zeros(m), np.zeros(m)
+        step_source = np.zeros(m, dtype=np.int64)
         counts = np.zeros((m, 4), dtype=np.int64)
         time_ms = np.zeros((m, len(STAGES)))
         stream = iter(images)
@@ -212,9 +240,18 @@ class MonocularVO:
                 rotvec[row], direction[row], moments[row] = result.rotvec, result.direction, result.moments
                 counts[row] = (result.n_keypoints, result.n_matches, result.n_inliers, result.status)
                 time_ms[row] = [read_ms] + [result.time_ms[s] for s in STAGES[1:]]
+                if result.scale is not None:
+                    steps[row], step_source[row] = result.scale, result.scale_source
+                    step_confidence[row] = result.scale_confidence
             if progress is not None:
                 progress(i + 1, len(frames))
         frame_idx = np.asarray(frames, dtype=np.int64)
+        if scale is not None:
+            steps = scale.scales(frame_idx)
+            known = isinstance(scale, GroundTruthScale)
+            step_source[:] = ScaleSource.GROUND_TRUTH if known else ScaleSource.CONSTANT
+            step_confidence[:] = 1.0 if known else 0.0
+        provider = self.scale_filter if scale is None else scale
         start = poses[frames.start] if poses is not None else np.eye(4)
         header = {
             "sequence": name,
@@ -224,9 +261,12 @@ class MonocularVO:
             "K": self.calibration.K.tolist(),
             "image_size": image_size,
             "start_pose": np.asarray(start).tolist(),
-            "scale": getattr(scale, "name", type(scale).__name__),
+            "scale": getattr(provider, "name", type(provider).__name__),
             "stages": list(STAGES),
         }
+        if self.scale_filter is not None:
+            header["camera_height_m"] = self.scale_filter.height
         return VOLog(header=header, frames=frame_idx, rotvec=rotvec, direction=direction,
-                     scale=scale.scales(frame_idx), moments=moments, n_keypoints=counts[:, 0],
-                     n_matches=counts[:, 1], n_inliers=counts[:, 2], status=counts[:, 3], time_ms=time_ms)
+                     scale=steps, moments=moments, n_keypoints=counts[:, 0],
+                     n_matches=counts[:, 1], n_inliers=counts[:, 2], status=counts[:, 3], time_ms=time_ms,
+                     scale_source=step_source, scale_confidence=step_confidence)

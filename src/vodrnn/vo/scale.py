@@ -1,17 +1,45 @@
 """Scale providers: the length [m] of each VO step, which monocular VO cannot observe.
 
 The paper's protocol uses the ground truth: the step length of pair (k-1, k) is
-the norm of the translation of the ground-truth relative pose T_{k-1}^-1 T_k.
+the norm of the translation of the ground-truth relative pose T_{k-1}^-1 T_k
+(:class:`GroundTruthScale`, applied after the VO run).  Without ground truth,
+:class:`CameraHeightScale` measures it online from the road and the known camera
+height (:mod:`vodrnn.vo.ground`) and filters it over time.
+
+Every step length of a VO log comes with a :class:`ScaleSource` code and a
+confidence in [0, 1] (``VOLog.scale_source``, ``VOLog.scale_confidence``).
 """
 
 from __future__ import annotations
 
 import abc
+import enum
+import math
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from vodrnn.geometry import relative_poses
+from vodrnn.geometry import relative_poses, rotvec_to_matrix
+from vodrnn.vo.ground import DOWN, fit_road
+from vodrnn.vo.road import RoadTracker
+
+
+class ScaleSource(enum.IntEnum):
+    """Where the step length of a frame pair came from.
+
+    GROUND_TRUTH: the ground-truth relative pose (confidence 1).
+    CONSTANT: a fixed length (no ground truth, no scale estimate; confidence 0).
+    ROAD: the camera-height filter, updated by this pair's road measurement.
+    PREDICTED: the camera-height filter's prediction alone: no road measurement
+        (no road matches, a wall or a black frame) or one the filter rejected;
+        the speed of the previous frames is kept.
+    """
+
+    GROUND_TRUTH = 0
+    CONSTANT = 1
+    ROAD = 2
+    PREDICTED = 3
 
 
 class ScaleProvider(abc.ABC):
@@ -50,3 +78,143 @@ class ConstantScale(ScaleProvider):
 
     def scale(self, prev_frame: int, frame: int) -> float:
         return self.step
+
+
+@dataclass(frozen=True)
+class ScaleStep:
+    """The step length of one pair and where it came from.
+
+    Attributes
+    ----------
+    scale : step length [m]; source : a :class:`ScaleSource`;
+    confidence : 1 - (relative standard deviation of the step) / :data:`ZERO_CONFIDENCE_REL_SD`,
+        clipped to [0, 1].
+    """
+
+    scale: float
+    source: ScaleSource
+    confidence: float
+
+
+#: A step whose relative standard deviation reaches this has confidence 0.
+ZERO_CONFIDENCE_REL_SD = 0.1
+
+
+def confidence(sd: float, scale: float) -> float:
+    """Confidence in [0, 1] of a step length ``scale`` [m] with standard deviation ``sd`` [m]."""
+    rel = sd / max(scale, 1e-3)  # near a standstill the absolute sd is what matters
+    return float(min(max(1.0 - rel / ZERO_CONFIDENCE_REL_SD, 0.0), 1.0))
+
+
+class CameraHeightScale:
+    """Online step length from the camera height over the road, filtered over time.
+
+    Each pair's road fit (:func:`~vodrnn.vo.ground.fit_road`) measures the step
+    length; a Kalman filter with a constant-speed model combines the measurements:
+    the speed may change by ``accel_sd`` [m/frame] a frame (1 sd; a car braking at
+    0.5 g changes a 10 Hz step by 0.05 m), each measurement has its fit's standard
+    deviation plus :data:`MODEL_REL_SD` of model error (a road that is not a plane,
+    a slightly wrong height).  A measurement further than :data:`GATE_SD` standard
+    deviations from the prediction is rejected (a car or kerb taken for the road).
+    Without an accepted measurement the step is the prediction, the last speed
+    (:attr:`ScaleSource.PREDICTED`), whose variance grows every frame, so that the
+    gate widens and a real change of speed is taken up after a few frames; no
+    restart from a rejected measurement (a parked car filling the lower image for
+    several frames would take over the speed).
+
+    The road matches are the VO's own plus those of a :class:`~vodrnn.vo.road.RoadTracker`
+    (the VO's strong corners are rare on asphalt).  The road normal used by the fit
+    (a tilt of 1 deg changes the step by ~8 %) is the running mean (weighted by
+    inliers, memory :data:`NORMAL_MEMORY` pairs) of the free fits, started at the
+    camera's down axis, made perpendicular to the running mean of the VO's
+    directions of travel: a car moves parallel to the road, and those directions
+    fix the pitch far better than one frame's road points do.
+
+    Parameters
+    ----------
+    K : (3, 3) intrinsics [px].
+    height : camera height above the road [m] (KITTI camera 0: 1.65).
+    accel_sd : process noise of the speed [m/frame per frame].
+    """
+
+    #: Model error of one road measurement, relative to the step.
+    MODEL_REL_SD = 0.03
+    #: Rejection gate, in standard deviations of the innovation.
+    GATE_SD = 3.0
+    #: Memory of the road normal's running mean [pairs].
+    NORMAL_MEMORY = 50.0
+    #: The free normal is ill-determined on shorter steps [m] (near a standstill).
+    MIN_STEP_FOR_NORMAL = 0.3
+
+    name = "camera_height"
+
+    def __init__(self, K: NDArray[np.float64], height: float = 1.65, accel_sd: float = 0.05) -> None:
+        if not height > 0:
+            raise ValueError(f"camera height {height} must be > 0 m")
+        self.K = np.asarray(K, dtype=np.float64)
+        self.height = float(height)
+        self.accel_sd = float(accel_sd)
+        self.road = RoadTracker(self.K, self.height)
+        self.normal = DOWN.copy()
+        self._normal_sum = np.zeros(3)
+        self._direction_sum = np.zeros(3)
+        self.speed: float | None = None  # filtered step length [m]
+        self.variance = math.inf  # its variance [m^2]
+
+    def start(self, image: NDArray[np.uint8]) -> None:
+        """Take the first frame of the sequence (8-bit grayscale)."""
+        self.road.process(image)
+
+    def update(self, image: NDArray[np.uint8], prev: NDArray, cur: NDArray, rotvec: NDArray[np.float64],
+               direction: NDArray[np.float64], ok: bool) -> ScaleStep:
+        """The step length of the pair (k-1, k).
+
+        Parameters
+        ----------
+        image : frame k (8-bit grayscale).
+        prev, cur : (M, 2) all matches of the VO on the pair [px] (M may be 0).
+        rotvec : (3,) the VO's rotation increment (camera k in camera k-1) [rad].
+        direction : (3,) the VO's unit displacement direction in camera k (zero if unknown:
+            straight ahead is assumed).
+        ok : the VO's estimate is its own (status OK): its direction updates the normal.
+        """
+        road_prev, road_cur = self.road.process(image)
+        if self.speed is not None:
+            self.variance += self.accel_sd ** 2
+        d = np.asarray(direction, dtype=np.float64)
+        d = d / np.linalg.norm(d) if np.any(d) else np.array([0.0, 0.0, 1.0])
+        decay = 1.0 - 1.0 / self.NORMAL_MEMORY
+        if ok:
+            self._direction_sum = decay * self._direction_sum + d
+        p0, p1 = np.r_[np.reshape(prev, (-1, 2)), road_prev], np.r_[np.reshape(cur, (-1, 2)), road_cur]
+        fit = fit_road(p0, p1, self.K, rotvec_to_matrix(rotvec).T, -d, self.height, self.normal, self.speed)
+        if fit is not None and self._accept(fit.step, fit.step_sd):
+            if fit.normal is not None and fit.step >= self.MIN_STEP_FOR_NORMAL:
+                self._normal_sum = decay * self._normal_sum + fit.n_inliers * fit.normal
+            self._update_normal()
+            return ScaleStep(self.speed, ScaleSource.ROAD, confidence(math.sqrt(self.variance), self.speed))
+        if self.speed is None:  # nothing measured yet: no motion
+            return ScaleStep(0.0, ScaleSource.PREDICTED, 0.0)
+        return ScaleStep(self.speed, ScaleSource.PREDICTED, confidence(math.sqrt(self.variance), self.speed))
+
+    def _update_normal(self) -> None:
+        """The running mean of the free normals, perpendicular to the mean direction of travel."""
+        n = self._normal_sum if np.any(self._normal_sum) else DOWN
+        if np.any(self._direction_sum):
+            d = self._direction_sum / np.linalg.norm(self._direction_sum)
+            n = n - (n @ d) * d
+        self.normal = n / np.linalg.norm(n)
+
+    def _accept(self, step: float, step_sd: float) -> bool:
+        """Kalman update of the speed with one measurement [m]; False if it is gated out."""
+        r = step_sd ** 2 + (self.MODEL_REL_SD * step) ** 2
+        if self.speed is None:
+            self.speed, self.variance = max(step, 0.0), r
+            return True
+        innovation = step - self.speed
+        if innovation ** 2 > self.GATE_SD ** 2 * (self.variance + r):
+            return False
+        gain = self.variance / (self.variance + r)
+        self.speed = max(self.speed + gain * innovation, 0.0)
+        self.variance *= 1.0 - gain
+        return True
