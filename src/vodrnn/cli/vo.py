@@ -6,6 +6,7 @@ import argparse
 
 from vodrnn.cli._progress import progress_bar
 from vodrnn.cli._args import parse_frames
+from vodrnn.errors import InputError
 from vodrnn.vo.batch import log_path, poses_path, run_many
 from vodrnn.vo.config import DETECTORS, VOConfig, detector_preset
 
@@ -15,7 +16,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "vo", help="run the monocular VO on sequences",
         description="Run the monocular VO and write OUT/logs/NN.npz and OUT/vo_poses/NN.txt "
-                    "(ground-truth scale, first pose = ground-truth pose of the first frame). "
+                    "(ground-truth scale unless --scale says otherwise, first pose = ground-truth pose "
+                    "of the first frame or the identity). "
                     "Logs made with the same configuration and frames are reused.")
     p.add_argument("--dataset", required=True, metavar="ROOT", help="KITTI odometry root")
     p.add_argument("--seq", required=True, nargs="+", metavar="NN", help="sequence names")
@@ -23,6 +25,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--detector", choices=DETECTORS,
                    help="feature back end: its preset configuration, or with --config only the detector")
     p.add_argument("--config", metavar="FILE", help="VO options in TOML (flat or under [vo])")
+    p.add_argument("--scale", metavar="SOURCE",
+                   help="step lengths: 'gt' (ground truth, the default) or 'camera-height[=H]' "
+                        "(from the road and the camera height H in metres, default 1.65; no ground truth needed)")
     p.add_argument("--workers", type=int, metavar="N", help="parallel processes (default: one per core)")
     p.add_argument("--out", required=True, metavar="OUT", help="output folder")
     p.set_defaults(func=run)
@@ -35,6 +40,11 @@ def run(args: argparse.Namespace) -> int:
         config = config.replace(detector=args.detector) if args.detector else config
     else:
         config = detector_preset(args.detector or "klt")
+    if args.scale:
+        try:
+            config = config.replace(scale=args.scale)
+        except ValueError as exc:
+            raise InputError(f"--scale: {exc}") from None
     frames_done: dict[str, tuple[int, int]] = {}
     with progress_bar("vo") as bar:
         def report(seq: str, done: int, total: int) -> None:

@@ -1,0 +1,183 @@
+"""Monocular scale from the camera height: the road fit, the speed filter, the option, the log."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from vodrnn.cli import main
+from vodrnn.datasets.kitti import Sequence
+from vodrnn.geometry import relative_poses, rotvec_to_matrix
+from vodrnn.vo.batch import log_path
+from vodrnn.vo.config import VOConfig
+from vodrnn.vo.ground import DOWN, fit_road
+from vodrnn.vo.log import VOLog
+from vodrnn.vo.pipeline import MonocularVO
+from vodrnn.vo.scale import CameraHeightScale, ConstantScale, ScaleSource
+
+K = np.array([[707.0912, 0.0, 601.8873], [0.0, 707.0912, 183.1104], [0.0, 0.0, 1.0]])
+
+
+def road_pair(step, normal, height=1.65, n=150, above=0, seed=0):
+    """Pixels of road points (and ``above`` points 0.5 m above the road) in two frames.
+
+    The camera moves by ``step`` [m] along a direction slightly off its axis while turning.
+    Returns prev, cur, recoverPose's R and unit t.
+    """
+    rng = np.random.default_rng(seed)
+    Z, X = rng.uniform(6, 25, n + above), rng.uniform(-1.8, 1.8, n + above)
+    lift = np.r_[np.zeros(n), np.full(above, 0.5)]
+    Y = (height - lift - normal[0] * X - normal[2] * Z) / normal[1]
+    P0 = np.c_[X, Y, Z]
+    R_rel = rotvec_to_matrix(np.array([0.001, 0.02, 0.0005]))
+    d = np.array([0.02, -0.015, 1.0])
+    d /= np.linalg.norm(d)
+    R = R_rel.T
+    t = -R @ (R_rel @ (d * step))
+    P1 = P0 @ R.T + t
+    px0, px1 = P0 @ K.T, P1 @ K.T
+    return px0[:, :2] / px0[:, 2:], px1[:, :2] / px1[:, 2:], R, t / np.linalg.norm(t)
+
+
+def tilted(deg):
+    a = np.radians(deg)
+    return np.array([0.0, np.cos(a), np.sin(a)])
+
+
+def test_road_fit_recovers_step_and_normal_exactly():
+    normal = tilted(1.2)
+    prev, cur, R, t = road_pair(1.1, normal)
+    fit = fit_road(prev, cur, K, R, t, 1.65, normal)
+    assert fit.step == pytest.approx(1.1, rel=1e-9)
+    assert np.allclose(fit.normal, normal, atol=1e-9)
+    # a wrong prior normal biases the step but the free normal is still exact: the filter uses it
+    off = fit_road(prev, cur, K, R, t, 1.65, DOWN)
+    assert abs(off.step / 1.1 - 1) > 0.05
+    assert np.allclose(off.normal, normal, atol=1e-6)
+
+
+def test_road_fit_ignores_points_above_the_road_and_noise():
+    normal = tilted(1.0)
+    prev, cur, R, t = road_pair(1.2, normal, above=30)
+    cur = cur + np.random.default_rng(1).normal(0, 0.2, cur.shape)
+    fit = fit_road(prev, cur, K, R, t, 1.65, normal, step=1.0)
+    assert fit.step == pytest.approx(1.2, rel=0.02)
+    assert fit.n_inliers <= 150 + 3  # the lifted points are (nearly all) rejected
+
+
+def test_road_fit_needs_road_points():
+    prev, cur, R, t = road_pair(1.0, DOWN, n=5)
+    assert fit_road(prev, cur, K, R, t, 1.65, DOWN) is None
+    sky = np.c_[np.linspace(100, 1100, 50), np.full(50, 60.0)]  # above the horizon
+    assert fit_road(sky, sky + 1, K, R, t, 1.65, DOWN) is None
+
+
+def test_filter_keeps_the_speed_without_road_and_rejects_a_jump():
+    normal = tilted(1.0)
+    f = CameraHeightScale(K)
+    blank = np.zeros((370, 1226), np.uint8)
+    f.start(blank)
+    rv = np.array([0.001, 0.02, 0.0005])
+    d = np.array([0.02, -0.015, 1.0]) / np.linalg.norm([0.02, -0.015, 1.0])
+    steps = []
+    for k in range(8):
+        prev, cur, _, _ = road_pair(1.0 + 0.01 * k, normal, seed=k)
+        steps.append(f.update(blank, prev, cur, rv, d, True))
+    assert all(s.source == ScaleSource.ROAD for s in steps)
+    assert steps[-1].scale == pytest.approx(1.07, rel=0.02)
+    none = f.update(blank, np.zeros((0, 2)), np.zeros((0, 2)), rv, d, False)
+    assert none.source == ScaleSource.PREDICTED and none.scale == pytest.approx(steps[-1].scale)
+    assert none.confidence < steps[-1].confidence
+    prev, cur, _, _ = road_pair(2.0, normal, seed=9)  # 2 m in one frame: a car taken for the road
+    jump = f.update(blank, prev, cur, rv, d, True)
+    assert jump.source == ScaleSource.PREDICTED and jump.scale == pytest.approx(steps[-1].scale)
+
+
+def test_scale_option_parsing_and_stable_default_dict():
+    assert "scale" not in VOConfig().to_dict() and "camera_height" not in VOConfig().to_dict()
+    c = VOConfig(scale="camera-height=1.7")
+    assert (c.scale, c.camera_height) == ("camera-height", 1.7)
+    assert VOConfig.from_dict(c.to_dict()) == c
+    assert VOConfig(scale="camera-height").camera_height == 1.65
+    for bad in ("lidar", "gt=2", "camera-height=abc", "camera-height=0"):
+        with pytest.raises(ValueError):
+            VOConfig(scale=bad)
+
+
+def test_toml_scale_and_bad_value_names_the_file(tmp_path):
+    path = tmp_path / "vo.toml"
+    path.write_text('[vo]\nscale = "camera-height"\ncamera_height = 1.5\n')
+    assert VOConfig.from_toml(path) == VOConfig(scale="camera-height", camera_height=1.5)
+    path.write_text('[vo]\nscale = "sonar"\n')
+    with pytest.raises(Exception, match=str(path)):
+        VOConfig.from_toml(path)
+
+
+@pytest.fixture(scope="module")
+def seq(real_snippet):
+    return Sequence(real_snippet, "06")
+
+
+def test_real_snippet_without_ground_truth(seq):
+    """Loose regression bounds on the 51 real frames (the targets are measured in benchmarks/scale.py)."""
+    vo = MonocularVO(seq.calibration, VOConfig(scale="camera-height"))
+    log = vo.run_stream((seq.image(i) for i in range(len(seq))), range(len(seq)), "06", {"test": 1})
+    gt = np.linalg.norm(relative_poses(seq.poses)[:, :3, 3], axis=1)
+    err = log.scale / gt - 1
+    assert abs(log.scale.sum() / gt.sum() - 1) < 0.05
+    assert np.median(np.abs(err)) < 0.05
+    assert log.header["scale"] == "camera_height" and log.header["camera_height_m"] == 1.65
+    assert np.all(np.isin(log.scale_source, [ScaleSource.ROAD, ScaleSource.PREDICTED]))
+    assert np.mean(log.scale_source == ScaleSource.ROAD) > 0.8
+    assert np.all((log.scale_confidence >= 0) & (log.scale_confidence <= 1))
+
+
+def test_frames_without_road_keep_the_speed_and_say_so(seq):
+    images = [seq.image(i) for i in range(20)]
+    black, wall = np.zeros_like(images[0]), np.full_like(images[0], 128)
+    stream = images[:12] + [black, wall] + images[14:]
+    vo = MonocularVO(seq.calibration, VOConfig(scale="camera-height"))
+    results = [vo.step(im) for im in stream]
+    steps = np.array([r.scale for r in results[1:]])
+    source = np.array([r.scale_source for r in results[1:]])
+    # pairs 11->black, black->wall, wall->14 have no road: predicted, at the speed before
+    assert list(source[11:14]) == [ScaleSource.PREDICTED] * 3
+    assert np.allclose(steps[11:14], steps[10], rtol=0.02)
+    assert np.all(np.abs(steps / 1.19 - 1) < 0.15)  # the car drives at ~1.19 m a frame throughout
+    assert source[-1] == ScaleSource.ROAD
+
+
+def test_gt_scale_logs_source_and_old_logs_still_load(seq, tmp_path):
+    log = MonocularVO(seq.calibration).run(seq, frames=range(0, 4))
+    assert np.all(log.scale_source == ScaleSource.GROUND_TRUTH) and np.all(log.scale_confidence == 1)
+    log.save(tmp_path / "new.npz")
+    with np.load(tmp_path / "new.npz") as data:
+        old = {k: data[k] for k in data.files if k not in ("scale_source", "scale_confidence")}
+    np.savez(tmp_path / "old.npz", **old)
+    back = VOLog.load(tmp_path / "old.npz")
+    assert np.array_equal(back.scale_source, log.scale_source)
+    assert np.array_equal(back.scale_confidence, log.scale_confidence)
+    with pytest.raises(ValueError, match="camera-height"):
+        MonocularVO(seq.calibration, VOConfig(scale="camera-height")).run(seq, frames=range(0, 3),
+                                                                          scale=ConstantScale())
+
+
+def test_cli_scale_option(real_snippet, tmp_path, capsys):
+    root = tmp_path / "kitti"
+    dst = root / "sequences" / "06"
+    (dst / "image_0").mkdir(parents=True)
+    src = real_snippet / "sequences" / "06"
+    shutil.copy(src / "calib.txt", dst / "calib.txt")
+    for i in range(8):
+        shutil.copy(src / "image_0" / f"{i:06d}.png", dst / "image_0" / f"{i:06d}.png")
+    (dst / "times.txt").write_text("".join(f"{0.1 * i:.1f}\n" for i in range(8)))
+    out = tmp_path / "out"
+    assert main(["vo", "--dataset", str(root), "--seq", "06", "--scale", "camera-height=1.7",
+                 "--out", str(out), "--workers", "1"]) == 0
+    log = VOLog.load(log_path(out, "06"))
+    assert log.header["scale"] == "camera_height" and log.header["camera_height_m"] == 1.7
+    assert json.dumps(log.header["config"])  # the option is part of the cache key
+    assert log.header["config"]["scale"] == "camera-height"
+    assert main(["vo", "--dataset", str(root), "--seq", "06", "--scale", "sonar", "--out", str(out)]) == 2
+    assert "--scale" in capsys.readouterr().err
