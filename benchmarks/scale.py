@@ -1,0 +1,123 @@
+"""Monocular scale from the camera height against the ground-truth scale, per sequence.
+
+Synthetic KITTI along the real trajectories (rendered on the fly, streamed into the VO)
+and real KITTI snippets.  The VO runs once with ``scale = "camera-height"``; its
+rotations and directions do not depend on the scale source, so the ground-truth-scale
+trajectory is the same log integrated with the ground-truth step lengths.  Per sequence:
+
+* ``path_ratio``: VO path length (sum of step lengths) / ground-truth path length;
+* ``step_err_median_pct``, ``step_err_p90_pct``: per-pair |s / s_gt - 1| [%] on pairs
+  where the ground truth moves at least 0.2 m (a standstill has no relative error);
+* ``predicted_pct``: pairs whose step is the filter's prediction (no usable road);
+* ``t_rel_gt_pct``, ``t_rel_cam_pct``: KITTI t_rel [%] with ground-truth and with
+  camera-height scale (NaN on stretches shorter than 100 m);
+* ``vo_ms``: the VO's own work a frame (detect + match + motion) and ``scale_ms`` the
+  camera-height scale's extra work a frame (road tracking + fit + filter), same run.
+
+    python benchmarks/scale.py [--seqs 00 ... 10] [--frames A:B | --length F] [--seed 0]
+        [--nuisance default] [--real ROOT SEQ] [--no-real] [--workers N] [--json FILE]
+
+The whole of 00-10 is ~23,000 frames (render ~30 ms + VO ~40 ms a frame on a free core).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+from _harness import Bench
+
+from vodrnn.datasets.kitti import Sequence, kitti_camera
+from vodrnn.datasets.synthetic import load_kitti_trajectory, load_nuisances, render_sequence
+from vodrnn.evaluation.metrics import evaluate
+from vodrnn.geometry import integrate, rebase, relative_poses
+from vodrnn.parallel import run_jobs
+from vodrnn.vo.config import VOConfig
+from vodrnn.vo.log import VOLog
+from vodrnn.vo.pipeline import STAGES, MonocularVO
+from vodrnn.vo.scale import ScaleSource
+
+SHARED = next((p / "shared" for p in Path(__file__).resolve().parents[1:4] if (p / "shared").is_dir()),
+              Path("../shared"))
+MIN_STEP_M = 0.2
+
+
+def figures(log: VOLog, gt: np.ndarray) -> dict[str, float]:
+    """The benchmark's figures for one log and the ground truth (N, 4, 4) of its frames."""
+    gt_steps = np.linalg.norm(relative_poses(gt)[:, :3, 3], axis=1)
+    moving = gt_steps >= MIN_STEP_M
+    err = np.abs(log.scale[moving] / gt_steps[moving] - 1.0)
+    cam = integrate(log.rotvec, log.direction, log.scale, gt[0])
+    with_gt = integrate(log.rotvec, log.direction, gt_steps, gt[0])
+    stage = {name: log.time_ms[:, i] for i, name in enumerate(STAGES)}
+    return {"frames": len(log.frames), "distance_m": float(gt_steps.sum()),
+            "path_ratio": float(log.scale.sum() / gt_steps.sum()),
+            "step_err_median_pct": 100 * float(np.median(err)), "step_err_p90_pct": 100 * float(np.percentile(err, 90)),
+            "predicted_pct": 100 * float(np.mean(log.scale_source == ScaleSource.PREDICTED)),
+            "t_rel_gt_pct": evaluate(gt, with_gt).metrics["t_rel_percent"],
+            "t_rel_cam_pct": evaluate(gt, cam).metrics["t_rel_percent"],
+            "vo_ms": float(np.mean(stage["detect"] + stage["match"] + stage["motion"])),
+            "scale_ms": float(np.mean(stage["scale"])), "load": os.getloadavg()[0]}
+
+
+def synthetic_job(job: tuple, report) -> dict[str, float]:
+    """Render a stretch of one synthetic sequence, run the camera-height VO on it, return the figures."""
+    seq, start, stop, seed, nuisance, vo_dict = job
+    poses = load_kitti_trajectory(seq)
+    calibration, size = kitti_camera(seq)
+    frames = range(start, stop)
+    images = (image for image, _ in render_sequence(poses, calibration, size, load_nuisances(nuisance),
+                                                      seed, frames=frames))
+    vo = MonocularVO(calibration, VOConfig.from_dict(vo_dict))
+    log = vo.run_stream(images, frames, seq, {"synthetic": seq}, progress=report)
+    return figures(log, rebase(poses[start:stop]))
+
+
+def main() -> None:
+    bench = Bench("scale", __doc__)
+    p = bench.parser
+    p.add_argument("--seqs", nargs="+", default=[f"{i:02d}" for i in range(11)])
+    p.add_argument("--frames", metavar="A:B", help="frames A to B-1 of every sequence")
+    p.add_argument("--length", type=float, default=1.0, help="fraction of each sequence (from its start)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--nuisance", default="default")
+    p.add_argument("--height", type=float, default=1.65, help="camera height [m]")
+    p.add_argument("--real", nargs=2, metavar=("ROOT", "SEQ"),
+                   default=[str(SHARED / "kitti" / "real_snippet"), "06"])
+    p.add_argument("--no-real", action="store_true")
+    p.add_argument("--no-synthetic", action="store_true")
+    p.add_argument("--workers", type=int, default=1)
+    args = bench.parse()
+    vo = VOConfig(scale="camera-height", camera_height=args.height)
+    rows = {}
+    if not args.no_synthetic:
+        jobs = {}
+        for seq in args.seqs:
+            n = len(load_kitti_trajectory(seq))
+            if args.frames:
+                a, b = (int(x) for x in args.frames.split(":"))
+            else:
+                a, b = 0, int(round(args.length * n))
+            jobs[seq] = (seq, a, min(b, n), args.seed, args.nuisance, vo.to_dict())
+        for seq, row in run_jobs(synthetic_job, jobs, args.workers).items():
+            rows[seq] = row
+            bench.record(f"synthetic {seq} {jobs[seq][1]}:{jobs[seq][2]}", row)
+        if rows:
+            mean = {k: float(np.nanmean([r[k] for r in rows.values()]))
+                    for k in ("path_ratio", "step_err_median_pct", "step_err_p90_pct", "predicted_pct",
+                              "t_rel_gt_pct", "t_rel_cam_pct", "vo_ms", "scale_ms")}
+            bench.record("synthetic mean", {"frames": sum(r["frames"] for r in rows.values()), **mean})
+    if not args.no_real:
+        root, seq = args.real
+        sequence = Sequence(root, seq)
+        log = MonocularVO(sequence.calibration, vo).run(sequence)
+        bench.record(f"real {seq} ({root})", figures(log, sequence.poses))
+        if len(sequence) > 13:  # KITTI 06's first 12 ground-truth poses are interpolated
+            tail = MonocularVO(sequence.calibration, vo).run(sequence, frames=range(12, len(sequence)))
+            bench.record(f"real {seq} frames 12:{len(sequence)}", figures(tail, sequence.poses[12:]))
+    bench.finish()
+
+
+if __name__ == "__main__":
+    main()
