@@ -181,3 +181,13 @@ def test_cli_scale_option(real_snippet, tmp_path, capsys):
     assert log.header["config"]["scale"] == "camera-height"
     assert main(["vo", "--dataset", str(root), "--seq", "06", "--scale", "sonar", "--out", str(out)]) == 2
     assert "--scale" in capsys.readouterr().err
+
+
+def test_road_homography_maps_road_pixels_between_frames():
+    from vodrnn.vo.ground import road_homography
+
+    normal = tilted(1.0)
+    prev, cur, R, t = road_pair(1.3, normal)
+    H = road_homography(K, R, t * 1.3, normal, 1.65)
+    mapped = prev @ H[:, :2].T + H[:, 2]
+    assert np.allclose(mapped[:, :2] / mapped[:, 2:], cur, atol=1e-6)

@@ -90,6 +90,15 @@ def road_corridor(ray: NDArray[np.float64], normal: NDArray[np.float64], height:
     return (depth >= ROAD_DEPTH_M[0]) & (depth <= ROAD_DEPTH_M[1]) & (lateral <= ROAD_HALF_WIDTH_M)
 
 
+def road_homography(K: NDArray[np.float64], R: NDArray[np.float64], t: NDArray[np.float64],
+                    normal: NDArray[np.float64], height: float) -> NDArray[np.float64]:
+    """(3, 3) pixel homography of the road plane n . X = height from frame k-1 to frame k.
+
+    ``R``, ``t`` [m]: x_k = R x_{k-1} + t (``recoverPose``'s convention, metric t).
+    """
+    return K @ (R + np.outer(t, normal) / height) @ np.linalg.inv(K)
+
+
 def road_system(r0: NDArray[np.float64], r1: NDArray[np.float64], R: NDArray[np.float64],
                 t_dir: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """The linear equations A w = y of the plane-induced homography, two rows a match.

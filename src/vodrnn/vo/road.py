@@ -5,7 +5,10 @@ has: on KITTI only a few dozen land in the lane ahead.  :class:`RoadTracker` add
 corners of that region alone, detected with a low FAST threshold in frame k-1 and
 tracked into frame k by pyramidal Lucas-Kanade (with a forward-backward check:
 without it, bad tracks on the weak asphalt texture threw off some road fits) on
-image crops, so that its cost stays small.  It runs only when the scale comes from
+image crops, so that its cost stays small.  When the caller predicts the road's
+homography (from this pair's rotation and direction, the last speed and road
+plane), the tracks start at the predicted positions and one pyramid level is
+enough; otherwise (the first frames) the full pyramid finds the large road flow.  It runs only when the scale comes from
 the camera height.
 """
 
@@ -22,8 +25,9 @@ from vodrnn.vo.ground import ROAD_DEPTH_M, ROAD_HALF_WIDTH_M
 ROAD_FAST_THRESHOLD = 8
 #: Corners kept per frame, spread over a (columns, rows) grid of the road region.
 ROAD_FEATURES, ROAD_GRID = 150, (8, 3)
-#: Lucas-Kanade window [px] and pyramid levels (road flow near the bottom reaches ~40 px).
-ROAD_WINDOW, ROAD_LEVELS = 11, 3
+#: Lucas-Kanade window [px] and pyramid levels without and with a predicted flow
+#: (road flow near the bottom reaches ~40 px; a prediction is off by a few px).
+ROAD_WINDOW, ROAD_LEVELS, PREDICTED_LEVELS = 11, 3, 1
 #: Forward-backward error above which a road track is dropped [px].
 ROAD_FB_THRESHOLD = 1.0
 #: Extra rows above the road region kept in the crops, and columns on each side [px].
@@ -57,13 +61,17 @@ class RoadTracker:
     def __init__(self, K: NDArray[np.float64], height: float) -> None:
         self.K, self.height = np.asarray(K, dtype=np.float64), float(height)
         self.fast = cv2.FastFeatureDetector_create(threshold=ROAD_FAST_THRESHOLD, nonmaxSuppression=True)
-        self.lk = dict(winSize=(ROAD_WINDOW, ROAD_WINDOW), maxLevel=ROAD_LEVELS,
+        self.lk = dict(winSize=(ROAD_WINDOW, ROAD_WINDOW),
                        criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 10, 0.03))
         self._prev: NDArray[np.uint8] | None = None
         self._box: tuple[int, int, int, int] | None = None
 
-    def process(self, image: NDArray[np.uint8]) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-        """Take frame k (8-bit grayscale); return matched road pixels (M, 2) in frame k-1 and frame k [px]."""
+    def process(self, image: NDArray[np.uint8], homography: NDArray[np.float64] | None = None,
+                ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """Take frame k (8-bit grayscale); return matched road pixels (M, 2) in frame k-1 and frame k [px].
+
+        ``homography`` : (3, 3) predicted map of road pixels from frame k-1 to frame k, or None.
+        """
         prev, self._prev = self._prev, image
         empty = np.zeros((0, 2), np.float32)
         if prev is None or prev.shape != image.shape:
@@ -78,14 +86,22 @@ class RoadTracker:
         keypoints = self.fast.detect(prev[y0:y1, x0:x1], None)
         if len(keypoints) < 8:
             return empty, empty
-        pts = np.array([kp.pt for kp in keypoints], dtype=np.float32)
+        pts = cv2.KeyPoint_convert(keypoints)
         scores = np.array([kp.response for kp in keypoints], dtype=np.float32)
         p0 = pts[bucket(pts, scores, (x1 - x0, y1 - y0), ROAD_GRID, ROAD_FEATURES)] + np.float32([x0 - cx0, y0 - cy0])
-        p1, st1, _ = cv2.calcOpticalFlowPyrLK(a, b, p0, None, **self.lk)
-        p0b, st2, _ = cv2.calcOpticalFlowPyrLK(b, a, p1, None, **self.lk)
+        offset = np.float32([cx0, cy0])
+        if homography is None:
+            p1, st1, _ = cv2.calcOpticalFlowPyrLK(a, b, p0, None, maxLevel=ROAD_LEVELS, **self.lk)
+            levels = ROAD_LEVELS
+        else:
+            guess = cv2.perspectiveTransform((p0 + offset)[None], homography)[0] - offset
+            p1, st1, _ = cv2.calcOpticalFlowPyrLK(a, b, p0, guess.astype(np.float32), maxLevel=PREDICTED_LEVELS,
+                                                  flags=cv2.OPTFLOW_USE_INITIAL_FLOW, **self.lk)
+            levels = PREDICTED_LEVELS
+        p0b, st2, _ = cv2.calcOpticalFlowPyrLK(b, a, p1, p0.copy(), maxLevel=levels,
+                                               flags=cv2.OPTFLOW_USE_INITIAL_FLOW, **self.lk)
         ch, cw = b.shape
         inside = (p1[:, 0] >= 0) & (p1[:, 0] < cw - 1) & (p1[:, 1] >= 0) & (p1[:, 1] < ch - 1)
         keep = ((st1.ravel() == 1) & (st2.ravel() == 1) & inside
                 & (np.linalg.norm(p0 - p0b, axis=1) < ROAD_FB_THRESHOLD))
-        offset = np.float32([cx0, cy0])
         return p0[keep] + offset, p1[keep] + offset

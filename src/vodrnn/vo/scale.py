@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vodrnn.geometry import relative_poses, rotvec_to_matrix
-from vodrnn.vo.ground import DOWN, fit_road
+from vodrnn.vo.ground import DOWN, fit_road, road_homography
 from vodrnn.vo.road import RoadTracker
 
 
@@ -178,16 +178,18 @@ class CameraHeightScale:
             straight ahead is assumed).
         ok : the VO's estimate is its own (status OK): its direction updates the normal.
         """
-        road_prev, road_cur = self.road.process(image)
-        if self.speed is not None:
-            self.variance += self.accel_sd ** 2
         d = np.asarray(direction, dtype=np.float64)
         d = d / np.linalg.norm(d) if np.any(d) else np.array([0.0, 0.0, 1.0])
+        R = rotvec_to_matrix(rotvec).T
+        road_prev, road_cur = self.road.process(image, None if self.speed is None else
+                                                road_homography(self.K, R, -d * self.speed, self.normal, self.height))
+        if self.speed is not None:
+            self.variance += self.accel_sd ** 2
         decay = 1.0 - 1.0 / self.NORMAL_MEMORY
         if ok:
             self._direction_sum = decay * self._direction_sum + d
         p0, p1 = np.r_[np.reshape(prev, (-1, 2)), road_prev], np.r_[np.reshape(cur, (-1, 2)), road_cur]
-        fit = fit_road(p0, p1, self.K, rotvec_to_matrix(rotvec).T, -d, self.height, self.normal, self.speed)
+        fit = fit_road(p0, p1, self.K, R, -d, self.height, self.normal, self.speed)
         if fit is not None and self._accept(fit.step, fit.step_sd):
             if fit.normal is not None and fit.step >= self.MIN_STEP_FOR_NORMAL:
                 self._normal_sum = decay * self._normal_sum + fit.n_inliers * fit.normal
