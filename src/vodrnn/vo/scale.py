@@ -111,8 +111,9 @@ class CameraHeightScale:
 
     Each pair's road fit (:func:`~vodrnn.vo.ground.fit_road`) measures the step
     length; a Kalman filter with a constant-speed model combines the measurements:
-    the speed may change by ``accel_sd`` [m/frame] a frame (1 sd; a car braking at
-    0.5 g changes a 10 Hz step by 0.05 m), each measurement has its fit's standard
+    the speed may change by ``accel_sd`` [m/frame] a frame (1 sd; the frame-to-frame
+    change of KITTI's ground-truth step lengths over 00-10 has a sd of 0.016 m, i.e.
+    1.6 m/s^2 at 10 Hz, GPS/INS jitter included), each measurement has its fit's standard
     deviation plus :data:`MODEL_REL_SD` of model error (a road that is not a plane,
     a slightly wrong height).  A measurement further than :data:`GATE_SD` standard
     deviations from the prediction is rejected (a car or kerb taken for the road).
@@ -148,7 +149,7 @@ class CameraHeightScale:
 
     name = "camera_height"
 
-    def __init__(self, K: NDArray[np.float64], height: float = 1.65, accel_sd: float = 0.05) -> None:
+    def __init__(self, K: NDArray[np.float64], height: float = 1.65, accel_sd: float = 0.02) -> None:
         if not height > 0:
             raise ValueError(f"camera height {height} must be > 0 m")
         self.K = np.asarray(K, dtype=np.float64)
