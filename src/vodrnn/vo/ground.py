@@ -48,7 +48,7 @@ MIN_SIGMA_PX = 0.25
 #: Tukey biweight constant (95 % efficiency for Gaussian residuals).
 TUKEY_C = 4.685
 #: Reweighting iterations.
-IRLS_ITERATIONS = 6
+IRLS_ITERATIONS = 4
 
 
 @dataclass(frozen=True)

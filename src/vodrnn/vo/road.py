@@ -22,9 +22,9 @@ from vodrnn.vo.features import bucket
 from vodrnn.vo.ground import ROAD_DEPTH_M, ROAD_HALF_WIDTH_M
 
 #: FAST threshold on the road [grey levels] (asphalt has weak corners).
-ROAD_FAST_THRESHOLD = 8
+ROAD_FAST_THRESHOLD = 14
 #: Corners kept per frame, spread over a (columns, rows) grid of the road region.
-ROAD_FEATURES, ROAD_GRID = 150, (8, 3)
+ROAD_FEATURES, ROAD_GRID = 100, (8, 3)
 #: Lucas-Kanade window [px] and pyramid levels without and with a predicted flow
 #: (road flow near the bottom reaches ~40 px; a prediction is off by a few px).
 ROAD_WINDOW, ROAD_LEVELS, PREDICTED_LEVELS = 11, 3, 1
