@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vodrnn.vo.features import bucket
-from vodrnn.vo.ground import ROAD_DEPTH_M, ROAD_HALF_WIDTH_M
+from vodrnn.vo.ground import DOWN, ROAD_DEPTH_M, ROAD_HALF_WIDTH_M, rays, road_corridor
 
 #: FAST threshold on the road [grey levels] (asphalt has weak corners).
 ROAD_FAST_THRESHOLD = 14
@@ -50,8 +50,16 @@ def road_region(K: NDArray[np.float64], image_size: tuple[int, int], height: flo
     return x0, y0, x1, h
 
 
+def road_mask(K: NDArray[np.float64], box: tuple[int, int, int, int], height: float) -> NDArray[np.uint8]:
+    """uint8 mask (255 inside) of the box's pixels whose ray meets the level road inside the corridor."""
+    x0, y0, x1, y1 = box
+    u, v = np.meshgrid(np.arange(x0, x1, dtype=np.float64), np.arange(y0, y1, dtype=np.float64))
+    inside = road_corridor(rays(np.c_[u.ravel(), v.ravel()], K), DOWN, height)
+    return np.where(inside, 255, 0).astype(np.uint8).reshape(u.shape)
+
+
 class RoadTracker:
-    """Corners of the road region of frame k-1 tracked into frame k.
+    """Corners of the road corridor of frame k-1 (as seen by a level camera) tracked into frame k.
 
     Parameters
     ----------
@@ -65,6 +73,7 @@ class RoadTracker:
                        criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 10, 0.03))
         self._prev: NDArray[np.uint8] | None = None
         self._box: tuple[int, int, int, int] | None = None
+        self._mask: NDArray[np.uint8] | None = None
 
     def process(self, image: NDArray[np.uint8], homography: NDArray[np.float64] | None = None,
                 ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
@@ -79,11 +88,12 @@ class RoadTracker:
         h, w = image.shape
         if self._box is None:
             self._box = road_region(self.K, (w, h), self.height)
+            self._mask = road_mask(self.K, self._box, self.height)
         x0, y0, x1, y1 = self._box
         # crops with a margin: the pyramids are built on them only
         cx0, cy0, cx1 = max(x0 - CROP_MARGIN, 0), max(y0 - CROP_MARGIN, 0), min(x1 + CROP_MARGIN, w)
         a, b = np.ascontiguousarray(prev[cy0:y1, cx0:cx1]), np.ascontiguousarray(image[cy0:y1, cx0:cx1])
-        keypoints = self.fast.detect(prev[y0:y1, x0:x1], None)
+        keypoints = self.fast.detect(prev[y0:y1, x0:x1], self._mask)
         if len(keypoints) < 8:
             return empty, empty
         pts = cv2.KeyPoint_convert(keypoints)
