@@ -7,7 +7,10 @@ Modules, in data-flow order:
   patented and not in the PyPI OpenCV wheels) giving correspondences per frame pair;
 * :mod:`~vodrnn.vo.matching` -- mutual nearest-neighbour descriptor matching;
 * :mod:`~vodrnn.vo.motion` -- five-point essential matrix with MSAC, ``recoverPose``;
-* :mod:`~vodrnn.vo.scale` -- scale providers (ground truth in the paper protocol);
+* :mod:`~vodrnn.vo.scale` -- scale providers (ground truth in the paper protocol) and the
+  online camera-height scale with its speed filter;
+* :mod:`~vodrnn.vo.ground` -- the road plane of a frame pair and the metric step length;
+* :mod:`~vodrnn.vo.road` -- extra road corners tracked for the camera-height scale;
 * :mod:`~vodrnn.vo.pipeline` -- :class:`MonocularVO` (``step`` online, ``run`` on a sequence);
 * :mod:`~vodrnn.vo.log` -- :class:`VOLog`, the per-sequence result on disk;
 * :mod:`~vodrnn.vo.batch` -- ``run_vo`` / ``run_many``: cached runs writing logs and poses.
