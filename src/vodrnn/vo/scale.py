@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vodrnn.geometry import relative_poses, rotvec_to_matrix
-from vodrnn.vo.ground import DOWN, fit_road, road_homography
+from vodrnn.vo.ground import DOWN, MAX_TILT_DEG, fit_road, road_homography
 from vodrnn.vo.road import RoadTracker
 
 
@@ -119,9 +119,11 @@ class CameraHeightScale:
     deviations from the prediction is rejected (a car or kerb taken for the road).
     Without an accepted measurement the step is the prediction, the last speed
     (:attr:`ScaleSource.PREDICTED`), whose variance grows every frame, so that the
-    gate widens and a real change of speed is taken up after a few frames; no
-    restart from a rejected measurement (a parked car filling the lower image for
-    several frames would take over the speed).
+    gate widens and a real change of speed is taken up after a few frames.  The
+    filter restarts from the measurements only when :data:`RESTART_AFTER` precise
+    ones in a row were rejected and agree with each other within :data:`MODEL_REL_SD`
+    (a bad start; one rejected measurement does not restart it, or a parked car
+    filling the lower image for a few frames would take over the speed).
 
     The road matches are the VO's own plus those of a :class:`~vodrnn.vo.road.RoadTracker`
     (the VO's strong corners are rare on asphalt).  The road normal used by the fit
@@ -142,6 +144,8 @@ class CameraHeightScale:
     MODEL_REL_SD = 0.03
     #: Rejection gate, in standard deviations of the innovation.
     GATE_SD = 3.0
+    #: Rejected precise measurements in a row, agreeing within MODEL_REL_SD, that restart the filter.
+    RESTART_AFTER = 10
     #: Memory of the road normal's running mean [pairs].
     NORMAL_MEMORY = 50.0
     #: The free normal is ill-determined on shorter steps [m] (near a standstill).
@@ -161,6 +165,7 @@ class CameraHeightScale:
         self._direction_sum = np.zeros(3)
         self.speed: float | None = None  # filtered step length [m]
         self.variance = math.inf  # its variance [m^2]
+        self._rejected: list[float] = []  # the last rejected precise measurements [m]
 
     def start(self, image: NDArray[np.uint8]) -> None:
         """Take the first frame of the sequence (8-bit grayscale)."""
@@ -187,11 +192,11 @@ class CameraHeightScale:
         if self.speed is not None:
             self.variance += self.accel_sd ** 2
         decay = 1.0 - 1.0 / self.NORMAL_MEMORY
-        if ok:
-            self._direction_sum = decay * self._direction_sum + d
+        if ok and self.speed is not None and self.speed >= self.MIN_STEP_FOR_NORMAL:
+            self._direction_sum = decay * self._direction_sum + d  # short baselines: noisy directions
         p0, p1 = np.r_[np.reshape(prev, (-1, 2)), road_prev], np.r_[np.reshape(cur, (-1, 2)), road_cur]
         fit = fit_road(p0, p1, self.K, R, -d, self.height, self.normal, self.speed)
-        if fit is not None and self._accept(fit.step, fit.step_sd):
+        if fit is not None and self._accept(fit.step, fit.step_sd, fit.step_sd < self.MODEL_REL_SD * fit.step):
             if fit.normal is not None and fit.step >= self.MIN_STEP_FOR_NORMAL:
                 self._normal_sum = decay * self._normal_sum + fit.n_inliers * fit.normal
             self._update_normal()
@@ -206,17 +211,31 @@ class CameraHeightScale:
         if np.any(self._direction_sum):
             d = self._direction_sum / np.linalg.norm(self._direction_sum)
             n = n - (n @ d) * d
-        self.normal = n / np.linalg.norm(n)
+        n = n / np.linalg.norm(n)
+        if np.degrees(np.arccos(np.clip(n @ DOWN, -1.0, 1.0))) <= MAX_TILT_DEG:
+            self.normal = n
 
-    def _accept(self, step: float, step_sd: float) -> bool:
-        """Kalman update of the speed with one measurement [m]; False if it is gated out."""
+    def _accept(self, step: float, step_sd: float, precise: bool) -> bool:
+        """Kalman update of the speed with one measurement [m]; False if it is gated out.
+
+        ``precise``: the fit's own sd is below the model error; only such rejected
+        measurements count towards a restart.
+        """
         r = step_sd ** 2 + (self.MODEL_REL_SD * step) ** 2
         if self.speed is None:
             self.speed, self.variance = max(step, 0.0), r
             return True
         innovation = step - self.speed
         if innovation ** 2 > self.GATE_SD ** 2 * (self.variance + r):
-            return False
+            self._rejected = (self._rejected + [step])[-self.RESTART_AFTER:] if precise else self._rejected
+            recent = np.array(self._rejected)
+            if len(recent) < self.RESTART_AFTER or recent.std() > self.MODEL_REL_SD * recent.mean():
+                return False
+            # many precise measurements in a row agree with each other, not with the filter:
+            # the filter is wrong (e.g. it started on a bad first pair)
+            self.speed, self.variance, self._rejected = max(step, 0.0), r, []
+            return True
+        self._rejected = []
         gain = self.variance / (self.variance + r)
         self.speed = max(self.speed + gain * innovation, 0.0)
         self.variance *= 1.0 - gain
