@@ -191,3 +191,20 @@ def test_road_homography_maps_road_pixels_between_frames():
     H = road_homography(K, R, t * 1.3, normal, 1.65)
     mapped = prev @ H[:, :2].T + H[:, 2]
     assert np.allclose(mapped[:, :2] / mapped[:, 2:], cur, atol=1e-6)
+
+
+def test_filter_recovers_from_a_bad_start():
+    normal = tilted(1.0)
+    f = CameraHeightScale(K)
+    blank = np.zeros((370, 1226), np.uint8)
+    f.start(blank)
+    rv = np.array([0.001, 0.02, 0.0005])
+    d = np.array([0.02, -0.015, 1.0]) / np.linalg.norm([0.02, -0.015, 1.0])
+    prev, cur, _, _ = road_pair(0.4, normal)  # a first pair that measures 0.4 m
+    f.update(blank, prev, cur, rv, d, True)
+    steps = []
+    for k in range(20):  # then 1.2 m a frame, too far from the filter for its gate
+        prev, cur, _, _ = road_pair(1.2, normal, seed=k + 1)
+        steps.append(f.update(blank, prev, cur, rv, d, True))
+    assert steps[0].source == ScaleSource.PREDICTED
+    assert steps[-1].source == ScaleSource.ROAD and steps[-1].scale == pytest.approx(1.2, rel=0.02)
