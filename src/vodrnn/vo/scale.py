@@ -144,6 +144,8 @@ class CameraHeightScale:
     MODEL_REL_SD = 0.03
     #: Rejection gate, in standard deviations of the innovation.
     GATE_SD = 3.0
+    #: Relative sd of the first measurement (a single pair, possibly a bad one).
+    START_REL_SD = 0.3
     #: Rejected precise measurements in a row, agreeing within MODEL_REL_SD, that restart the filter.
     RESTART_AFTER = 10
     #: Memory of the road normal's running mean [pairs].
@@ -222,8 +224,8 @@ class CameraHeightScale:
         measurements count towards a restart.
         """
         r = step_sd ** 2 + (self.MODEL_REL_SD * step) ** 2
-        if self.speed is None:
-            self.speed, self.variance = max(step, 0.0), r
+        if self.speed is None:  # one pair may be wrong: the next ones may correct it at once
+            self.speed, self.variance = max(step, 0.0), r + (self.START_REL_SD * step) ** 2
             return True
         innovation = step - self.speed
         if innovation ** 2 > self.GATE_SD ** 2 * (self.variance + r):
