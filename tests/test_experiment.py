@@ -106,7 +106,10 @@ def test_demo_end_to_end_and_resume(tmp_path, capsys):
     np.testing.assert_array_equal(streamed.rotvec, read_back.rotvec)
     np.testing.assert_array_equal(streamed.moments, read_back.moments)
     kept_parts = json.loads((kept / "results.json").read_text())["test_parts"]
-    for name, part in results["test_parts"].items():  # the PNG dataset's ground truth went through text
-        for method in ("vo", "drnn", "affine"):
+    # The PNG dataset's ground truth went through text (1e-10 relative): the VO and the affine map
+    # depend on it continuously; a 5-epoch LM fit does not (one accepted step more or less), so the
+    # networks are not compared here.
+    for name, part in results["test_parts"].items():
+        for method in ("vo", "affine"):
             for key, value in part[method].items():
                 assert kept_parts[name][method][key] == pytest.approx(value, rel=1e-5, abs=1e-9, nan_ok=True), key

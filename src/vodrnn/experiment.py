@@ -37,6 +37,13 @@ def _stage(progress: StageProgress | None, stage: str) -> Callable[[str, int, in
     return None if progress is None else (lambda item, done, total: progress(stage, item, done, total))
 
 
+def _scale_text(config: ExperimentConfig) -> str:
+    """How the VO's step lengths were found, for the report."""
+    if config.vo.scale == "camera-height":
+        return f"scale from the road and a camera height of {config.vo.camera_height:g} m (no ground truth)"
+    return "ground-truth scale (paper protocol)"
+
+
 def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, progress: StageProgress | None = None,
                    workers: int | None = None, notice: Notice | None = None, cluster: str | None = None,
                    notes: list[str] | None = None) -> dict[str, Any]:
@@ -87,7 +94,7 @@ def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, prog
             folder, parts, records, {**config.to_dict(), "version": __version__},
             title=f"vodrnn experiment '{config.name}'",
             notes=(notes or []) + [f"Source: {source.description}.",
-                                   (f"VO detector {config.vo.detector}; ground-truth scale (paper protocol); "
+                                   (f"VO detector {config.vo.detector}; {_scale_text(config)}; "
                                     if source.runs_vo else "The other VO's own rotation increments and steps; ")
                                    + f"{len(data)} training frames."], skipped=skipped)
         if report is not None:

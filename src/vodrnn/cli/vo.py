@@ -13,7 +13,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "vo", help="run the monocular VO on sequences",
         description="Run the monocular VO and write OUT/logs/NN.npz and OUT/vo_poses/NN.txt "
-                    "(ground-truth scale, first pose = ground-truth pose of the first frame). "
+                    "(ground-truth scale unless --scale says otherwise, first pose = ground-truth pose "
+                    "of the first frame or the identity). "
                     "Logs made from the same images, frames and configuration are reused.")
     p.add_argument("--dataset", required=True, metavar="ROOT", help="KITTI odometry root")
     p.add_argument("--seq", required=True, nargs="+", metavar="NN", help="sequence names")
@@ -21,6 +22,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--detector", choices=DETECTORS,
                    help="feature back end: its preset configuration, or with --config only the detector")
     p.add_argument("--config", metavar="FILE", help="VO options in TOML (flat or under [vo])")
+    p.add_argument("--scale", metavar="SOURCE",
+                   help="step lengths: 'gt' (ground truth, the default) or 'camera-height[=H]' "
+                        "(from the road and the camera height H in metres, default 1.65; no ground truth needed)")
     add_parallel(p)
     p.add_argument("--out", required=True, metavar="OUT", help="output folder")
     p.set_defaults(func=run)
@@ -29,6 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the VO on every requested sequence; returns the exit code."""
     from vodrnn.cli._progress import progress_bar
+    from vodrnn.errors import InputError
     from vodrnn.run.layout import RunFolder
     from vodrnn.run.sources import KittiSource
     from vodrnn.run.vo import run_vo
@@ -39,6 +44,11 @@ def run(args: argparse.Namespace) -> int:
         config = config.replace(detector=args.detector) if args.detector else config
     else:
         config = detector_preset(args.detector or "klt")
+    if args.scale:
+        try:
+            config = config.replace(scale=args.scale)
+        except ValueError as exc:
+            raise InputError(f"--scale: {exc}") from None
     source = KittiSource(args.dataset, args.seq, need_poses=False)
     folder = RunFolder(args.out)
     folder.check_writable()
