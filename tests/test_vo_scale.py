@@ -9,7 +9,7 @@ import pytest
 from vodrnn.cli import main
 from vodrnn.datasets.kitti import Sequence
 from vodrnn.geometry import relative_poses, rotvec_to_matrix
-from vodrnn.vo.batch import log_path
+from vodrnn.run.layout import RunFolder
 from vodrnn.vo.config import VOConfig
 from vodrnn.vo.ground import DOWN, fit_road
 from vodrnn.vo.log import VOLog
@@ -175,7 +175,7 @@ def test_cli_scale_option(real_snippet, tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["vo", "--dataset", str(root), "--seq", "06", "--scale", "camera-height=1.7",
                  "--out", str(out), "--workers", "1"]) == 0
-    log = VOLog.load(log_path(out, "06"))
+    log = VOLog.load(RunFolder(out).log("06"))
     assert log.header["scale"] == "camera_height" and log.header["camera_height_m"] == 1.7
     assert json.dumps(log.header["config"])  # the option is part of the cache key
     assert log.header["config"]["scale"] == "camera-height"
