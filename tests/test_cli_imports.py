@@ -17,6 +17,9 @@ def _loaded(code: str) -> list[str]:
 
 def test_help_loads_no_heavy_library():
     assert _loaded("from vodrnn.cli import build_parser\nbuild_parser().format_help()") == []
+    code = "from vodrnn.cli import build_parser\nbuild_parser().format_help()\nimport sys\nprint('numpy' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"  # not even numpy: the parser alone
 
 
 def test_eval_loads_neither_opencv_nor_moderngl(tmp_path):

@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from vodrnn.evaluation.files import evaluate_files, format_table, write_json, write_plots
-from vodrnn.evaluation.metrics import Alignment
-from vodrnn.fileio import check_writable
+from vodrnn.evaluation.alignment import Alignment
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -26,6 +24,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from vodrnn.evaluation.files import evaluate_files, format_table, write_json, write_plots
+    from vodrnn.fileio import check_writable
+
     if args.json:  # before the work: a bad output path must not cost the table
         check_writable(args.json, label="--json")
     if args.plots:

@@ -27,12 +27,12 @@ of step 1 *without* alignment, whatever ``alignment`` is (the paper aligns nothi
 
 from __future__ import annotations
 
-import enum
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vodrnn.evaluation.alignment import Alignment
 from vodrnn.geometry import matrix_to_rotvec, rotation_angle, umeyama
 
 FloatArray = NDArray[np.float64]
@@ -41,23 +41,6 @@ FloatArray = NDArray[np.float64]
 SEGMENT_LENGTHS = (100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0)
 #: A segment starts every this many frames.
 SEGMENT_STEP = 10
-
-
-class Alignment(str, enum.Enum):
-    """How the estimate is aligned to the ground truth before the metrics.
-
-    NONE: no alignment (after expressing both relative to the first estimated frame).
-    SCALE: one least-squares scale on the positions, ``s = sum(p_est . p_gt) / sum(|p_est|^2)``.
-    SCALE_7DOF: the scale of an Umeyama Sim(3) fit of the positions, applied alone.
-    SE3 ("6dof"): Umeyama SE(3) alignment of the positions, applied to the poses.
-    SIM3 ("7dof"): Umeyama Sim(3) alignment of the positions, applied to the poses.
-    """
-
-    NONE = "none"
-    SCALE = "scale"
-    SCALE_7DOF = "scale_7dof"
-    SE3 = "6dof"
-    SIM3 = "7dof"
 
 
 @dataclass(frozen=True)
