@@ -123,6 +123,54 @@ def rotation_only(prev: NDArray, cur: NDArray, K: NDArray[np.float64]) -> tuple[
     return R.T, float(np.median(residual))
 
 
+def sampson_px(prev: NDArray, cur: NDArray, K: NDArray[np.float64], estimate: MotionEstimate
+               ) -> NDArray[np.float64]:
+    """Sampson distance [px] of each match (M,) to the epipolar geometry of ``estimate``.
+
+    The first-order distance of the match (in the joint 4-D space of both images) to
+    the variety x_k^T F x_{k-1} = 0, F = K^-T [t]x R K^-1 with x_k = R x_{k-1} + t.
+    """
+    R, t = estimate.R_rel.T, -estimate.direction
+    tx = np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]])
+    Kinv = np.linalg.inv(K)
+    F = Kinv.T @ tx @ R @ Kinv
+    x0 = np.c_[np.asarray(prev, dtype=np.float64), np.ones(len(prev))]
+    x1 = np.c_[np.asarray(cur, dtype=np.float64), np.ones(len(cur))]
+    Fx0, Ftx1 = x0 @ F.T, x1 @ F
+    num = np.sum(x1 * Fx0, axis=1)
+    den = Fx0[:, 0] ** 2 + Fx0[:, 1] ** 2 + Ftx1[:, 0] ** 2 + Ftx1[:, 1] ** 2
+    return np.abs(num) / np.sqrt(np.maximum(den, 1e-300))
+
+
+def rotation_explains_better(prev: NDArray, cur: NDArray, K: NDArray[np.float64], estimate: MotionEstimate,
+                             R_rot: NDArray[np.float64]) -> bool:
+    """Model selection (Torr's GRIC) between a pure rotation and the essential matrix.
+
+    Both models are scored on the same matches (the estimate's inliers): the
+    essential matrix (a 3-D variety in the 4-D space of a match, 5 parameters)
+    by the Sampson distance, the pure rotation ``R_rot`` (the infinite homography,
+    a 2-D variety, 3 parameters) by half the squared transfer error (noise in
+    both images).  GRIC = sum of robust squared residuals / sigma^2 (capped at
+    2 (4 - d)) + ln(4) d n + ln(4 n) k; the lower wins.  Sigma is the matching
+    noise, estimated robustly from the essential matrix's residuals.  A short
+    baseline whose parallax is still far above the noise keeps the essential
+    matrix: a rotation fitted to it absorbs the translation and is biased.
+
+    Returns
+    -------
+    True when the pure rotation is the better model of these matches.
+    """
+    p0, p1 = np.asarray(prev, np.float64)[estimate.inliers], np.asarray(cur, np.float64)[estimate.inliers]
+    n = len(p0)
+    e_E = sampson_px(p0, p1, K, estimate)
+    moved = (bearings(p0, K) @ R_rot) @ K.T  # R_rot = R_rel is camera k in k-1: x_k = R_rel^T x_k-1
+    e_R2 = 0.5 * np.sum((moved[:, :2] / moved[:, 2:] - p1) ** 2, axis=1)
+    sigma2 = max(1.4826 * float(np.median(e_E)), 0.05) ** 2
+    gric_E = np.sum(np.minimum(e_E ** 2 / sigma2, 2.0)) + np.log(4.0) * 3 * n + np.log(4.0 * n) * 5
+    gric_R = np.sum(np.minimum(e_R2 / sigma2, 4.0)) + np.log(4.0) * 2 * n + np.log(4.0 * n) * 3
+    return bool(gric_R < gric_E)
+
+
 def motion_moments(prev: NDArray, cur: NDArray) -> NDArray[np.float64]:
     """The 8 moments of the pixel motion (du, dv) = cur - prev, in MOMENT_NAMES order.
 

@@ -19,8 +19,11 @@ Hard frames never stop the pipeline.  Checks, in order:
 5. a parallax below ``low_parallax`` px, where the essential matrix is
    ill-conditioned (short baseline, e.g. pulling away while turning), and a
    rotation that disagrees with the pure-rotation fit by more than
-   ``max_rotation_disagreement_deg``: DEGENERATE with the pure-rotation fit and
-   the previous direction (the symptom of a wrong decomposition);
+   ``max_rotation_disagreement_deg``, when the pure rotation is also the better
+   model of the matches (GRIC, :func:`~vodrnn.vo.motion.rotation_explains_better`):
+   DEGENERATE with the pure-rotation fit and the previous direction (the symptom of
+   a wrong decomposition; where the parallax is still far above the matching noise,
+   e.g. distant features in a turn, the essential matrix is kept);
 6. an increment (from any check above but the first) that differs from the
    previous one by more than ``max_rotation_change_deg``: FALLBACK, the previous
    increment is repeated.  A car cannot change its turn rate that fast: the
@@ -50,7 +53,8 @@ from vodrnn.geometry import matrix_to_rotvec, rotation_angle
 from vodrnn.vo.config import VOConfig
 from vodrnn.vo.features import make_tracker
 from vodrnn.vo.log import FrameStatus, VOLog
-from vodrnn.vo.motion import estimate_motion, motion_moments, rotation_only, usac_params
+from vodrnn.vo.motion import (estimate_motion, motion_moments, rotation_explains_better, rotation_only,
+                             usac_params)
 from vodrnn.vo.scale import ConstantScale, GroundTruthScale, ScaleProvider
 
 #: Pipeline stages timed per frame (columns of VOLog.time_ms); "read" is image decoding in run().
@@ -149,7 +153,8 @@ class MonocularVO:
             return FrameStatus.FALLBACK, *fallback
         if parallax < c.low_parallax:
             disagreement = np.degrees(rotation_angle(R_rot.T @ est.R_rel))
-            if disagreement > c.max_rotation_disagreement_deg:
+            if disagreement > c.max_rotation_disagreement_deg and rotation_explains_better(
+                    prev, cur, self.calibration.K, est, R_rot):
                 return FrameStatus.DEGENERATE, matrix_to_rotvec(R_rot), self._last_direction, None
         return FrameStatus.OK, matrix_to_rotvec(est.R_rel), est.direction, est.inliers
 

@@ -182,6 +182,19 @@ def hedge(rng: np.random.Generator) -> Tex:
     return 0.28 + 0.12 * _noise(rng, 32, 3) + 0.18 * _speckle(rng, 0.08, 2)
 
 
+def treeline(rng: np.random.Generator) -> Tex:
+    """Distant woods seen from 35-110 m: dark crowns in clumps, lit edges, gaps and trunks.
+
+    Far trees give real KITTI frames their many small-motion corners near the horizon;
+    the clumps are a few texels wide so that they survive the mipmapping at that range.
+    """
+    crowns = 0.24 + 0.10 * _noise(rng, 12, 3) + 0.16 * (_noise(rng, 48, 2) > 0.15)
+    crowns += 0.16 * _speckle(rng, 0.03, 4)
+    trunks = cv2.resize(rng.uniform(0, 1, (1, 40)).astype(np.float32), (N, N), interpolation=cv2.INTER_NEAREST)
+    crowns[N * 3 // 4:] -= 0.12 * (trunks[N * 3 // 4:] > 0.7)
+    return np.clip(crowns, 0.02, 0.98)
+
+
 def bark(rng: np.random.Generator) -> Tex:
     stripes = cv2.resize(rng.standard_normal((1, 64)).astype(np.float32), (N, N))
     return 0.3 + 0.1 * stripes + 0.06 * _noise(rng, 32, 2)
@@ -231,7 +244,7 @@ TEXTURES: dict[str, Callable[[np.random.Generator], NDArray[np.float32]]] = {
     **{f"facade{i}": facade for i in range(8)},
     **{f"shop{i}": shopfront for i in range(4)},
     **{f"sign{i}": sign for i in range(3)},
-    "foliage": foliage, "hedge": hedge, "bark": bark, "metal": metal,
+    "foliage": foliage, "hedge": hedge, "treeline": treeline, "bark": bark, "metal": metal,
     **{f"car{i}": car_body for i in range(4)},
     "car_glass": car_glass,
 }

@@ -38,6 +38,12 @@ NO_PARKING_RADIUS = 30.0
 GRASS_STRIP_FRACTION = 0.35
 #: Buildings may not come closer than this to any road centre point [m].
 BUILDING_CLEARANCE = 5.8
+#: Distant scenery (tree lines, copses): lateral distance range [m], heights [m], clearance from
+#: every road centre point [m], and the fraction of each chunk side that has it.
+BACKDROP_LATERAL = (35.0, 110.0)
+BACKDROP_HEIGHT = (4.0, 12.0)
+BACKDROP_CLEARANCE = 30.0
+BACKDROP_COVER = 0.8
 #: Chunks kept around the camera: this far behind and ahead [m].
 VIEW_BEHIND, VIEW_AHEAD = 40.0, 180.0
 _SUN = np.array([0.45, -0.8, 0.35]) / np.linalg.norm([0.45, -0.8, 0.35])
@@ -50,7 +56,8 @@ def world_parameters() -> dict[str, object]:
             "kerb_height_m": KERB_HEIGHT, "pavement_width_m": PAVEMENT_WIDTH, "verge_width_m": GROUND_WIDTH,
             "grass_strip_fraction": GRASS_STRIP_FRACTION,
             "no_parking_radius_m": NO_PARKING_RADIUS,
-            "building_clearance_m": BUILDING_CLEARANCE, "chunk_length_m": CHUNK_STATIONS,
+            "building_clearance_m": BUILDING_CLEARANCE,
+            "backdrop_lateral_m": list(BACKDROP_LATERAL), "backdrop_height_m": list(BACKDROP_HEIGHT), "chunk_length_m": CHUNK_STATIONS,
             "view_behind_m": VIEW_BEHIND, "view_ahead_m": VIEW_AHEAD}
 
 
@@ -181,6 +188,8 @@ class World:
         for side in (+1, -1):
             parts += self._roadside(rng, j0, j1, side)
         parts += ground  # occluders first: the depth test then skips the ground hidden behind them
+        for side in (+1, -1):
+            parts.append(self._backdrop(rng, j0, j1, side))
         vertices = mesh_from_quads(*_concat(parts))
         cut = vertices[:, 5] == LAYER["foliage"]
         return vertices[~cut], vertices[cut]
@@ -256,6 +265,42 @@ class World:
         probe = np.vstack([bottom, (bottom[0] + bottom[1]) / 2, bottom.mean(axis=0)])
         d, _ = self._centre_tree.query(probe)
         return bool(np.all(d >= BUILDING_CLEARANCE))
+
+    def _backdrop(self, rng: np.random.Generator, j0: int, j1: int, side: int) -> Quads:
+        """Tree lines far beyond the verge on one side: an irregular skyline at 35-110 m.
+
+        Real streets are never open to an empty horizon: woods, hills and farmsteads
+        give KITTI frames distant, low-parallax features across the whole width, which
+        keep the rotation well determined when near features cluster on one side.
+        Each segment is a vertical strip whose top follows random knot heights; it
+        reaches 8 m below the road so that no sky shows between it and the verge, and
+        strips that would come closer than BACKDROP_CLEARANCE to the road (the inside
+        of bends) are left out.
+        """
+        p = self.path
+        parts: list[Quads] = []
+        j = j0
+        while j < j1:
+            n = int(rng.integers(8, 24))
+            jb = min(j + n, j1)
+            if rng.random() < BACKDROP_COVER:
+                knots = np.arange(j, jb + 1, 2)
+                lateral = side * rng.uniform(*BACKDROP_LATERAL)
+                # crowns rise and fall over tens of metres: a random walk kept within the range
+                walk = rng.uniform(*BACKDROP_HEIGHT) + np.cumsum(rng.normal(0.0, 0.7, len(knots)))
+                height = np.clip(walk, *BACKDROP_HEIGHT)
+                base = p.centre[knots] + lateral * p.right[knots]
+                d, _ = self._centre_tree.query(base)
+                top, bottom = base + height[:, None] * p.up[knots], base - 8.0 * p.up[knots]
+                pos = np.stack([bottom[:-1], bottom[1:], top[1:], top[:-1]], axis=1)
+                u = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(base, axis=0), axis=1))] / 8.0
+                v = np.stack([np.full_like(height, 1.0), -height / 8.0], axis=1)
+                uv = np.stack([np.stack([u[:-1], v[:-1, 0]], 1), np.stack([u[1:], v[1:, 0]], 1),
+                               np.stack([u[1:], v[1:, 1]], 1), np.stack([u[:-1], v[:-1, 1]], 1)], axis=1)
+                keep = (d[:-1] >= BACKDROP_CLEARANCE) & (d[1:] >= BACKDROP_CLEARANCE)
+                parts.append((pos[keep], uv[keep], np.full(int(keep.sum()), LAYER["treeline"], float)))
+            j = jb
+        return _concat(parts)
 
     def _roadside(self, rng: np.random.Generator, j0: int, j1: int, side: int) -> list[Quads]:
         """Buildings, poles, signs, trees and parked cars on one side (+1 right, -1 left)."""
