@@ -1,36 +1,39 @@
-"""Realism of synthetic KITTI: the plain VO on real KITTI frames against synthetic ones (prints only).
+"""Realism of synthetic KITTI: the default VO's per-frame errors on real frames against synthetic ones.
 
 Usage::
 
-    PYTHONPATH=src python benchmarks/realism.py [--seeds 0 1 2] [--nuisances default]
-        [--long 07:0:200] [--worst N]
+    PYTHONPATH=src python benchmarks/realism.py [--real ROOT:SEQ:A:B ...] [--seeds 0 1 2]
+        [--nuisances default] [--long SEQ:A:B ...] [--long-seed 0] [--worst N] [--json FILE]
 
-Sources: the real KITTI frames of ``../shared/kitti/real_snippet`` (sequence 06,
-frames 0-50), synthetic frames rendered along the same stretch of the real
-trajectory 06 (one row per world seed), and longer synthetic stretches
-(``SEQ:A:B``, e.g. with turns) for the error distribution.  Synthetic frames are
-streamed (``render_sequence``), nothing is written.  The VO is the default
-``MonocularVO`` with the nominal calibration (for synthetic frames: the one
-``vodrnn synth`` would write to calib.txt, not the true rendering camera).
+Comparisons (``--real``, default the shared snippet ``../shared/kitti/real_snippet`` 06
+frames 12-50): the VO runs on the real frames A..B-1 of a KITTI-layout dataset (ROOT holds
+``sequences/SEQ`` and ``poses/SEQ.txt``), and on synthetic frames rendered along the same
+frames of the shipped trajectory SEQ, one row per world seed, with the real figure, the
+synthetic one and their ratio (bias: the difference) side by side.  Long stretches
+(``--long``, synthetic only) give the distribution of the per-frame error: frames above
+0.1, 0.2, 0.5 and 1 deg, and the worst frames.  Synthetic frames are streamed
+(``render_sequence``), nothing is written.  The VO is the default ``MonocularVO`` with
+the nominal calibration (for synthetic frames: the one ``vodrnn synth`` would write to
+calib.txt, not the true rendering camera); the synthetic ground truth is the one the
+stream yields (with the GPS/IMU noise of the nuisances).
 
-Columns (per-frame figures are over the pairs (k-1, k)):
+Figures (per pair (k-1, k), k = A+1..B-1):
 
-- rot err med/p90/max: angle of ``R_gt_rel^T R_vo_rel`` [deg];
-- yaw/pitch/roll bias: mean signed error per frame, components of the rotation
-  vector of ``R_gt_rel^T R_vo_rel`` about the camera y (down), x (right) and z
-  (forward) axes [deg/frame]; sd y/p/r: their standard deviations [deg];
-- FAST: corners FAST finds at the VO's threshold before bucketing (the VO keeps at most
-  ``n_features`` of them, so its keypoint count alone says little); kp, match, inl%:
-  keypoints in frame k, matches, inliers / matches (means);
-- motion: median over frames of the median displacement of the matched features [px];
-- rotRMSE, trRMSE: the integrated trajectory with ground-truth scale, started at
-  the ground-truth first pose, against ground truth (no alignment) [deg, m].
+- med, p90, max: angle of ``R_gt_rel^T R_vo_rel`` [deg];
+- yaw, pitch, roll: mean signed error, components of the rotation vector of
+  ``R_gt_rel^T R_vo_rel`` about the camera y (down), x (right) and z (forward) axes
+  [deg/frame]; sd_*: their standard deviations [deg];
+- fast, match, inl, motion: FAST corners at the VO's threshold, matches, inliers / matches,
+  median over frames of the matches' median displacement [px];
+- rot_rmse, tr_rmse: the trajectory integrated with ground-truth scale from the
+  ground-truth first pose, against ground truth (no alignment) [deg, m].
+
+Targets of issue 11 (flagged in the ``targets`` column of each comparison): median and p90
+within a factor 1.3 of real, max within a factor 2, each axis's bias within 0.005 deg/frame.
 """
 
 from __future__ import annotations
 
-import argparse
-import os
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -38,6 +41,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from _harness import Bench
 from numpy.typing import NDArray
 
 from vodrnn.datasets.kitti import Calibration, Sequence, kitti_camera
@@ -48,11 +52,11 @@ from vodrnn.vo.pipeline import MonocularVO
 # repo/../shared (a worktree at work/wt/NAME finds it one level further up)
 SNIPPET = next((p / "shared" / "kitti" / "real_snippet" for p in Path(__file__).resolve().parents[1:4]
                 if (p / "shared" / "kitti" / "real_snippet").is_dir()), Path("../shared/kitti/real_snippet"))
-
 #: In the real ground truth of 06 the first 12 relative rotations are identical (-0.039 deg yaw
-#: each: the pose at the start is interpolated, not measured); the VO's yaw "errors" there
-#: (up to 0.14 deg) are ground-truth errors, so the real rows are also given from frame 12 on.
-FIRST_MOVING_GT = 12
+#: each: the pose at the start is interpolated, not measured), so the shared comparison starts at 12.
+DEFAULT_REAL = f"{SNIPPET}:06:12:51"
+AXES = {"yaw": 1, "pitch": 0, "roll": 2}     # camera axis of each angle
+THRESHOLDS_DEG = (0.1, 0.2, 0.5, 1.0)
 
 
 @dataclass
@@ -62,7 +66,6 @@ class Run:
     rot_err_deg: NDArray[np.float64]     # (M,)
     signed_err_deg: NDArray[np.float64]  # (M, 3) rotation vector of R_gt^T R_vo, camera axes x, y, z
     n_corners: NDArray[np.float64]
-    n_keypoints: NDArray[np.float64]
     n_matches: NDArray[np.float64]
     n_inliers: NDArray[np.float64]
     motion_px: NDArray[np.float64]
@@ -70,10 +73,24 @@ class Run:
     trans_rmse_m: float
     frames: NDArray[np.int64]            # frame index k of each pair
 
+    def figures(self) -> dict[str, float]:
+        e, s = self.rot_err_deg, self.signed_err_deg
+        out = {"med": float(np.median(e)), "p90": float(np.percentile(e, 90)), "max": float(e.max())}
+        out |= {name: float(s[:, ax].mean()) for name, ax in AXES.items()}
+        out |= {f"sd_{name}": float(s[:, ax].std()) for name, ax in AXES.items()}
+        out |= {"fast": float(self.n_corners.mean()), "match": float(self.n_matches.mean()),
+                "inl": float(np.sum(self.n_inliers) / max(np.sum(self.n_matches), 1)),
+                "motion": float(np.median(self.motion_px)), "rot_rmse": self.rot_rmse_deg,
+                "tr_rmse": self.trans_rmse_m}
+        return out
 
-def run_vo(images: Iterable[NDArray[np.uint8]], poses: NDArray[np.float64], calibration: Calibration,
-           first_frame: int) -> Run:
-    """Run the default VO over ``images`` (whose ground truth is ``poses`` (N, 4, 4)) and measure it."""
+
+def run_vo(images: Iterable[NDArray[np.uint8]], poses: NDArray[np.float64] | list[NDArray[np.float64]],
+           calibration: Calibration, first_frame: int) -> Run:
+    """Run the default VO over ``images`` and measure it against ``poses`` (N, 4, 4) T_wc.
+
+    ``poses`` may be a list that the image iterator fills as it goes (a rendered stream).
+    """
     vo = MonocularVO(calibration)
     track = vo.tracker.process
     motions: list[float] = []
@@ -91,6 +108,7 @@ def run_vo(images: Iterable[NDArray[np.uint8]], poses: NDArray[np.float64], cali
 
     vo.tracker.process = process
     results = [r for r in (vo.step(im) for im in images) if r is not None]
+    poses = np.asarray(poses)
     rel = relative_poses(poses)
     R_vo = rotvec_to_matrix(np.array([r.rotvec for r in results]))
     err = np.swapaxes(rel[:, :3, :3], 1, 2) @ R_vo
@@ -100,7 +118,6 @@ def run_vo(images: Iterable[NDArray[np.uint8]], poses: NDArray[np.float64], cali
     pos = np.linalg.norm(poses[:, :3, 3] - est[:, :3, 3], axis=1)
     return Run(rot_err_deg=np.degrees(rotation_angle(err)), signed_err_deg=np.degrees(matrix_to_rotvec(err)),
                n_corners=np.array(corners[-len(results):], float),
-               n_keypoints=np.array([r.n_keypoints for r in results], float),
                n_matches=np.array([r.n_matches for r in results], float),
                n_inliers=np.array([r.n_inliers for r in results], float),
                motion_px=np.array(motions[-len(results):]),
@@ -108,26 +125,52 @@ def run_vo(images: Iterable[NDArray[np.uint8]], poses: NDArray[np.float64], cali
                frames=first_frame + 1 + np.arange(len(results)))
 
 
-HEADER = (f"{'source':24s} {'rot err med':>11s} {'p90':>6s} {'max':>6s}  {'yaw':>7s} {'pitch':>7s} "
-          f"{'roll':>7s}  {'sd y/p/r':>17s}  {'FAST':>5s} {'kp':>5s} {'match':>5s} {'inl%':>5s} {'motion':>6s}  {'rotRMSE':>7s} {'trRMSE':>6s}")
-
-
-def row(label: str, r: Run) -> str:
-    e = r.rot_err_deg
-    bias, sd = r.signed_err_deg.mean(axis=0), r.signed_err_deg.std(axis=0)
-    inl = 100 * np.sum(r.n_inliers) / max(np.sum(r.n_matches), 1)
-    return (f"{label:24s} {np.median(e):11.3f} {np.percentile(e, 90):6.3f} {e.max():6.3f}  "
-            f"{bias[1]:+7.4f} {bias[0]:+7.4f} {bias[2]:+7.4f}  {sd[1]:.3f}/{sd[0]:.3f}/{sd[2]:.3f}  "
-            f"{r.n_corners.mean():5.0f} {r.n_keypoints.mean():5.0f} "
-            f"{r.n_matches.mean():5.0f} {inl:5.1f} {np.median(r.motion_px):6.1f}  "
-            f"{r.rot_rmse_deg:7.3f} {r.trans_rmse_m:6.3f}")
+def real(root: Path, seq_id: str, frames: range) -> Run:
+    seq = Sequence(root, seq_id)
+    if seq.poses is None:
+        raise SystemExit(f"{root}/poses/{seq_id}.txt: ground truth not found")
+    return run_vo((seq.image(i) for i in frames), seq.poses[frames.start:frames.stop], seq.calibration,
+                  frames.start)
 
 
 def synthetic(seq: str, frames: range, nuisances, seed: int) -> Run:
-    T = load_kitti_trajectory(seq)
+    """The VO on synthetic frames rendered along ``frames`` of the shipped trajectory ``seq`` (streamed)."""
     cal, size = kitti_camera(seq)
-    stream = list(render_sequence(T, cal, size, nuisances, seed=seed, frames=frames))
-    return run_vo((im for im, _ in stream), np.array([p for _, p in stream]), cal, frames.start)
+    poses: list[NDArray[np.float64]] = []
+
+    def images():
+        for image, pose in render_sequence(load_kitti_trajectory(seq), cal, size, nuisances, seed=seed,
+                                           frames=frames):
+            poses.append(pose)
+            yield image
+
+    return run_vo(images(), poses, cal, frames.start)
+
+
+def compare(real_fig: dict[str, float], synth_fig: dict[str, float]) -> dict[str, object]:
+    """Real, synthetic and ratio (bias: difference) of each figure, and the issue-11 target flags."""
+    out: dict[str, object] = {}
+    for key in ("med", "p90", "max"):
+        out |= {f"{key}_real": real_fig[key], f"{key}_syn": synth_fig[key],
+                f"{key}_ratio": synth_fig[key] / max(real_fig[key], 1e-12)}
+    for key in AXES:
+        out |= {f"{key}_real": real_fig[key], f"{key}_syn": synth_fig[key],
+                f"{key}_diff": synth_fig[key] - real_fig[key]}
+    missed = [k for k in ("med", "p90") if not 1 / 1.3 <= out[f"{k}_ratio"] <= 1.3]
+    missed += ["max"] if not 0.5 <= out["max_ratio"] <= 2.0 else []
+    missed += [k for k in AXES if abs(out[f"{k}_diff"]) > 0.005]
+    out["targets"] = "met" if not missed else "missed:" + ",".join(missed)
+    return out
+
+
+def distribution(r: Run) -> dict[str, object]:
+    """Counts of frames above each threshold, and the worst frame."""
+    e = r.rot_err_deg
+    out: dict[str, object] = {"frames": len(e)}
+    out |= {f"above_{t:g}": int(np.sum(e > t)) for t in THRESHOLDS_DEG}
+    worst = int(np.argmax(e))
+    out |= {"worst_deg": float(e[worst]), "worst_frame": int(r.frames[worst])}
+    return out
 
 
 def parse_stretch(text: str) -> tuple[str, range]:
@@ -135,40 +178,48 @@ def parse_stretch(text: str) -> tuple[str, range]:
     return seq, range(int(a), int(b))
 
 
+def parse_real(text: str) -> tuple[Path, str, range]:
+    root, rest = text.rsplit(":", 3)[0], text.rsplit(":", 3)[1:]
+    seq, frames = parse_stretch(":".join(rest))
+    return Path(root), seq, frames
+
+
+def worst_list(r: Run, n: int) -> str:
+    return ", ".join(f"{r.frames[i]} ({r.rot_err_deg[i]:.2f} deg, {r.n_inliers[i]:.0f}/{r.n_matches[i]:.0f})"
+                     for i in np.argsort(r.rot_err_deg)[::-1][:n])
+
+
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--seeds", type=int, nargs="*", default=[0, 1, 2],
-                        help="world seeds of the synthetic 06 0:51 rows")
-    parser.add_argument("--nuisances", default="default", help="default, none or a TOML file")
-    parser.add_argument("--long", nargs="*", default=["07:0:200"], help="longer synthetic stretches SEQ:A:B")
-    parser.add_argument("--long-seed", type=int, default=0)
-    parser.add_argument("--worst", type=int, default=0, help="list the N worst synthetic frames of each source")
-    parser.add_argument("--no-real", action="store_true", help="skip the real snippet")
-    args = parser.parse_args()
+    bench = Bench("realism", __doc__)
+    p = bench.parser
+    p.add_argument("--real", nargs="*", default=[DEFAULT_REAL], metavar="ROOT:SEQ:A:B",
+                   help="real KITTI-layout stretches to compare with (default: the shared snippet 06 12:51)")
+    p.add_argument("--seeds", type=int, nargs="*", default=[0, 1, 2], help="world seeds of the comparisons")
+    p.add_argument("--nuisances", default="default", help="default, none or a TOML file")
+    p.add_argument("--long", nargs="*", default=[], metavar="SEQ:A:B", help="synthetic-only stretches")
+    p.add_argument("--long-seed", type=int, default=0)
+    p.add_argument("--worst", type=int, default=5, help="list the N worst frames of each synthetic run")
+    args = bench.parse()
     nz = load_nuisances(args.nuisances)
-    print(f"nuisances {args.nuisances}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
-    print(HEADER, flush=True)
-    t0 = time.perf_counter()
-    if not args.no_real:
-        seq = Sequence(SNIPPET, "06")
-        for a in (0, FIRST_MOVING_GT):
-            real = run_vo((seq.image(i) for i in range(a, len(seq))), seq.poses[a:], seq.calibration, a)
-            print(row(f"real 06 {a}:{len(seq)}", real), flush=True)
-    runs: list[tuple[str, Run]] = []
-    for s in args.seeds:
-        runs.append((f"synth 06 0:51 seed {s}", synthetic("06", range(0, 51), nz, s)))
-        print(row(*runs[-1]), flush=True)
+    t0 = time.process_time()
+    for text in args.real:
+        root, seq_id, frames = parse_real(text)
+        real_fig = real(root, seq_id, frames).figures()
+        bench.record(f"real {seq_id} {frames.start}:{frames.stop}", real_fig)
+        for seed in args.seeds:
+            run = synthetic(seq_id, frames, nz, seed)
+            bench.record(f"synth {seq_id} {frames.start}:{frames.stop} seed {seed}", run.figures())
+            bench.record(f"compare {seq_id} {frames.start}:{frames.stop} seed {seed}", compare(real_fig, run.figures()))
+            print(f"  worst: {worst_list(run, args.worst)}", flush=True)
     for text in args.long:
         seq_id, frames = parse_stretch(text)
-        runs.append((f"synth {seq_id} {frames.start}:{frames.stop} seed {args.long_seed}",
-                     synthetic(seq_id, frames, nz, args.long_seed)))
-        print(row(*runs[-1]), flush=True)
-    for label, r in runs if args.worst else ():
-        worst = np.argsort(r.rot_err_deg)[::-1][:args.worst]
-        print(f"worst frames of {label}: " + ", ".join(
-            f"{r.frames[i]} ({r.rot_err_deg[i]:.2f} deg, {r.n_inliers[i]:.0f}/{r.n_matches[i]:.0f})"
-            for i in worst))
-    print(f"({time.perf_counter() - t0:.0f} s)")
+        run = synthetic(seq_id, frames, nz, args.long_seed)
+        fig = run.figures()
+        bench.record(f"long {seq_id} {frames.start}:{frames.stop} seed {args.long_seed}",
+                     {**distribution(run), **{k: fig[k] for k in ("med", "p90", "max", *AXES)}})
+        print(f"  worst: {worst_list(run, args.worst)}", flush=True)
+    bench.record("cpu", {"seconds": time.process_time() - t0})
+    bench.finish()
 
 
 if __name__ == "__main__":

@@ -23,6 +23,15 @@ with its physical cause:
   it at 0; it is there for misty variants.
 - ``moving_cars_per_km``: oncoming vehicles, the independently moving objects that
   create wrong associations (outliers) for the essential-matrix estimate.
+- ``gt_rotation_noise_deg``: KITTI's ground truth is not the true pose but what its
+  GPS/IMU unit (OXTS RT3003) measured: each pose's orientation carries its own small
+  error, white from frame to frame, about the camera x, y, z axes (pitch, yaw, roll)
+  [deg, 1 sigma].  The renderer uses the true poses; the poses the stream yields and
+  the writer writes carry this error, so a VO's per-frame error against "ground
+  truth" shows it as real KITTI does.  Measured on the real snippet (06, frames
+  12-50): the real per-frame roll error alternates in sign (lag-1 autocorrelation
+  -0.61, -0.5 for white pose noise) with sd 0.013 deg = sqrt(2) x 0.009 deg; pitch
+  (sd 0.014 deg, lag-1 -0.30) is half GT noise; yaw (lag-1 +0.08) shows none.
 
 ``DEFAULT`` is the realistic set (the parameters to tune against real KITTI once
 the VO exists); ``NONE`` is the ideal pinhole camera in a static world.
@@ -40,6 +49,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vodrnn.errors import InputError
+from vodrnn.geometry import rotvec_to_matrix
 
 
 @dataclass(frozen=True)
@@ -59,6 +69,7 @@ class Nuisances:
     vignetting: float = 0.0
     haze_distance_m: float = 0.0
     moving_cars_per_km: float = 0.0
+    gt_rotation_noise_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def true_intrinsics(self, K: NDArray[np.float64]) -> NDArray[np.float64]:
         """The rendering (true) camera matrix from the nominal ``K`` (3, 3) [px]."""
@@ -82,6 +93,17 @@ class Nuisances:
             x[k] = rho * x[k - 1] + eps[k]
         return np.exp(x)
 
+    def measured_poses(self, poses: NDArray[np.float64], seed: int) -> NDArray[np.float64]:
+        """The ground truth as the GPS/IMU unit reports it: ``poses`` (N, 4, 4) T_wc with each
+        orientation turned by its own white error (``gt_rotation_noise_deg``, camera axes)."""
+        sigma = np.radians(np.asarray(self.gt_rotation_noise_deg, dtype=np.float64))
+        if not np.any(sigma) or len(poses) == 0:
+            return np.array(poses, dtype=np.float64)
+        noise = np.random.default_rng([seed, 27182]).standard_normal((len(poses), 3)) * sigma
+        out = np.array(poses, dtype=np.float64)
+        out[:, :3, :3] = out[:, :3, :3] @ rotvec_to_matrix(noise)
+        return out
+
     def to_dict(self) -> dict[str, object]:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(self).items()}
 
@@ -104,6 +126,7 @@ DEFAULT = Nuisances(
     vignetting=0.25,
     haze_distance_m=0.0,
     moving_cars_per_km=12.0,
+    gt_rotation_noise_deg=(0.009, 0.002, 0.009),
 )
 
 PRESETS: dict[str, Nuisances] = {"default": DEFAULT, "none": NONE}

@@ -125,15 +125,18 @@ def render_sequence(poses: NDArray[np.float64], calibration: Calibration, image_
     Yields
     ------
     image : (h, w) uint8 grayscale.
-    T_wc : (4, 4) ground-truth pose re-based so that the first rendered frame is the identity.
+    T_wc : (4, 4) ground-truth pose re-based so that the first rendered frame is the identity:
+        the pose as KITTI's GPS/IMU would have measured it (``nuisances.gt_rotation_noise_deg``;
+        the images are rendered from the true poses).
     """
     frames = range(len(poses)) if frames is None else frames
     if len(frames) == 0:
         return
-    origin_inv = inverse_pose(poses[frames[0]])
+    measured = nuisances.measured_poses(poses, seed)
+    origin_inv = inverse_pose(measured[frames[0]])
     with StreetRenderer(poses, calibration, image_size, nuisances, seed) as street:
         for i, k in enumerate(frames):
             image = street.frame(k)
-            yield image, origin_inv @ poses[k]
+            yield image, origin_inv @ measured[k]
             if progress is not None:
                 progress(i + 1, len(frames))
