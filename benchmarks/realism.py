@@ -19,7 +19,12 @@ stream yields (with the GPS/IMU noise of the nuisances).
 
 Figures (per pair (k-1, k), k = A+1..B-1):
 
-- med, p90, max: angle of ``R_gt_rel^T R_vo_rel`` [deg];
+- med, p90, max: angle of ``R_gt_rel^T R_vo_rel`` [deg], as the norm of its rotation vector.
+  (Not the devkit's ``acos((trace - 1) / 2)``: KITTI's poses files hold 7 significant
+  digits, so a real ground-truth rotation is orthonormal only to ~1e-7, and near zero the
+  trace formula turns that into up to ~0.03 deg of error that is not the VO's: on the
+  shared 06 frames 12-50 it made the real median 0.022 deg instead of 0.015.  The
+  streamed synthetic poses are exact, so the trace formula compared unlike with unlike.);
 - yaw, pitch, roll: mean signed error, components of the rotation vector of
   ``R_gt_rel^T R_vo_rel`` about the camera y (down), x (right) and z (forward) axes
   [deg/frame]; sd_*: their standard deviations [deg];
@@ -116,7 +121,8 @@ def run_vo(images: Iterable[NDArray[np.uint8]], poses: NDArray[np.float64] | lis
                     np.linalg.norm(rel[:, :3, 3], axis=1), poses[0])
     ang = np.degrees(rotation_angle(np.swapaxes(poses[:, :3, :3], 1, 2) @ est[:, :3, :3]))
     pos = np.linalg.norm(poses[:, :3, 3] - est[:, :3, 3], axis=1)
-    return Run(rot_err_deg=np.degrees(rotation_angle(err)), signed_err_deg=np.degrees(matrix_to_rotvec(err)),
+    signed = np.degrees(matrix_to_rotvec(err))
+    return Run(rot_err_deg=np.linalg.norm(signed, axis=1), signed_err_deg=signed,
                n_corners=np.array(corners[-len(results):], float),
                n_matches=np.array([r.n_matches for r in results], float),
                n_inliers=np.array([r.n_inliers for r in results], float),

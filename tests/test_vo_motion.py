@@ -6,7 +6,8 @@ import pytest
 
 from vodrnn.geometry import make_pose, matrix_to_rotvec, rotvec_to_matrix
 from vodrnn.vo.config import VOConfig
-from vodrnn.vo.motion import estimate_motion, motion_moments, rotation_only, usac_params
+from vodrnn.vo.motion import (estimate_motion, motion_moments, refine_from_prior, rotation_explains_better,
+                              rotation_only, sampson_px, usac_params)
 
 K = np.array([[707.0912, 0.0, 601.8873], [0.0, 707.0912, 183.1104], [0.0, 0.0, 1.0]])
 
@@ -111,3 +112,40 @@ def test_rotation_only_recovers_a_pure_rotation_and_measures_parallax():
     assert parallax < 1e-6
     p0, p1, _ = synthetic_pair(np.array([0.01, -0.03, 0.005]), np.array([0.0, 0.0, 1.0]))
     assert rotation_only(p0, p1, K)[1] > 3.0  # driving 1 m leaves parallax
+
+
+def test_sampson_distance_is_zero_for_the_true_motion_and_grows_with_noise():
+    p0, p1, T = synthetic_pair(np.array([0.0, 0.02, 0.0]), np.array([0.1, 0.0, 1.0]))
+    est = estimate_motion(p0, p1, K, usac_params(VOConfig()))
+    assert np.median(sampson_px(p0, p1, K, est)) < 1e-3
+    q0, q1, _ = synthetic_pair(np.array([0.0, 0.02, 0.0]), np.array([0.1, 0.0, 1.0]), noise=0.5)
+    assert 0.1 < np.median(sampson_px(q0, q1, K, est)) < 1.0
+
+
+def test_model_selection_prefers_rotation_only_when_nothing_moves_the_points_but_the_turn():
+    cfg = usac_params(VOConfig())
+    # Turning on the spot (1 cm of translation): the rotation explains the matches at noise level.
+    p0, p1, _ = synthetic_pair(np.array([0.0, 0.03, 0.0]), np.array([0.0, 0.0, 0.01]), noise=0.3)
+    est = estimate_motion(p0, p1, K, cfg)
+    assert rotation_explains_better(p0, p1, K, est, rotation_only(p0, p1, K)[0])
+    # Driving 1 m with distant points (20-200 m): a few px of parallax, far above the 0.3 px noise;
+    # the rotation-only fit absorbs part of the translation, the essential matrix is the model.
+    rng = np.random.default_rng(3)
+    X = np.c_[rng.uniform(-40, 40, 600), rng.uniform(-8, 1.5, 600), rng.uniform(20, 200, 600)]
+    T_rel = make_pose(rotvec_to_matrix([0.0, 0.045, 0.0]), [0.15, 0.0, 1.0])
+    T_inv = np.linalg.inv(T_rel)
+    q0 = project(X) + rng.normal(0, 0.3, (600, 2))
+    q1 = project(X @ T_inv[:3, :3].T + T_inv[:3, 3]) + rng.normal(0, 0.3, (600, 2))
+    est = estimate_motion(q0, q1, K, cfg)
+    assert not rotation_explains_better(q0, q1, K, est, rotation_only(q0, q1, K)[0])
+
+
+def test_refit_from_a_prior_recovers_the_motion_from_a_wrong_start():
+    xi, t = np.array([0.002, 0.05, 0.001]), np.array([0.1, 0.0, 0.5])
+    p0, p1, T = synthetic_pair(xi, t, noise=0.3)
+    wrong_dir = np.array([0.6, 0.0, 0.8])  # 37 deg off the true direction
+    est = refine_from_prior(p0, p1, K, rotvec_to_matrix(xi + [0.0, 0.01, 0.0]), wrong_dir, 0.5)
+    assert np.degrees(np.linalg.norm(matrix_to_rotvec(est.R_rel.T @ T[:3, :3]))) < 0.05
+    true_dir = T[:3, :3].T @ t / np.linalg.norm(t)  # displacement seen in camera k
+    assert np.degrees(np.arccos(est.direction @ true_dir)) < 2.0
+    assert est.inliers.mean() > 0.9

@@ -148,3 +148,15 @@ def test_a_jump_of_the_turn_rate_is_replaced_by_the_fallback(seq):
     r2_relaxed = relaxed.step(jumped)
     assert r2_relaxed.status == FrameStatus.OK
     assert np.degrees(np.linalg.norm(r2_relaxed.rotvec - r1.rotvec)) > 3.0
+
+
+def test_a_jump_of_the_translation_direction_is_refitted_or_falls_back(seq):
+    """With no direction change allowed every estimate after the second is refitted from the previous
+    increment, and, as the refit still turns its direction a little, replaced by the fallback."""
+    vo = MonocularVO(seq.calibration, VOConfig(max_direction_change_deg=0.0))
+    results = [vo.step(seq.image(i)) for i in range(4)][1:]
+    assert results[0].status == FrameStatus.OK
+    assert [r.status for r in results[1:]] == [FrameStatus.FALLBACK] * 2
+    assert np.array_equal(results[2].rotvec, results[0].rotvec)
+    relaxed = MonocularVO(seq.calibration, VOConfig())
+    assert all(r.status == FrameStatus.OK for r in [relaxed.step(seq.image(i)) for i in range(4)][1:])

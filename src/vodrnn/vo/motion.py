@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from vodrnn.vo.config import VOConfig
@@ -123,6 +124,18 @@ def rotation_only(prev: NDArray, cur: NDArray, K: NDArray[np.float64]) -> tuple[
     return R.T, float(np.median(residual))
 
 
+def _sampson_signed(p0: NDArray[np.float64], p1: NDArray[np.float64], K: NDArray[np.float64],
+                    R: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Signed Sampson distance [px] of matches to F = K^-T [t]x R K^-1 (x_k = R x_{k-1} + t)."""
+    tx = np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]])
+    Kinv = np.linalg.inv(K)
+    F = Kinv.T @ tx @ R @ Kinv
+    x0, x1 = np.c_[p0, np.ones(len(p0))], np.c_[p1, np.ones(len(p1))]
+    Fx0, Ftx1 = x0 @ F.T, x1 @ F
+    den = Fx0[:, 0] ** 2 + Fx0[:, 1] ** 2 + Ftx1[:, 0] ** 2 + Ftx1[:, 1] ** 2
+    return np.sum(x1 * Fx0, axis=1) / np.sqrt(np.maximum(den, 1e-300))
+
+
 def sampson_px(prev: NDArray, cur: NDArray, K: NDArray[np.float64], estimate: MotionEstimate
                ) -> NDArray[np.float64]:
     """Sampson distance [px] of each match (M,) to the epipolar geometry of ``estimate``.
@@ -130,16 +143,44 @@ def sampson_px(prev: NDArray, cur: NDArray, K: NDArray[np.float64], estimate: Mo
     The first-order distance of the match (in the joint 4-D space of both images) to
     the variety x_k^T F x_{k-1} = 0, F = K^-T [t]x R K^-1 with x_k = R x_{k-1} + t.
     """
-    R, t = estimate.R_rel.T, -estimate.direction
-    tx = np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]])
-    Kinv = np.linalg.inv(K)
-    F = Kinv.T @ tx @ R @ Kinv
-    x0 = np.c_[np.asarray(prev, dtype=np.float64), np.ones(len(prev))]
-    x1 = np.c_[np.asarray(cur, dtype=np.float64), np.ones(len(cur))]
-    Fx0, Ftx1 = x0 @ F.T, x1 @ F
-    num = np.sum(x1 * Fx0, axis=1)
-    den = Fx0[:, 0] ** 2 + Fx0[:, 1] ** 2 + Ftx1[:, 0] ** 2 + Ftx1[:, 1] ** 2
-    return np.abs(num) / np.sqrt(np.maximum(den, 1e-300))
+    return np.abs(_sampson_signed(np.asarray(prev, np.float64), np.asarray(cur, np.float64), K,
+                                  estimate.R_rel.T, -estimate.direction))
+
+
+def refine_from_prior(prev: NDArray, cur: NDArray, K: NDArray[np.float64], R_rel0: NDArray[np.float64],
+                      direction0: NDArray[np.float64], threshold_px: float) -> MotionEstimate:
+    """Relative motion fitted to all matches by local optimisation from a motion prior.
+
+    Where distant features dominate, MSAC can settle on the wrong side of the
+    rotation-translation (bas-relief) ambiguity: a turn traded for a sideways
+    translation that fits the distant cluster within the threshold and rejects the
+    near features, which carry the translation.  Started from the prior (the
+    previous increment ``R_rel0`` and direction ``direction0``, camera k), a robust
+    least-squares fit of the Sampson distances (Cauchy loss, scale ``threshold_px``)
+    of every match stays in the basin of the true motion.
+
+    Returns
+    -------
+    The refined estimate; inliers are the matches within 2 ``threshold_px``.
+    """
+    p0, p1 = np.asarray(prev, np.float64), np.asarray(cur, np.float64)
+    t0 = -np.asarray(direction0, dtype=np.float64)
+    t0 = t0 / np.linalg.norm(t0)
+    e1 = np.cross(t0, [0.0, 1.0, 0.0] if abs(t0[1]) < 0.9 else [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(t0, e1)
+    w0 = Rotation.from_matrix(R_rel0.T).as_rotvec()
+
+    def unpack(x):
+        t = t0 + x[3] * e1 + x[4] * e2
+        return Rotation.from_rotvec(x[:3]).as_matrix(), t / np.linalg.norm(t)
+
+    def residuals(x):
+        return _sampson_signed(p0, p1, K, *unpack(x))
+
+    fit = least_squares(residuals, np.r_[w0, 0.0, 0.0], loss="cauchy", f_scale=threshold_px, x_scale=1e-2)
+    R, t = unpack(fit.x)
+    return MotionEstimate(R_rel=R.T.copy(), direction=-t, inliers=np.abs(fit.fun) < 2 * threshold_px)
 
 
 def rotation_explains_better(prev: NDArray, cur: NDArray, K: NDArray[np.float64], estimate: MotionEstimate,

@@ -24,7 +24,12 @@ Hard frames never stop the pipeline.  Checks, in order:
    DEGENERATE with the pure-rotation fit and the previous direction (the symptom of
    a wrong decomposition; where the parallax is still far above the matching noise,
    e.g. distant features in a turn, the essential matrix is kept);
-6. an increment (from any check above but the first) that differs from the
+6. an accepted estimate whose translation direction turns by more than
+   ``max_direction_change_deg`` from the previous one (MSAC on the wrong side of the
+   rotation-translation ambiguity, when distant features dominate): refitted to all
+   matches from the previous increment (:func:`~vodrnn.vo.motion.refine_from_prior`),
+   FALLBACK if the refit turns as far;
+7. an increment (from any check above but the first) that differs from the
    previous one by more than ``max_rotation_change_deg``: FALLBACK, the previous
    increment is repeated.  A car cannot change its turn rate that fast: the
    frame-to-frame change of the KITTI ground-truth increments (00-10, 10 Hz) is at
@@ -49,18 +54,23 @@ from numpy.typing import NDArray
 
 from vodrnn import __version__
 from vodrnn.datasets.kitti import Calibration, Sequence
-from vodrnn.geometry import matrix_to_rotvec, rotation_angle
+from vodrnn.geometry import matrix_to_rotvec, rotation_angle, rotvec_to_matrix
 from vodrnn.vo.config import VOConfig
 from vodrnn.vo.features import make_tracker
 from vodrnn.vo.log import FrameStatus, VOLog
-from vodrnn.vo.motion import (estimate_motion, motion_moments, rotation_explains_better, rotation_only,
-                             usac_params)
+from vodrnn.vo.motion import (estimate_motion, motion_moments, refine_from_prior, rotation_explains_better,
+                             rotation_only, usac_params)
 from vodrnn.vo.scale import ConstantScale, GroundTruthScale, ScaleProvider
 
 #: Pipeline stages timed per frame (columns of VOLog.time_ms); "read" is image decoding in run().
 STAGES = ("read", "detect", "match", "motion")
 
 ProgressCallback = Callable[[int, int], None]
+
+
+def _angle_deg(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
+    """Angle between two unit vectors [deg]."""
+    return float(np.degrees(np.arccos(np.clip(np.dot(a, b), -1.0, 1.0))))
 
 
 @dataclass(frozen=True)
@@ -137,7 +147,7 @@ class MonocularVO:
 
     def _estimate(self, prev: NDArray[np.float32], cur: NDArray[np.float32]
                   ) -> tuple[FrameStatus, NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_] | None]:
-        """Checks 1-5 of the module docstring."""
+        """Checks 1-6 of the module docstring."""
         c = self.config
         fallback = (self._last_rotvec, self._last_direction, None)
         if len(prev) < c.min_matches:
@@ -156,6 +166,11 @@ class MonocularVO:
             if disagreement > c.max_rotation_disagreement_deg and rotation_explains_better(
                     prev, cur, self.calibration.K, est, R_rot):
                 return FrameStatus.DEGENERATE, matrix_to_rotvec(R_rot), self._last_direction, None
+        if np.any(self._last_direction) and _angle_deg(est.direction, self._last_direction) > c.max_direction_change_deg:
+            est = refine_from_prior(prev, cur, self.calibration.K, rotvec_to_matrix(self._last_rotvec),
+                                    self._last_direction, c.ransac_threshold)
+            if _angle_deg(est.direction, self._last_direction) > c.max_direction_change_deg:
+                return FrameStatus.FALLBACK, *fallback
         return FrameStatus.OK, matrix_to_rotvec(est.R_rel), est.direction, est.inliers
 
     def run(self, sequence: Sequence, progress: ProgressCallback | None = None,
