@@ -3,7 +3,8 @@
 Usage::
 
     PYTHONPATH=src python benchmarks/realism.py [--real ROOT:SEQ:A:B ...] [--seeds 0 1 2]
-        [--nuisances default] [--long SEQ:A:B ...] [--long-seed 0] [--worst N] [--json FILE]
+        [--nuisances default] [--long SEQ:A:B ...] [--long-seed 0] [--progress] [--worst N]
+        [--json FILE]
 
 Comparisons (``--real``, default the shared snippet ``../shared/kitti/real_snippet`` 06
 frames 12-50): the VO runs on the real frames A..B-1 of a KITTI-layout dataset (ROOT holds
@@ -39,6 +40,8 @@ within a factor 1.3 of real, max within a factor 2, each axis's bias within 0.00
 
 from __future__ import annotations
 
+import os
+import sys
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -139,14 +142,25 @@ def real(root: Path, seq_id: str, frames: range) -> Run:
                   frames.start)
 
 
-def synthetic(seq: str, frames: range, nuisances, seed: int) -> Run:
+def progress_log(label: str, every: int = 250):
+    """A ``progress(done, total)`` callback that logs to stderr every ``every`` frames (long runs)."""
+    t0 = time.time()
+
+    def progress(done: int, total: int) -> None:
+        if done % every == 0 or done == total:
+            print(f"[{time.strftime('%H:%M:%S')}] {label}: {done}/{total} frames, {time.time() - t0:.0f} s, "
+                  f"load {os.getloadavg()[0]:.1f}", file=sys.stderr, flush=True)
+    return progress
+
+
+def synthetic(seq: str, frames: range, nuisances, seed: int, progress=None) -> Run:
     """The VO on synthetic frames rendered along ``frames`` of the shipped trajectory ``seq`` (streamed)."""
     cal, size = kitti_camera(seq)
     poses: list[NDArray[np.float64]] = []
 
     def images():
         for image, pose in render_sequence(load_kitti_trajectory(seq), cal, size, nuisances, seed=seed,
-                                           frames=frames):
+                                           frames=frames, progress=progress):
             poses.append(pose)
             yield image
 
@@ -204,6 +218,7 @@ def main() -> None:
     p.add_argument("--nuisances", default="default", help="default, none or a TOML file")
     p.add_argument("--long", nargs="*", default=[], metavar="SEQ:A:B", help="synthetic-only stretches")
     p.add_argument("--long-seed", type=int, default=0)
+    p.add_argument("--progress", action="store_true", help="log the progress of long stretches to stderr")
     p.add_argument("--worst", type=int, default=5, help="list the N worst frames of each synthetic run")
     args = bench.parse()
     nz = load_nuisances(args.nuisances)
@@ -219,7 +234,8 @@ def main() -> None:
             print(f"  worst: {worst_list(run, args.worst)}", flush=True)
     for text in args.long:
         seq_id, frames = parse_stretch(text)
-        run = synthetic(seq_id, frames, nz, args.long_seed)
+        label = f"{seq_id} {frames.start}:{frames.stop}"
+        run = synthetic(seq_id, frames, nz, args.long_seed, progress_log(label) if args.progress else None)
         fig = run.figures()
         bench.record(f"long {seq_id} {frames.start}:{frames.stop} seed {args.long_seed}",
                      {**distribution(run), **{k: fig[k] for k in ("med", "p90", "max", *AXES)}})
