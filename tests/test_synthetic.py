@@ -141,7 +141,8 @@ def test_written_sequence_reads_back_as_kitti(tmp_path: Path) -> None:
     assert set(seq.calibration.projections) == {"P0", "P1", "P2", "P3"}
     np.testing.assert_allclose(seq.times, [0.0, 0.1, 0.2, 0.3])
     np.testing.assert_allclose(seq.poses[0], np.eye(4), atol=1e-9)
-    np.testing.assert_allclose(seq.poses[3], np.linalg.inv(T[10]) @ T[13], atol=1e-6)
+    M = DEFAULT.measured_poses(T, seed=1)  # the ground truth as the GPS/IMU unit reports it
+    np.testing.assert_allclose(seq.poses[3], np.linalg.inv(M[10]) @ M[13], atol=1e-6)
     meta = json.loads((seq.path / "synth.json").read_text())
     assert meta["seed"] == 1 and meta["nuisances"]["radial_k1"] == DEFAULT.radial_k1
     assert meta["true_K"][0][0] == pytest.approx(cal.fx * DEFAULT.focal_scale)

@@ -121,10 +121,15 @@ void main() {
     vec3 dX = -vel - cross(omega, X);
     vec3 Xa = X - 0.5 * t_exp * dX, Xb = X + 0.5 * t_exp * dX;
     vec2 pa = Xa.xy / Xa.z * intr.xy + intr.zw, pb = Xb.xy / Xb.z * intr.xy + intr.zw;
-    // MAX_TAPS samples at the midpoints of equal parts of the path (a box filter over the exposure).
+    // Samples at the midpoints of equal parts of the path (a box filter over the exposure): one per
+    // half pixel of path, at most MAX_TAPS (most of a frame moves less than a pixel in 2 ms).
+    int taps = clamp(int(ceil(2.0 * distance(pa, pb))), 1, MAX_TAPS);
     float c = 0.0;
-    for (int i = 0; i < MAX_TAPS; i++) c += texture(scene, tc(mix(pa, pb, (float(i) + 0.5) / float(MAX_TAPS)))).r;
-    c /= float(MAX_TAPS);
+    for (int i = 0; i < MAX_TAPS; i++) {
+        if (i >= taps) break;
+        c += texture(scene, tc(mix(pa, pb, (float(i) + 0.5) / float(taps)))).r;
+    }
+    c /= float(taps);
 #else
     float c = texture(scene, tc(pu)).r;
 #endif

@@ -1,0 +1,62 @@
+"""Synthetic KITTI realism (issue 11): distant scenery, ground-truth noise of the GPS/IMU unit."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import cv2
+import numpy as np
+
+from vodrnn.datasets.kitti import kitti_camera
+from vodrnn.datasets.synthetic import DEFAULT, NONE, StreetRenderer, load_kitti_trajectory, render_sequence
+from vodrnn.datasets.synthetic.path import road_path
+from vodrnn.datasets.synthetic.textures import LAYER
+from vodrnn.datasets.synthetic.world import BACKDROP_CLEARANCE, World
+from vodrnn.geometry import matrix_to_rotvec
+
+SMALL = (400, 128)
+
+
+def test_tree_lines_stand_far_from_the_road_on_both_sides() -> None:
+    T = load_kitti_trajectory("01")  # opens with a long bend
+    path = road_path(T)
+    world = World(path, 0, 0.1 * np.arange(len(T)), 0.0)
+    sides = []
+    for index in range(0, 8):
+        opaque, _ = world.chunk_mesh(index)
+        tree = opaque[opaque[:, 5] == LAYER["treeline"], :3].astype(np.float64)
+        assert len(tree) > 0
+        d, _ = world._centre_tree.query(tree)
+        assert d.min() > BACKDROP_CLEARANCE - 1.0
+        j = np.clip(world._centre_tree.query(tree)[1], 0, len(path.centre) - 1)
+        sides.append(np.sign(np.sum((tree - path.centre[j]) * path.right[j], axis=1)))
+    sides = np.concatenate(sides)
+    assert np.mean(sides > 0) > 0.2 and np.mean(sides < 0) > 0.2
+
+
+def test_the_open_side_of_a_bend_has_features_up_to_the_horizon() -> None:
+    """KITTI 01 frame 16: before the tree lines the left two thirds were sky over bare verge."""
+    T = load_kitti_trajectory("01")
+    cal, size = kitti_camera("01")
+    fast = cv2.FastFeatureDetector_create(30)
+    with StreetRenderer(T, cal, size, NONE, seed=0) as street:
+        image = street.frame(16)
+    left = image[:, : size[0] // 2]
+    assert len(fast.detect(left)) > 100  # 19 without them
+
+
+def test_ground_truth_carries_the_gps_imu_noise_and_the_images_do_not() -> None:
+    T = load_kitti_trajectory("07")[:4000]
+    measured = DEFAULT.measured_poses(T, seed=0)
+    np.testing.assert_array_equal(measured[:, :3, 3], T[:, :3, 3])
+    err = np.degrees(matrix_to_rotvec(np.swapaxes(T[:, :3, :3], 1, 2) @ measured[:, :3, :3]))
+    np.testing.assert_allclose(err.std(axis=0), DEFAULT.gt_rotation_noise_deg, rtol=0.1)
+    assert np.all(np.abs(err.mean(axis=0)) < 0.001)
+    np.testing.assert_array_equal(DEFAULT.measured_poses(T[:10], seed=0), measured[:10])  # per frame, seeded
+    np.testing.assert_array_equal(NONE.measured_poses(T, seed=0), T)
+    exact = dataclasses.replace(DEFAULT, gt_rotation_noise_deg=(0.0, 0.0, 0.0))
+    cal = kitti_camera("07")[0]
+    noisy = list(render_sequence(T, cal, SMALL, DEFAULT, seed=1, frames=range(20, 22)))
+    clean = list(render_sequence(T, cal, SMALL, exact, seed=1, frames=range(20, 22)))
+    assert all(np.array_equal(a[0], b[0]) for a, b in zip(noisy, clean))
+    assert not np.allclose(noisy[1][1][:3, :3], clean[1][1][:3, :3], atol=1e-6)
