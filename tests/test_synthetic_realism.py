@@ -60,3 +60,17 @@ def test_ground_truth_carries_the_gps_imu_noise_and_the_images_do_not() -> None:
     clean = list(render_sequence(T, cal, SMALL, exact, seed=1, frames=range(20, 22)))
     assert all(np.array_equal(a[0], b[0]) for a, b in zip(noisy, clean))
     assert not np.allclose(noisy[1][1][:3, :3], clean[1][1][:3, :3], atol=1e-6)
+
+
+def test_frames_are_rendered_from_a_drivable_path_where_the_gps_altitude_jumps() -> None:
+    from vodrnn.datasets.synthetic.trajectories import drivable_poses
+
+    T = load_kitti_trajectory("08")[:300]  # GPS altitude: +16 m over the first 90 m, camera level
+    D = drivable_poses(T)
+    np.testing.assert_array_equal(D[:, :3, :3], T[:, :3, :3])
+    step = np.einsum("kji,kj->ki", D[:-1, :3, :3], np.diff(D[:, :3, 3], axis=0))
+    angle = np.degrees(np.arctan2(step[:, 1], np.linalg.norm(step[:, [0, 2]], axis=1)))
+    assert angle.min() >= -4.5 - 1e-9 and angle.max() <= 2.5 + 1e-9
+    assert abs(D[100, 1, 3] - T[100, 1, 3]) > 10.0  # the climb is gone
+    normal = load_kitti_trajectory("06")
+    assert np.abs(drivable_poses(normal)[:, :3, 3] - normal[:, :3, 3]).max() < 1e-9

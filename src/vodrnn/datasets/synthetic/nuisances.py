@@ -6,6 +6,11 @@ with its physical cause:
 - ``focal_scale``, ``principal_offset_px``: the true intrinsics used for rendering
   differ from the nominal ones written to calib.txt, by the amount a real
   checkerboard calibration leaves (focal length ~0.5-1 %, principal point a few px).
+  The signs of ``DEFAULT``'s come from the only trace of KITTI's own calibration
+  error: in the turns of real 01 and 10 (frames 12-50, figures of issue 11) the VO
+  underestimates the yaw by 0.3-1 % and turns ~0.6 % of it into negative roll; a
+  focal length 0.5 % shorter than nominal and a principal point 3 px lower do that
+  (a focal 0.8 % longer and 1.8 px higher, as before, gave the opposite signs).
 - ``radial_k1``, ``radial_k2``: small lens distortion left unmodelled after
   rectification (KITTI images are rectified; residual distortion remains).
 - ``noise_read_dn``, ``noise_shot``: sensor read noise [DN] and photon shot noise
@@ -113,8 +118,8 @@ NONE = Nuisances()
 
 #: Realistic nuisances of a KITTI-like camera and street (to be tuned against real KITTI).
 DEFAULT = Nuisances(
-    focal_scale=1.008,
-    principal_offset_px=(2.5, -1.8),
+    focal_scale=0.995,
+    principal_offset_px=(2.5, 3.0),
     radial_k1=-0.008,
     radial_k2=0.002,
     noise_read_dn=1.5,

@@ -73,7 +73,11 @@ void main() {
 #if CUTOUT
     if (t.g < 0.5) discard;
 #endif
+#if HAZE
     lum_depth = vec2(mix(sky, t.r * shade, exp(-haze_per_m * depth_m)), depth_m);
+#else
+    lum_depth = vec2(t.r * shade, depth_m);
+#endif
 }
 """
 _POST_VS = """
@@ -276,8 +280,10 @@ class Renderer:
         Kp[:2, 2] += self.pad
         self.projection = gl_projection(Kp, *self.scene_size, near, far)
 
+        # Clear air (haze_m = 0) compiles the aerial perspective out of the per-fragment work.
         self.scene_progs = {cut: ctx.program(vertex_shader=_SCENE_VS, fragment_shader=_SCENE_FS.replace(
-            "#version 330\n", f"#version 330\n#define CUTOUT {int(cut)}\n", 1)) for cut in (False, True)}
+            "#version 330\n", f"#version 330\n#define CUTOUT {int(cut)}\n#define HAZE {int(haze_m > 0)}\n", 1))
+            for cut in (False, True)}
         distort = camera.k1 != 0.0 or camera.k2 != 0.0
         defines = f"#define DISTORT {int(distort)}\n#define MAX_TAPS {max(int(max_taps), 1)}\n" \
                   f"#define NOISE {int(noise)}\n"
@@ -300,8 +306,9 @@ class Renderer:
         for prog in self.scene_progs.values():
             prog["tex"].value = 0
             prog["lod_bias"].value = lod_bias
-            prog["sky"].value = sky
-            prog["haze_per_m"].value = 1.0 / haze_m if haze_m > 0 else 0.0
+            if haze_m > 0:
+                prog["sky"].value = sky
+                prog["haze_per_m"].value = 1.0 / haze_m
         self.ideal = ctx.texture((camera.width, camera.height), 2, undistorted_coordinates(
             camera.K, camera.width, camera.height, camera.k1, camera.k2).tobytes(), dtype="f4")
         self.ideal.filter = (moderngl.NEAREST, moderngl.NEAREST)

@@ -12,6 +12,7 @@ from vodrnn.datasets.synthetic.nuisances import DEFAULT, Nuisances
 from vodrnn.datasets.synthetic.path import CAMERA_HEIGHT, road_path
 from vodrnn.datasets.synthetic.renderer import Exposure, Mesh, Renderer, TrueCamera
 from vodrnn.datasets.synthetic.textures import make_textures
+from vodrnn.datasets.synthetic.trajectories import drivable_poses
 from vodrnn.datasets.synthetic.world import CHUNK_STATIONS, VERTEX_FLOATS, World
 from vodrnn.geometry import inverse_pose, matrix_to_rotvec
 
@@ -24,7 +25,8 @@ class StreetRenderer:
 
     Parameters
     ----------
-    poses : (N, 4, 4) T_wc [m] of the whole trajectory (the world is built around it).
+    poses : (N, 4, 4) T_wc [m] of the whole trajectory (the world is built around it); frames
+        are rendered from :func:`~.trajectories.drivable_poses` of it.
     calibration : nominal calibration (the one written to calib.txt); the true
         camera is derived from it by ``nuisances``.
     image_size : (width, height) [px].
@@ -39,7 +41,8 @@ class StreetRenderer:
     def __init__(self, poses: NDArray[np.float64], calibration: Calibration, image_size: tuple[int, int],
                  nuisances: Nuisances = DEFAULT, seed: int = 0,
                  camera_height: float = CAMERA_HEIGHT) -> None:
-        self.poses = np.asarray(poses, dtype=np.float64)
+        # Rendered from the path a car could have driven (GPS altitude glitches removed).
+        self.poses = drivable_poses(poses)
         self.nuisances, self.seed = nuisances, seed
         self.times = FRAME_INTERVAL * np.arange(len(self.poses))
         self.path = road_path(self.poses, camera_height)

@@ -44,3 +44,35 @@ def load_kitti_trajectory(name: str) -> NDArray[np.float64]:
     T[:, :3, :] = rows.reshape(-1, 3, 4)
     T[:, :3, :3] = _orthonormalise(T[:, :3, :3])
     return T
+
+
+#: Range of the angle [deg] between a KITTI camera's displacement and its x-z plane (positive:
+#: down, camera y): p1-p99 of 00-10 is -3.2..+2.2 (the camera looks ~1 deg down from the
+#: direction of travel); GPS altitude glitches reach 49 deg (08 frames 0-90: +16 m in 90 m).
+VERTICAL_TRAVEL_DEG = (-4.5, 2.5)
+
+
+def drivable_poses(poses: NDArray[np.float64], vertical_deg: tuple[float, float] = VERTICAL_TRAVEL_DEG
+                   ) -> NDArray[np.float64]:
+    """The camera path a car could have driven under ground truth ``poses`` (N, 4, 4) T_wc [m].
+
+    A car moves along its body, so its camera's displacement stays within a few degrees
+    of the camera's x-z plane.  Where KITTI's ground truth climbs or falls steeper than
+    ``vertical_deg`` relative to the camera (GPS altitude glitches, e.g. the first 90
+    frames of 08, while the camera stays level), the vertical part of each step is
+    clipped to that range and the positions re-integrated; orientations and step
+    lengths along the camera's x-z plane are kept.  Rendering from these poses shows the
+    level street a real camera saw, not a ramp rising into the view; the ground truth
+    handed out stays the measured one.
+    """
+    poses = np.asarray(poses, dtype=np.float64)
+    if len(poses) < 2:
+        return poses.copy()
+    R = poses[:-1, :3, :3]
+    step = np.einsum("kji,kj->ki", R, np.diff(poses[:, :3, 3], axis=0))  # in camera k-1
+    flat = np.linalg.norm(step[:, [0, 2]], axis=1)
+    lo, hi = np.tan(np.radians(vertical_deg))
+    step[:, 1] = np.clip(step[:, 1], lo * flat, hi * flat)
+    out = poses.copy()
+    out[1:, :3, 3] = poses[0, :3, 3] + np.cumsum(np.einsum("kij,kj->ki", R, step), axis=0)
+    return out
