@@ -151,12 +151,13 @@ def test_a_jump_of_the_turn_rate_is_replaced_by_the_fallback(seq):
 
 
 def test_a_jump_of_the_translation_direction_is_refitted_or_falls_back(seq):
-    """With no direction change allowed every estimate after the second is refitted from the previous
-    increment, and, as the refit still turns its direction a little, replaced by the fallback."""
+    """With no direction change allowed the estimate after a measured one is refitted from the previous
+    increment and, as the refit still turns its direction a little, replaced by the fallback; the one
+    after a fallback is not checked (a fallback's direction is no prior: no lock-in)."""
     vo = MonocularVO(seq.calibration, VOConfig(max_direction_change_deg=0.0))
-    results = [vo.step(seq.image(i)) for i in range(4)][1:]
-    assert results[0].status == FrameStatus.OK
-    assert [r.status for r in results[1:]] == [FrameStatus.FALLBACK] * 2
-    assert np.array_equal(results[2].rotvec, results[0].rotvec)
+    results = [vo.step(seq.image(i)) for i in range(5)][1:]
+    assert [r.status for r in results] == [FrameStatus.OK, FrameStatus.FALLBACK, FrameStatus.OK,
+                                           FrameStatus.FALLBACK]
+    assert np.array_equal(results[1].rotvec, results[0].rotvec)
     relaxed = MonocularVO(seq.calibration, VOConfig())
     assert all(r.status == FrameStatus.OK for r in [relaxed.step(seq.image(i)) for i in range(4)][1:])

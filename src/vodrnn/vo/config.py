@@ -52,7 +52,7 @@ class VOConfig:
         than this is rejected (FALLBACK) [deg]; KITTI's ground truth changes by at
         most 2.5 deg from one frame to the next.
     max_direction_change_deg : a translation direction turning by more than this from
-        the previous one (a car's direction of travel in the camera frame changes by a
+        the previous measured one (a car's direction of travel in the camera frame changes by a
         few degrees a frame) marks an MSAC estimate on the wrong side of the
         rotation-translation ambiguity: it is refitted from the previous increment
         (:func:`~vodrnn.vo.motion.refine_from_prior`), and the pair is a FALLBACK if the
@@ -81,7 +81,7 @@ class VOConfig:
     low_parallax: float = 3.0
     max_rotation_disagreement_deg: float = 0.5
     max_rotation_change_deg: float = 3.0
-    max_direction_change_deg: float = 30.0
+    max_direction_change_deg: float = 15.0
     seed: int = 0
 
     def __post_init__(self) -> None:

@@ -25,7 +25,7 @@ Hard frames never stop the pipeline.  Checks, in order:
    a wrong decomposition; where the parallax is still far above the matching noise,
    e.g. distant features in a turn, the essential matrix is kept);
 6. an accepted estimate whose translation direction turns by more than
-   ``max_direction_change_deg`` from the previous one (MSAC on the wrong side of the
+   ``max_direction_change_deg`` from the previous one, itself measured (OK) (MSAC on the wrong side of the
    rotation-translation ambiguity, when distant features dominate): refitted to all
    matches from the previous increment (:func:`~vodrnn.vo.motion.refine_from_prior`),
    FALLBACK if the refit turns as far;
@@ -113,6 +113,7 @@ class MonocularVO:
         self.params = usac_params(self.config)
         self._last_rotvec = np.zeros(3)
         self._last_direction = np.zeros(3)
+        self._last_measured = False
         self.n_frames = 0
 
     def step(self, image: NDArray[np.uint8]) -> FrameResult | None:
@@ -128,6 +129,7 @@ class MonocularVO:
         sel = slice(None) if inliers is None else inliers
         moments = motion_moments(corr.prev[sel], corr.cur[sel])
         self._last_rotvec, self._last_direction = rotvec, direction
+        self._last_measured = status == FrameStatus.OK  # a fallback's direction is no prior (no lock-in)
         motion_ms = 1e3 * (time.perf_counter() - t0)
         return FrameResult(
             rotvec=np.array(rotvec, dtype=np.float64), direction=np.array(direction, dtype=np.float64),
@@ -166,7 +168,7 @@ class MonocularVO:
             if disagreement > c.max_rotation_disagreement_deg and rotation_explains_better(
                     prev, cur, self.calibration.K, est, R_rot):
                 return FrameStatus.DEGENERATE, matrix_to_rotvec(R_rot), self._last_direction, None
-        if np.any(self._last_direction) and _angle_deg(est.direction, self._last_direction) > c.max_direction_change_deg:
+        if self._last_measured and _angle_deg(est.direction, self._last_direction) > c.max_direction_change_deg:
             est = refine_from_prior(prev, cur, self.calibration.K, rotvec_to_matrix(self._last_rotvec),
                                     self._last_direction, c.ransac_threshold)
             if _angle_deg(est.direction, self._last_direction) > c.max_direction_change_deg:
