@@ -162,3 +162,16 @@ def test_a_jump_of_the_turn_rate_is_replaced_by_the_fallback(seq):
     r2_relaxed = relaxed.step(jumped)
     assert r2_relaxed.status == FrameStatus.OK
     assert np.degrees(np.linalg.norm(r2_relaxed.rotvec - r1.rotvec)) > 3.0
+
+
+def test_a_jump_of_the_translation_direction_is_refitted_or_falls_back(seq):
+    """With no direction change allowed the estimate after a measured one is refitted from the previous
+    increment and, as the refit still turns its direction a little, replaced by the fallback; the one
+    after a fallback is not checked (a fallback's direction is no prior: no lock-in)."""
+    vo = MonocularVO(seq.calibration, VOConfig(max_direction_change_deg=0.0))
+    results = [vo.step(seq.image(i)) for i in range(5)][1:]
+    assert [r.status for r in results] == [FrameStatus.OK, FrameStatus.FALLBACK, FrameStatus.OK,
+                                           FrameStatus.FALLBACK]
+    assert np.array_equal(results[1].rotvec, results[0].rotvec)
+    relaxed = MonocularVO(seq.calibration, VOConfig())
+    assert all(r.status == FrameStatus.OK for r in [relaxed.step(seq.image(i)) for i in range(4)][1:])

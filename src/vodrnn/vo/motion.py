@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from vodrnn.vo.config import VOConfig
@@ -121,6 +122,94 @@ def rotation_only(prev: NDArray, cur: NDArray, K: NDArray[np.float64]) -> tuple[
     moved = (f0 @ R.T) @ K.T
     residual = np.linalg.norm(moved[:, :2] / moved[:, 2:] - np.asarray(cur, dtype=np.float64), axis=1)
     return R.T, float(np.median(residual))
+
+
+def _sampson_signed(p0: NDArray[np.float64], p1: NDArray[np.float64], K: NDArray[np.float64],
+                    R: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Signed Sampson distance [px] of matches to F = K^-T [t]x R K^-1 (x_k = R x_{k-1} + t)."""
+    tx = np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]])
+    Kinv = np.linalg.inv(K)
+    F = Kinv.T @ tx @ R @ Kinv
+    x0, x1 = np.c_[p0, np.ones(len(p0))], np.c_[p1, np.ones(len(p1))]
+    Fx0, Ftx1 = x0 @ F.T, x1 @ F
+    den = Fx0[:, 0] ** 2 + Fx0[:, 1] ** 2 + Ftx1[:, 0] ** 2 + Ftx1[:, 1] ** 2
+    return np.sum(x1 * Fx0, axis=1) / np.sqrt(np.maximum(den, 1e-300))
+
+
+def sampson_px(prev: NDArray, cur: NDArray, K: NDArray[np.float64], estimate: MotionEstimate
+               ) -> NDArray[np.float64]:
+    """Sampson distance [px] of each match (M,) to the epipolar geometry of ``estimate``.
+
+    The first-order distance of the match (in the joint 4-D space of both images) to
+    the variety x_k^T F x_{k-1} = 0, F = K^-T [t]x R K^-1 with x_k = R x_{k-1} + t.
+    """
+    return np.abs(_sampson_signed(np.asarray(prev, np.float64), np.asarray(cur, np.float64), K,
+                                  estimate.R_rel.T, -estimate.direction))
+
+
+def refine_from_prior(prev: NDArray, cur: NDArray, K: NDArray[np.float64], R_rel0: NDArray[np.float64],
+                      direction0: NDArray[np.float64], threshold_px: float) -> MotionEstimate:
+    """Relative motion fitted to all matches by local optimisation from a motion prior.
+
+    Where distant features dominate, MSAC can settle on the wrong side of the
+    rotation-translation (bas-relief) ambiguity: a turn traded for a sideways
+    translation that fits the distant cluster within the threshold and rejects the
+    near features, which carry the translation.  Started from the prior (the
+    previous increment ``R_rel0`` and direction ``direction0``, camera k), a robust
+    least-squares fit of the Sampson distances (Cauchy loss, scale ``threshold_px``)
+    of every match stays in the basin of the true motion.
+
+    Returns
+    -------
+    The refined estimate; inliers are the matches within 2 ``threshold_px``.
+    """
+    p0, p1 = np.asarray(prev, np.float64), np.asarray(cur, np.float64)
+    t0 = -np.asarray(direction0, dtype=np.float64)
+    t0 = t0 / np.linalg.norm(t0)
+    e1 = np.cross(t0, [0.0, 1.0, 0.0] if abs(t0[1]) < 0.9 else [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(t0, e1)
+    w0 = Rotation.from_matrix(R_rel0.T).as_rotvec()
+
+    def unpack(x):
+        t = t0 + x[3] * e1 + x[4] * e2
+        return Rotation.from_rotvec(x[:3]).as_matrix(), t / np.linalg.norm(t)
+
+    def residuals(x):
+        return _sampson_signed(p0, p1, K, *unpack(x))
+
+    fit = least_squares(residuals, np.r_[w0, 0.0, 0.0], loss="cauchy", f_scale=threshold_px, x_scale=1e-2)
+    R, t = unpack(fit.x)
+    return MotionEstimate(R_rel=R.T.copy(), direction=-t, inliers=np.abs(fit.fun) < 2 * threshold_px)
+
+
+def rotation_explains_better(prev: NDArray, cur: NDArray, K: NDArray[np.float64], estimate: MotionEstimate,
+                             R_rot: NDArray[np.float64]) -> bool:
+    """Model selection (Torr's GRIC) between a pure rotation and the essential matrix.
+
+    Both models are scored on the same matches (the estimate's inliers): the
+    essential matrix (a 3-D variety in the 4-D space of a match, 5 parameters)
+    by the Sampson distance, the pure rotation ``R_rot`` (the infinite homography,
+    a 2-D variety, 3 parameters) by half the squared transfer error (noise in
+    both images).  GRIC = sum of robust squared residuals / sigma^2 (capped at
+    2 (4 - d)) + ln(4) d n + ln(4 n) k; the lower wins.  Sigma is the matching
+    noise, estimated robustly from the essential matrix's residuals.  A short
+    baseline whose parallax is still far above the noise keeps the essential
+    matrix: a rotation fitted to it absorbs the translation and is biased.
+
+    Returns
+    -------
+    True when the pure rotation is the better model of these matches.
+    """
+    p0, p1 = np.asarray(prev, np.float64)[estimate.inliers], np.asarray(cur, np.float64)[estimate.inliers]
+    n = len(p0)
+    e_E = sampson_px(p0, p1, K, estimate)
+    moved = (bearings(p0, K) @ R_rot) @ K.T  # R_rot = R_rel is camera k in k-1: x_k = R_rel^T x_k-1
+    e_R2 = 0.5 * np.sum((moved[:, :2] / moved[:, 2:] - p1) ** 2, axis=1)
+    sigma2 = max(1.4826 * float(np.median(e_E)), 0.05) ** 2
+    gric_E = np.sum(np.minimum(e_E ** 2 / sigma2, 2.0)) + np.log(4.0) * 3 * n + np.log(4.0 * n) * 5
+    gric_R = np.sum(np.minimum(e_R2 / sigma2, 4.0)) + np.log(4.0) * 2 * n + np.log(4.0 * n) * 3
+    return bool(gric_R < gric_E)
 
 
 def motion_moments(prev: NDArray, cur: NDArray) -> NDArray[np.float64]:

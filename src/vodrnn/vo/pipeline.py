@@ -19,9 +19,17 @@ Hard frames never stop the pipeline.  Checks, in order:
 5. a parallax below ``low_parallax`` px, where the essential matrix is
    ill-conditioned (short baseline, e.g. pulling away while turning), and a
    rotation that disagrees with the pure-rotation fit by more than
-   ``max_rotation_disagreement_deg``: DEGENERATE with the pure-rotation fit and
-   the previous direction (the symptom of a wrong decomposition);
-6. an increment (from any check above but the first) that differs from the
+   ``max_rotation_disagreement_deg``, when the pure rotation is also the better
+   model of the matches (GRIC, :func:`~vodrnn.vo.motion.rotation_explains_better`):
+   DEGENERATE with the pure-rotation fit and the previous direction (the symptom of
+   a wrong decomposition; where the parallax is still far above the matching noise,
+   e.g. distant features in a turn, the essential matrix is kept);
+6. an accepted estimate whose translation direction turns by more than
+   ``max_direction_change_deg`` from the previous one, itself measured (OK) (MSAC on the wrong side of the
+   rotation-translation ambiguity, when distant features dominate): refitted to all
+   matches from the previous increment (:func:`~vodrnn.vo.motion.refine_from_prior`),
+   FALLBACK if the refit turns as far;
+7. an increment (from any check above but the first) that differs from the
    previous one by more than ``max_rotation_change_deg``: FALLBACK, the previous
    increment is repeated.  A car cannot change its turn rate that fast: the
    frame-to-frame change of the KITTI ground-truth increments (00-10, 10 Hz) is at
@@ -52,12 +60,13 @@ from numpy.typing import NDArray
 
 from vodrnn import __version__
 from vodrnn.datasets.kitti import Calibration, Sequence
-from vodrnn.geometry import matrix_to_rotvec, rotation_angle
+from vodrnn.geometry import matrix_to_rotvec, rotation_angle, rotvec_to_matrix
 from vodrnn.threads import opencv_threads
 from vodrnn.vo.config import VOConfig
 from vodrnn.vo.features import make_tracker
 from vodrnn.vo.log import FrameStatus, VOLog
-from vodrnn.vo.motion import estimate_motion, motion_moments, rotation_only, usac_params
+from vodrnn.vo.motion import (estimate_motion, motion_moments, refine_from_prior, rotation_explains_better,
+                              rotation_only, usac_params)
 from vodrnn.vo.scale import CameraHeightScale, ConstantScale, GroundTruthScale, ScaleProvider, ScaleSource
 
 #: Pipeline stages timed per frame (columns of VOLog.time_ms); "read" is image decoding in run(),
@@ -65,6 +74,11 @@ from vodrnn.vo.scale import CameraHeightScale, ConstantScale, GroundTruthScale, 
 STAGES = ("read", "detect", "match", "motion", "scale")
 
 ProgressCallback = Callable[[int, int], None]
+
+
+def _angle_deg(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
+    """Angle between two unit vectors [deg]."""
+    return float(np.degrees(np.arccos(np.clip(np.dot(a, b), -1.0, 1.0))))
 
 
 @dataclass(frozen=True)
@@ -119,6 +133,7 @@ class MonocularVO:
         self.params = usac_params(self.config)
         self._last_rotvec = np.zeros(3)
         self._last_direction = np.zeros(3)
+        self._last_measured = False
         self.n_frames = 0
         self.scale_filter = (CameraHeightScale(calibration.K, self.config.camera_height)
                              if self.config.scale == "camera-height" else None)
@@ -142,6 +157,7 @@ class MonocularVO:
         sel = slice(None) if inliers is None else inliers
         moments = motion_moments(corr.prev[sel], corr.cur[sel])
         self._last_rotvec, self._last_direction = rotvec, direction
+        self._last_measured = status == FrameStatus.OK  # a fallback's direction is no prior (no lock-in)
         t1 = time.perf_counter()
         scale = {}
         if self.scale_filter is not None:
@@ -167,7 +183,7 @@ class MonocularVO:
 
     def _estimate(self, prev: NDArray[np.float32], cur: NDArray[np.float32]
                   ) -> tuple[FrameStatus, NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_] | None]:
-        """Checks 1-5 of the module docstring."""
+        """Checks 1-6 of the module docstring."""
         c = self.config
         fallback = (self._last_rotvec, self._last_direction, None)
         if len(prev) < c.min_matches:
@@ -183,8 +199,14 @@ class MonocularVO:
             return FrameStatus.FALLBACK, *fallback
         if parallax < c.low_parallax:
             disagreement = np.degrees(rotation_angle(R_rot.T @ est.R_rel))
-            if disagreement > c.max_rotation_disagreement_deg:
+            if disagreement > c.max_rotation_disagreement_deg and rotation_explains_better(
+                    prev, cur, self.calibration.K, est, R_rot):
                 return FrameStatus.DEGENERATE, matrix_to_rotvec(R_rot), self._last_direction, None
+        if self._last_measured and _angle_deg(est.direction, self._last_direction) > c.max_direction_change_deg:
+            est = refine_from_prior(prev, cur, self.calibration.K, rotvec_to_matrix(self._last_rotvec),
+                                    self._last_direction, c.ransac_threshold)
+            if _angle_deg(est.direction, self._last_direction) > c.max_direction_change_deg:
+                return FrameStatus.FALLBACK, *fallback
         return FrameStatus.OK, matrix_to_rotvec(est.R_rel), est.direction, est.inliers
 
     def run(self, sequence: Sequence, progress: ProgressCallback | None = None,

@@ -6,6 +6,11 @@ with its physical cause:
 - ``focal_scale``, ``principal_offset_px``: the true intrinsics used for rendering
   differ from the nominal ones written to calib.txt, by the amount a real
   checkerboard calibration leaves (focal length ~0.5-1 %, principal point a few px).
+  The signs of ``DEFAULT``'s come from the only trace of KITTI's own calibration
+  error: in the turns of real 01 and 10 (frames 12-50, figures of issue 11) the VO
+  underestimates the yaw by 0.3-1 % and turns ~0.6 % of it into negative roll; a
+  focal length 0.5 % shorter than nominal and a principal point 3 px lower do that
+  (a focal 0.8 % longer and 1.8 px higher, as before, gave the opposite signs).
 - ``radial_k1``, ``radial_k2``: small lens distortion left unmodelled after
   rectification (KITTI images are rectified; residual distortion remains).
 - ``noise_read_dn``, ``noise_shot``: sensor read noise [DN] and photon shot noise
@@ -23,6 +28,15 @@ with its physical cause:
   it at 0; it is there for misty variants.
 - ``moving_cars_per_km``: oncoming vehicles, the independently moving objects that
   create wrong associations (outliers) for the essential-matrix estimate.
+- ``gt_rotation_noise_deg``: KITTI's ground truth is not the true pose but what its
+  GPS/IMU unit (OXTS RT3003) measured: each pose's orientation carries its own small
+  error, white from frame to frame, about the camera x, y, z axes (pitch, yaw, roll)
+  [deg, 1 sigma].  The renderer uses the true poses; the poses the stream yields and
+  the writer writes carry this error, so a VO's per-frame error against "ground
+  truth" shows it as real KITTI does.  Measured on the real snippet (06, frames
+  12-50): the real per-frame roll error alternates in sign (lag-1 autocorrelation
+  -0.61, -0.5 for white pose noise) with sd 0.013 deg = sqrt(2) x 0.009 deg; pitch
+  (sd 0.014 deg, lag-1 -0.30) is half GT noise; yaw (lag-1 +0.08) shows none.
 
 ``DEFAULT`` is the realistic set (the parameters to tune against real KITTI once
 the VO exists); ``NONE`` is the ideal pinhole camera in a static world.
@@ -40,6 +54,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vodrnn.errors import InputError
+from vodrnn.geometry import rotvec_to_matrix
 from vodrnn.tables import from_table, to_table
 
 
@@ -60,6 +75,7 @@ class Nuisances:
     vignetting: float = 0.0
     haze_distance_m: float = 0.0
     moving_cars_per_km: float = 0.0
+    gt_rotation_noise_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         values = [getattr(self, f.name) for f in dataclasses.fields(self)]
@@ -95,6 +111,17 @@ class Nuisances:
             x[k] = rho * x[k - 1] + eps[k]
         return np.exp(x)
 
+    def measured_poses(self, poses: NDArray[np.float64], seed: int) -> NDArray[np.float64]:
+        """The ground truth as the GPS/IMU unit reports it: ``poses`` (N, 4, 4) T_wc with each
+        orientation turned by its own white error (``gt_rotation_noise_deg``, camera axes)."""
+        sigma = np.radians(np.asarray(self.gt_rotation_noise_deg, dtype=np.float64))
+        if not np.any(sigma) or len(poses) == 0:
+            return np.array(poses, dtype=np.float64)
+        noise = np.random.default_rng([seed, 27182]).standard_normal((len(poses), 3)) * sigma
+        out = np.array(poses, dtype=np.float64)
+        out[:, :3, :3] = out[:, :3, :3] @ rotvec_to_matrix(noise)
+        return out
+
     def to_dict(self) -> dict[str, object]:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(self).items()}
 
@@ -104,8 +131,8 @@ NONE = Nuisances()
 
 #: Realistic nuisances of a KITTI-like camera and street (to be tuned against real KITTI).
 DEFAULT = Nuisances(
-    focal_scale=1.008,
-    principal_offset_px=(2.5, -1.8),
+    focal_scale=0.995,
+    principal_offset_px=(2.5, 3.0),
     radial_k1=-0.008,
     radial_k2=0.002,
     noise_read_dn=1.5,
@@ -117,6 +144,7 @@ DEFAULT = Nuisances(
     vignetting=0.25,
     haze_distance_m=0.0,
     moving_cars_per_km=12.0,
+    gt_rotation_noise_deg=(0.009, 0.002, 0.009),
 )
 
 PRESETS: dict[str, Nuisances] = {"default": DEFAULT, "none": NONE}
