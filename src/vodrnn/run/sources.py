@@ -264,17 +264,20 @@ class SyntheticVOJob:
             yield image
 
     def poses(self) -> FloatArray:
-        return _stretch_poses(self.name, self.stretch)
+        return _stretch_poses(self.name, self.stretch, self.nuisances, self.seed)
 
     def source(self) -> dict[str, Any]:
         return self.identity
 
 
-def _stretch_poses(trajectory: str, stretch: range) -> FloatArray:
+def _stretch_poses(trajectory: str, stretch: range, nuisances: Any, seed: int) -> FloatArray:
+    """The ground truth of a stretch as the synthetic dataset hands it out: measured (with the GPS/IMU
+    unit's noise of ``nuisances``), first frame the identity, the same as the rendered stream's."""
     from vodrnn.datasets.synthetic import load_kitti_trajectory
     from vodrnn.geometry import rebase
 
-    return rebase(load_kitti_trajectory(trajectory)[stretch.start:stretch.stop])
+    measured = nuisances.measured_poses(load_kitti_trajectory(trajectory), seed)
+    return rebase(measured[stretch.start:stretch.stop])
 
 
 class SyntheticSource:
@@ -316,7 +319,7 @@ class SyntheticSource:
         return len(self._stretch(seq))
 
     def ground_truth(self, seq: str) -> FloatArray:
-        return _stretch_poses(seq, self._stretch(seq))
+        return _stretch_poses(seq, self._stretch(seq), self.nuisances, self.seed)
 
     def identity(self, seq: str, frames: range) -> dict[str, Any]:
         from vodrnn.datasets.synthetic.world import world_parameters

@@ -86,6 +86,8 @@ class Nuisances:
         negative = [k for k in ("noise_read_dn", "noise_shot", "exposure_time_s", "gain_log_sigma",
                                 "gain_correlation_frames", "vignetting", "haze_distance_m",
                                 "moving_cars_per_km") if getattr(self, k) < 0]
+        if min(self.gt_rotation_noise_deg) < 0:
+            negative.append("gt_rotation_noise_deg")
         if negative:
             raise ValueError(f"{', '.join(negative)} must be >= 0")
 
