@@ -28,7 +28,8 @@ Hard frames never stop the pipeline.  Checks, in order:
    ``max_direction_change_deg`` from the previous one, itself measured (OK) (MSAC on the wrong side of the
    rotation-translation ambiguity, when distant features dominate): refitted to all
    matches from the previous increment (:func:`~vodrnn.vo.motion.refine_from_prior`),
-   FALLBACK if the refit turns as far;
+   FALLBACK if the refit turns as far; a turn of nearly 180 deg (a sign flip, which
+   the epipolar residuals cannot tell) is left to the pair's own cheirality test;
 7. an increment (from any check above but the first) that differs from the
    previous one by more than ``max_rotation_change_deg``: FALLBACK, the previous
    increment is repeated.  A car cannot change its turn rate that fast: the
@@ -202,7 +203,11 @@ class MonocularVO:
             if disagreement > c.max_rotation_disagreement_deg and rotation_explains_better(
                     prev, cur, self.calibration.K, est, R_rot):
                 return FrameStatus.DEGENERATE, matrix_to_rotvec(R_rot), self._last_direction, None
-        if self._last_measured and _angle_deg(est.direction, self._last_direction) > c.max_direction_change_deg:
+        turn = _angle_deg(est.direction, self._last_direction)
+        # A turn of nearly 180 deg is a sign flip, which the epipolar residuals cannot see and the
+        # cheirality test of the new pair decides: refitting it to the prior would lock a wrong
+        # first sign (a slow start) in for good.
+        if self._last_measured and c.max_direction_change_deg < turn < 180.0 - c.max_direction_change_deg:
             est = refine_from_prior(prev, cur, self.calibration.K, rotvec_to_matrix(self._last_rotvec),
                                     self._last_direction, c.ransac_threshold)
             if _angle_deg(est.direction, self._last_direction) > c.max_direction_change_deg:
