@@ -85,6 +85,7 @@ def test_demo_end_to_end_and_resume(tmp_path, capsys):
         assert part[name]["rmse_rot_deg"] >= 0
     assert results["training"]["drnn"]["samples"] > 15
     assert (out / "figures" / "07_trajectory.png").is_file()
+    assert "synthetic, along KITTI 10 frames 500-529" in (out / "report.md").read_text()  # what each part is
     html = (out / "index.html").read_text()
     assert "src='figures/10_errors.png'" in html and "src='/" not in html  # relative links
 

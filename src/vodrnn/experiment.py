@@ -77,7 +77,7 @@ def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, prog
         require_sequences(source, sequences)
         folder.check_writable()
         names = tuple(n for n in config.correctors if source.has_moments or not make_corrector(n).needs_moments)
-        skipped = {n: f"reads the feature moments; {source.description} has none"
+        skipped = {n: f"reads the feature moments, which are not in {source.description}"
                    for n in config.correctors if n not in names}
         for name, reason in skipped.items():
             tell(notice, f"corrector {name} {reason}: skipped")
@@ -91,7 +91,9 @@ def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, prog
         if report is not None:
             report("figures", 0, 1)
         results = write_run_report(
-            folder, parts, records, {**config.to_dict(), "version": __version__},
+            folder, parts, records,
+            {**config.to_dict(), "version": __version__,
+             "scale_source": _scale_text(config) if source.runs_vo else "the other VO's own steps"},
             title=f"vodrnn experiment '{config.name}'",
             notes=(notes or []) + [f"Source: {source.description}.",
                                    (f"VO detector {config.vo.detector}; {_scale_text(config)}; "

@@ -11,14 +11,14 @@ from vodrnn.drnn.correct import corrected_increments, part_pairs, part_trajector
 from vodrnn.drnn.correctors import Corrector
 from vodrnn.errors import InputError
 from vodrnn.run.layout import RunFolder
-from vodrnn.run.sources import GroundTruth
+from vodrnn.run.sources import Source
 from vodrnn.run.train import log_ground_truth, part_log
 from vodrnn.splits import Split
 from vodrnn.vo.log import VOLog
 
 
-def evaluate_parts(logs: Mapping[str, VOLog], gt: GroundTruth, split: Split,
-               models: Mapping[str, Corrector]) -> list[Any]:
+def evaluate_parts(logs: Mapping[str, VOLog], gt: Source, split: Split,
+                   models: Mapping[str, Corrector]) -> list[Any]:
     """One :class:`~vodrnn.evaluation.report.PartResult` per test part: the VO and every corrector,
     each starting at the ground-truth pose of the part's first frame."""
     from vodrnn.evaluation.report import PartResult
@@ -36,7 +36,8 @@ def evaluate_parts(logs: Mapping[str, VOLog], gt: GroundTruth, split: Split,
         trajectories = {"vo": part_trajectory(log, pairs, part_gt[0])}
         for name, model in models.items():
             trajectories[name] = part_trajectory(log, pairs, part_gt[0], corrected_increments(log, model))
-        parts.append(PartResult(part.sequence, frames, part_gt, trajectories))
+        origin = gt.frames_origin(part.sequence, int(frames[0]), int(frames[-1]))
+        parts.append(PartResult(part.sequence, frames, part_gt, trajectories, source=origin))
     return parts
 
 

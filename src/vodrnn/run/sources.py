@@ -87,6 +87,10 @@ class Source(GroundTruth, Protocol):
 
     def vo_job(self, seq: str, frames: range, config: dict[str, Any]) -> VOJob: ...
 
+    def frames_origin(self, seq: str, first: int, last: int) -> str:
+        """Where frames ``first..last`` of ``seq`` come from, for the report ("" = the dataset's own)."""
+        ...
+
 
 @dataclass(frozen=True)
 class PoseFolder:
@@ -226,6 +230,9 @@ class KittiSource:
                 "poses": None if s.pose_path is None else file_digest(s.pose_path),
                 "images": fingerprint({"listing": listing})}
 
+    def frames_origin(self, seq: str, first: int, last: int) -> str:
+        return ""
+
     def vo_job(self, seq: str, frames: range, config: dict[str, Any]) -> KittiVOJob:
         s = self.sequence(seq)
         return KittiVOJob(seq, frames, config, tuple(os.fspath(p) for p in s.image_paths[frames.start:frames.stop]),
@@ -328,6 +335,10 @@ class SyntheticSource:
         return {"kind": "synthetic", "trajectory": seq, "stretch": [stretch.start, stretch.stop],
                 "frames": [frames.start, frames.stop], "seed": self.seed,
                 "nuisances": self.nuisances.to_dict(), "world": world_parameters()}
+
+    def frames_origin(self, seq: str, first: int, last: int) -> str:
+        start = self._stretch(seq).start
+        return f"synthetic, along KITTI {seq} frames {start + first}-{start + last}"
 
     def vo_job(self, seq: str, frames: range, config: dict[str, Any]) -> SyntheticVOJob:
         return SyntheticVOJob(seq, frames, config, self._stretch(seq), self.seed, self.nuisances,

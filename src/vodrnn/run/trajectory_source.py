@@ -146,6 +146,9 @@ class TrajectorySource:
         return {"kind": "trajectory", "sequence": seq, "frames": [frames.start, frames.stop],
                 "trajectory": file_digest(self._files[seq])}
 
+    def frames_origin(self, seq: str, first: int, last: int) -> str:
+        return f"another VO's trajectory {self._files[seq].name}" if seq in self._files else ""
+
     def vo_job(self, seq: str, frames: range, config: dict[str, Any]) -> TrajectoryJob:
         poses = self._get(self._poses, seq)[frames.start:frames.stop]
         return TrajectoryJob(seq, frames, config, poses, self.identity(seq, frames))
