@@ -6,6 +6,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+# No per-example time limit: the machines are shared, and timing belongs in benchmarks/.
+settings.register_profile("vodrnn", deadline=None)
+settings.load_profile("vodrnn")
 
 # ../shared beside the repository (helper worktrees one level deeper find it one level up)
 SHARED = next((p / "shared" for p in Path(__file__).resolve().parents[1:4] if (p / "shared").is_dir()),
