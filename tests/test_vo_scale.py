@@ -73,13 +73,18 @@ def test_road_fit_needs_road_points():
     assert fit_road(sky, sky + 1, K, R, t, 1.65, DOWN) is None
 
 
-def test_filter_keeps_the_speed_without_road_and_rejects_a_jump():
-    normal = tilted(1.0)
+def started_filter():
+    """A camera-height filter started on a blank frame, and a gentle turn: rotation vector, direction."""
     f = CameraHeightScale(K)
     blank = np.zeros((370, 1226), np.uint8)
     f.start(blank)
-    rv = np.array([0.001, 0.02, 0.0005])
-    d = np.array([0.02, -0.015, 1.0]) / np.linalg.norm([0.02, -0.015, 1.0])
+    d = np.array([0.02, -0.015, 1.0])
+    return f, blank, np.array([0.001, 0.02, 0.0005]), d / np.linalg.norm(d)
+
+
+def test_filter_keeps_the_speed_without_road_and_rejects_a_jump():
+    normal = tilted(1.0)
+    f, blank, rv, d = started_filter()
     steps = []
     for k in range(8):
         prev, cur, _, _ = road_pair(1.0 + 0.01 * k, normal, seed=k)
@@ -195,11 +200,7 @@ def test_road_homography_maps_road_pixels_between_frames():
 
 def test_filter_recovers_from_a_bad_start():
     normal = tilted(1.0)
-    f = CameraHeightScale(K)
-    blank = np.zeros((370, 1226), np.uint8)
-    f.start(blank)
-    rv = np.array([0.001, 0.02, 0.0005])
-    d = np.array([0.02, -0.015, 1.0]) / np.linalg.norm([0.02, -0.015, 1.0])
+    f, blank, rv, d = started_filter()
     prev, cur, _, _ = road_pair(0.4, normal)  # a first pair that measures 0.4 m
     f.update(blank, prev, cur, rv, d, True)
     steps = []
