@@ -135,9 +135,25 @@ class Network:
         J2[:, np.arange(o), np.arange(o), :] = At[:, None, :]
         return np.concatenate([J1.reshape(m, o, -1), J2.reshape(m, o, -1)], axis=2)
 
-    def normal_equations(self, w: FloatArray, Xn: FloatArray, Yn: FloatArray,
-                         S: sp.csr_matrix | None) -> tuple[FloatArray, FloatArray, FloatArray]:
+    def layers(self, w: FloatArray, Xt: FloatArray) -> FloatArray:
+        """``[a; 1; f]`` (H+1+O, M): hidden activations, a row of ones and the normalised outputs.
+
+        One column a sample; ``Xt`` (D+1, M) holds the normalised inputs with a last row of ones.
+        """
+        W1, W2 = self.unpack(w)
+        h = self.hidden
+        B = np.empty((h + 1 + self.n_out, Xt.shape[1]))
+        self._act(np.matmul(W1, Xt, out=B[:h]))
+        B[h] = 1.0
+        np.matmul(W2, B[:h + 1], out=B[h + 1:])
+        return B
+
+    def normal_equations(self, w: FloatArray, Xn: FloatArray, Yn: FloatArray, S: sp.csr_matrix | None,
+                         layers: FloatArray | None = None) -> tuple[FloatArray, FloatArray, FloatArray]:
         """``J^T J``, ``J^T r`` and r for the residuals r = S (f(Xn) - Yn), flattened (G, O).
+
+        ``layers``: :meth:`layers` of w if already computed (an LM-BR epoch starts at the
+        point whose residuals were just evaluated); it is overwritten.
 
         Uses the structure of the network instead of forming J: for residual row
         (g, o) the first-layer block of J is ``W2[o, h] * (S Z)[g, h, :]`` and the
@@ -151,13 +167,9 @@ class Network:
         """
         W1, W2 = self.unpack(w)
         m, h, d1, o = len(Xn), self.hidden, self.n_in + 1, self.n_out
-        Xt = np.empty((d1, m))  # one column a sample throughout: contiguous rows for the products
-        Xt[:-1], Xt[-1] = Xn.T, 1.0
-        B = np.empty((h + 1 + o, m))  # [a; 1; e]: the right-hand side of every cross product
-        A = B[:h + 1]
-        self._act(np.matmul(W1, Xt, out=A[:h]))
-        A[h] = 1.0
-        E0 = np.matmul(W2, A, out=B[h + 1:])
+        Xt = with_ones(Xn)  # one column a sample throughout: contiguous rows for the products
+        B = self.layers(w, Xt) if layers is None else layers  # [a; 1; e]: the right-hand side of every cross product
+        A, E0 = B[:h + 1], B[h + 1:]
         E0 -= Yn.T
         slope = self._act_slope(A[:h])
         weights, multi = _split_metric(S, m)
@@ -199,6 +211,13 @@ class Network:
         b = magnitude * np.linspace(-1.0, 1.0, self.hidden) * np.sign(W[:, 0])
         out = rng.uniform(-0.5, 0.5, (self.n_out, self.hidden + 1))
         return np.concatenate([np.hstack([W, b[:, None]]).ravel(), out.ravel()])
+
+
+def with_ones(Xn: FloatArray) -> FloatArray:
+    """(D+1, M): the inputs Xn (M, D) one column a sample, with a last row of ones."""
+    Xt = np.empty((Xn.shape[1] + 1, len(Xn)))
+    Xt[:-1], Xt[-1] = Xn.T, 1.0
+    return Xt
 
 
 def _split_metric(S: sp.csr_matrix | None, m: int) -> tuple[FloatArray | None, sp.csr_matrix | None]:
@@ -249,6 +268,30 @@ def window_matrix(groups: ArrayLike, windows: tuple[int, ...], weight: float = 1
 def block_folds(n_rows: int) -> NDArray[np.int64]:
     """(n_rows,) labels of :data:`N_BLOCK_FOLDS` contiguous row blocks (validation folds without part labels)."""
     return np.minimum(np.arange(n_rows) * N_BLOCK_FOLDS // max(n_rows, 1), N_BLOCK_FOLDS - 1)
+
+
+class _Objective:
+    """LM-BR's two callables for a network on (Xn, Yn) with the row operator S.
+
+    The network's layers at the last point whose residuals were evaluated are kept, so
+    the normal equations at the step LM-BR has just accepted do not run the network again.
+    """
+
+    def __init__(self, net: Network, Xn: FloatArray, Yn: FloatArray, S: sp.csr_matrix | None) -> None:
+        self.net, self.Xn, self.Yn, self.S = net, Xn, Yn, S
+        self.Xt = with_ones(Xn)
+        self._last: tuple[FloatArray, FloatArray] | None = None
+
+    def residuals(self, w: FloatArray) -> FloatArray:
+        B = self.net.layers(w, self.Xt)
+        self._last = (w.copy(), B)
+        E = B[self.net.hidden + 1:].T - self.Yn
+        return (E if self.S is None else self.S @ E).ravel()
+
+    def normal_equations(self, w: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        last, self._last = self._last, None
+        layers = last[1] if last is not None and np.array_equal(last[0], w) else None
+        return self.net.normal_equations(w, self.Xn, self.Yn, self.S, layers)
 
 
 class DRNN:
@@ -360,17 +403,15 @@ class DRNN:
         budget = [self.epochs // passes + (i < self.epochs % passes) for i in range(passes)]
         done = 0
         for epochs in budget:
-            S = drift.residual_operator(labels, self.windows, self.window_weight, weights)
-
-            def residuals(v: FloatArray, S: sp.csr_matrix | None = S) -> FloatArray:
-                E = net.forward(v, Xn) - Yn
-                return (E if S is None else S @ E).ravel()
+            objective = _Objective(net, Xn, Yn, drift.residual_operator(labels, self.windows,
+                                                                      self.window_weight, weights))
             report = None if progress is None else (lambda d, t, o=done: progress(o + d, self.epochs))
-            result = lmbr(residuals, lambda v, S=S: net.normal_equations(v, Xn, Yn, S), w,
+            result = lmbr(objective.residuals, objective.normal_equations, w,
                           epochs=epochs, regularise=self.regularise, min_grad=self.min_grad,
                           progress=report)
             w, done = result.x, done + result.njev
             weights = drift.cauchy_weights(net.forward(w, Xn) - Yn)
+        S = objective.S
         self._set_result(result, len(Y), 0 if S is None else S.shape[0] - len(Y))
         self.fit_info_.update({"epochs": done, "irls_passes": passes, "shrink": self.shrink_,
                                "validation": validation})
