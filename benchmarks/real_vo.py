@@ -7,8 +7,11 @@ Usage (from the repository root)::
 
 Each corrector is trained on the trajectories' training parts of the paper split
 (:func:`vodrnn.trajectories.training_set`, folds = training parts for its
-leave-one-sequence-out validation) and corrects every test part, which starts at the
-ground-truth pose of its first frame (:func:`vodrnn.trajectories.correct_trajectory`).
+leave-one-sequence-out validation) and corrects every sequence of the test parts from its
+first frame, as ``vodrnn correct --est`` and ``vodrnn experiment --trajectories`` do (so a
+causal corrector's context has run through the frames before the part); each test part
+then starts at the ground-truth pose of its first frame
+(:func:`vodrnn.trajectories.correct_trajectory`).
 Rows: per test part the rotation RMSE [deg] and translation RMSE [m] of the VO and of
 the corrected trajectory and their reductions; per corrector the mean reductions, the
 parts better, the fit time, the time to correct the whole of sequence 00 and the
@@ -27,6 +30,7 @@ from _harness import ROOT, Bench
 from vodrnn.datasets.kitti import read_poses
 from vodrnn.drnn.correctors import CORRECTORS, make_corrector
 from vodrnn.evaluation.metrics import evaluate
+from vodrnn.geometry import rebase
 from vodrnn.splits import PAPER_SPLIT
 from vodrnn.trajectories import correct_trajectory, integrate_steps, motion, read_sequence, training_set
 
@@ -50,10 +54,10 @@ def main() -> None:
     for part in PAPER_SPLIT.test:
         gt = read_poses(args.gt / f"{part.sequence}.txt")
         first, stop = part.frame_range(len(gt))
-        est = read_sequence(args.est, part.sequence).covering(first, stop)
-        rotvec, steps, _ = motion(est)
-        tests.append((part.sequence, gt[first:stop], est, part_metrics(gt[first:stop],
-                                                                       integrate_steps(rotvec, steps, gt[first]))))
+        est = read_sequence(args.est, part.sequence).covering(0, stop)
+        rotvec, steps, _ = motion(est[first:])
+        tests.append((part.sequence, gt[first:stop], est, first, part_metrics(
+            gt[first:stop], integrate_steps(rotvec, steps, gt[first]))))
     full_00 = read_sequence(args.est, "00").poses
     for name in args.correctors.split(","):
         corrector = make_corrector(name, epochs=args.epochs)
@@ -64,8 +68,8 @@ def main() -> None:
         corrector.fit(data.X, data.Y, groups=data.groups, folds=data.folds)
         fit_s = time.perf_counter() - t0
         rot, trans = [], []
-        for seq, gt, est, (r0, t_vo) in tests:
-            r1, t1 = part_metrics(gt, correct_trajectory(est, corrector, start=gt[0]))
+        for seq, gt, est, first, (r0, t_vo) in tests:
+            r1, t1 = part_metrics(gt, gt[0] @ rebase(correct_trajectory(est, corrector)[first:]))
             rot.append(1 - r1 / r0)
             trans.append(1 - t1 / t_vo)
             bench.record(f"{name} {seq}", {"rot_vo_deg": r0, "rot_deg": r1, "rot_reduction_percent": 100 * rot[-1],
