@@ -12,7 +12,7 @@ from vodrnn.datasets.synthetic import DEFAULT, NONE, StreetRenderer, load_kitti_
 from vodrnn.datasets.synthetic.path import road_path
 from vodrnn.datasets.synthetic.textures import LAYER
 from vodrnn.datasets.synthetic.world import BACKDROP_CLEARANCE, World
-from vodrnn.geometry import matrix_to_rotvec
+from vodrnn.geometry import matrix_to_rotvec, rotvec_to_matrix
 
 SMALL = (400, 128)
 
@@ -74,3 +74,37 @@ def test_frames_are_rendered_from_a_drivable_path_where_the_gps_altitude_jumps()
     assert abs(D[100, 1, 3] - T[100, 1, 3]) > 10.0  # the climb is gone
     normal = load_kitti_trajectory("06")
     assert np.abs(drivable_poses(normal)[:, :3, 3] - normal[:, :3, 3]).max() < 1e-9
+
+
+def test_the_drivable_path_does_not_crab_where_the_ground_truth_interpolates_a_gps_gap() -> None:
+    """00 frames 2687-2700: the ground truth goes straight while the camera turns 3.75 deg a frame."""
+    from vodrnn.datasets.synthetic.trajectories import drivable_poses
+
+    T = load_kitti_trajectory("00")[2600:2800]
+    D = drivable_poses(T)
+    np.testing.assert_array_equal(D[:, :3, :3], T[:, :3, :3])
+
+    def slip_deg(P):  # sideways angle of the rear axle's steps (1 m behind the camera), mean heading
+        axle = P[:, :3, 3] - P[:, :3, 2]
+        step = np.einsum("kji,kj->ki", P[:-1, :3, :3] + P[1:, :3, :3], np.diff(axle, axis=0))
+        return np.degrees(np.arctan2(step[:, 0], step[:, 2]))
+
+    assert slip_deg(T)[86] > 25.0  # frame 2687: 0.26 m sideways in a 0.46 m step
+    assert np.abs(slip_deg(D)).max() < 6.5
+    assert np.abs(D[-1, :3, 3] - T[-1, :3, 3]).max() < 0.01  # caught up with the measured positions
+
+
+def test_the_vo_follows_the_rendered_turn_where_the_ground_truth_jumps_sideways() -> None:
+    """Before the drivable path clipped sideways slip, 00 frame 2687 was a 1.74 deg FALLBACK."""
+    from vodrnn.geometry import relative_poses
+    from vodrnn.vo.pipeline import MonocularVO
+
+    T = load_kitti_trajectory("00")
+    cal, size = kitti_camera("00")
+    frames = list(render_sequence(T, cal, size, DEFAULT, seed=0, frames=range(2683, 2690)))
+    vo = MonocularVO(cal)
+    results = [r for r in (vo.step(image) for image, _ in frames) if r is not None]
+    rel = relative_poses(np.array([pose for _, pose in frames]))
+    err = [np.degrees(np.linalg.norm(matrix_to_rotvec(g[:3, :3].T @ rotvec_to_matrix(r.rotvec))))
+           for g, r in zip(rel, results)]
+    assert max(err) < 0.2

@@ -41,7 +41,7 @@ class StreetRenderer:
     def __init__(self, poses: NDArray[np.float64], calibration: Calibration, image_size: tuple[int, int],
                  nuisances: Nuisances = DEFAULT, seed: int = 0,
                  camera_height: float = CAMERA_HEIGHT) -> None:
-        # Rendered from the path a car could have driven (GPS altitude glitches removed).
+        # Rendered from the path a car could have driven (GPS altitude and sideways glitches removed).
         self.poses = drivable_poses(poses)
         self.nuisances, self.seed = nuisances, seed
         self.times = FRAME_INTERVAL * np.arange(len(self.poses))

@@ -11,6 +11,7 @@ from importlib import resources
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
 
 from vodrnn.errors import InputError
 
@@ -50,29 +51,63 @@ def load_kitti_trajectory(name: str) -> NDArray[np.float64]:
 #: down, camera y): p1-p99 of 00-10 is -3.2..+2.2 (the camera looks ~1 deg down from the
 #: direction of travel); GPS altitude glitches reach 49 deg (08 frames 0-90: +16 m in 90 m).
 VERTICAL_TRAVEL_DEG = (-4.5, 2.5)
+#: Distance [m] behind camera 0 of the point of the car that moves along the car's axis (near
+#: the rear axle): of the points 0-2.5 m behind the camera, the one whose KITTI displacement
+#: (00-10, steps > 0.2 m, against the mean heading of the step) keeps closest to the camera's
+#: axis, p1-p99 -3.8..+3.5 deg (the camera itself: -8.7..+7.6 deg, it swings out in turns).
+AXLE_BEHIND_CAMERA_M = 1.0
+#: Largest sideways angle [deg] of that point's displacement from the car's axis, p1-p99 of
+#: 00-10 widened by the margin of ``VERTICAL_TRAVEL_DEG``: 0.7 % of the steps exceed it, mostly
+#: GPS position jumps (02 frames 1998-2007: +-0.2 m sideways every few frames) and the straight
+#: chords KITTI's ground truth interpolates across GPS gaps while the camera turns (00 frames
+#: 2687-2700: 20-30 deg of crabbing, ended by a jump).
+LATERAL_SLIP_DEG = 6.0
 
 
-def drivable_poses(poses: NDArray[np.float64], vertical_deg: tuple[float, float] = VERTICAL_TRAVEL_DEG
+def drivable_poses(poses: NDArray[np.float64], vertical_deg: tuple[float, float] = VERTICAL_TRAVEL_DEG,
+                   lateral_deg: float = LATERAL_SLIP_DEG, axle_m: float = AXLE_BEHIND_CAMERA_M,
                    ) -> NDArray[np.float64]:
     """The camera path a car could have driven under ground truth ``poses`` (N, 4, 4) T_wc [m].
 
-    A car moves along its body, so its camera's displacement stays within a few degrees
-    of the camera's x-z plane.  Where KITTI's ground truth climbs or falls steeper than
-    ``vertical_deg`` relative to the camera (GPS altitude glitches, e.g. the first 90
-    frames of 08, while the camera stays level), the vertical part of each step is
-    clipped to that range and the positions re-integrated; orientations and step
-    lengths along the camera's x-z plane are kept.  Rendering from these poses shows the
-    level street a real camera saw, not a ramp rising into the view; the ground truth
-    handed out stays the measured one.
+    A car moves along its body: its rear axle along the car's axis, its camera within a
+    few degrees of the camera's x-z plane.  Each step heads for the next ground-truth
+    position and is clipped to what the car can drive:
+
+    - vertically, where KITTI's ground truth climbs or falls steeper than ``vertical_deg``
+      relative to the camera k-1 (GPS altitude glitches, e.g. the first 90 frames of 08,
+      while the camera stays level): the vertical part of the step is clipped to that
+      range and the height removed is not caught up (the street stayed level);
+    - sideways, where the point ``axle_m`` behind the camera would slip by more than
+      ``lateral_deg`` from the car's mean heading over the step (GPS position jumps, and
+      the straight chords the ground truth interpolates across GPS gaps while the camera
+      turns): the sideways part is clipped, and caught up by the following steps within
+      the same limit (the positions after a gap or a jump are measured again).
+
+    Orientations are kept.  Rendering from these poses shows the street a real camera
+    saw, not a ramp rising into the view or a camera jumping sideways; the ground truth
+    handed out stays the measured one.  Where no step is clipped the poses are returned
+    unchanged.
     """
     poses = np.asarray(poses, dtype=np.float64)
-    if len(poses) < 2:
-        return poses.copy()
-    R = poses[:-1, :3, :3]
-    step = np.einsum("kji,kj->ki", R, np.diff(poses[:, :3, 3], axis=0))  # in camera k-1
-    flat = np.linalg.norm(step[:, [0, 2]], axis=1)
-    lo, hi = np.tan(np.radians(vertical_deg))
-    step[:, 1] = np.clip(step[:, 1], lo * flat, hi * flat)
     out = poses.copy()
-    out[1:, :3, 3] = poses[0, :3, 3] + np.cumsum(np.einsum("kij,kj->ki", R, step), axis=0)
+    if len(poses) < 2:
+        return out
+    R, pos, axis = poses[:, :3, :3], poses[:, :3, 3], poses[:, :3, 2]
+    half = Rotation.from_matrix(np.swapaxes(R[:-1], 1, 2) @ R[1:]).as_rotvec() / 2
+    R_mid = R[:-1] @ Rotation.from_rotvec(half).as_matrix()  # the car's mean heading over each step
+    lo, hi = np.tan(np.radians(vertical_deg))
+    slip = np.tan(np.radians(lateral_deg))
+    dropped = np.zeros(3)  # height clipped so far (world), not caught up
+    for k in range(1, len(poses)):
+        step = pos[k] - dropped - out[k - 1, :3, 3]
+        swing = axle_m * (axis[k] - axis[k - 1])  # camera displacement - axle displacement
+        a = R_mid[k - 1].T @ (step - swing)
+        a[0] = np.clip(a[0], -slip * abs(a[2]), slip * abs(a[2]))
+        step = R_mid[k - 1] @ a + swing
+        c = R[k - 1].T @ step
+        flat = np.hypot(c[0], c[2])
+        y = np.clip(c[1], lo * flat, hi * flat)
+        dropped += R[k - 1][:, 1] * (c[1] - y)
+        c[1] = y
+        out[k, :3, 3] = out[k - 1, :3, 3] + R[k - 1] @ c
     return out
