@@ -12,8 +12,9 @@ frames 12-50): the VO runs on the real frames A..B-1 of a KITTI-layout dataset (
 frames of the shipped trajectory SEQ, one row per world seed, with the real figure, the
 synthetic one and their ratio (bias: the difference) side by side.  Long stretches
 (``--long``, synthetic only) give the distribution of the per-frame error: frames above
-0.1, 0.2, 0.5 and 1 deg, and the worst frames.  Synthetic frames are streamed
-(``render_sequence``), nothing is written.  The VO is the default ``MonocularVO`` with
+0.1, 0.2, 0.5 and 1 deg, and the worst frames, per stretch and over all of them (the
+paper split is 00, 02, 04-10 whole, e.g. in 501-frame stretches ``00:0:501 00:500:1001``
+...).  Synthetic frames are streamed (``render_sequence``), nothing is written.  The VO is the default ``MonocularVO`` with
 the nominal calibration (for synthetic frames: the one ``vodrnn synth`` would write to
 calib.txt, not the true rendering camera); the synthetic ground truth is the one the
 stream yields (with the GPS/IMU noise of the nuisances).
@@ -232,6 +233,7 @@ def main() -> None:
             bench.record(f"synth {seq_id} {frames.start}:{frames.stop} seed {seed}", run.figures())
             bench.record(f"compare {seq_id} {frames.start}:{frames.stop} seed {seed}", compare(real_fig, run.figures()))
             print(f"  worst: {worst_list(run, args.worst)}", flush=True)
+    errors: list[tuple[float, str]] = []  # (error [deg], "SEQ/frame") of every long-stretch pair
     for text in args.long:
         seq_id, frames = parse_stretch(text)
         label = f"{seq_id} {frames.start}:{frames.stop}"
@@ -240,6 +242,13 @@ def main() -> None:
         bench.record(f"long {seq_id} {frames.start}:{frames.stop} seed {args.long_seed}",
                      {**distribution(run), **{k: fig[k] for k in ("med", "p90", "max", *AXES)}})
         print(f"  worst: {worst_list(run, args.worst)}", flush=True)
+        errors += [(float(e), f"{seq_id}/{k}") for e, k in zip(run.rot_err_deg, run.frames)]
+    if len(args.long) > 1:
+        e = np.array([x for x, _ in errors])
+        bench.record(f"long total seed {args.long_seed}",
+                     {"frames": len(e), **{f"above_{t:g}": int(np.sum(e > t)) for t in THRESHOLDS_DEG}})
+        print("  worst: " + ", ".join(f"{name} ({x:.2f} deg)" for x, name in sorted(errors)[::-1][:args.worst]),
+              flush=True)
     bench.record("cpu", {"seconds": time.process_time() - t0})
     bench.finish()
 
