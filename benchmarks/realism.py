@@ -14,10 +14,10 @@ synthetic one and their ratio (bias: the difference) side by side.  Long stretch
 (``--long``, synthetic only) give the distribution of the per-frame error: frames above
 0.1, 0.2, 0.5 and 1 deg, and the worst frames, per stretch and over all of them (the
 paper split is 00, 02, 04-10 whole, e.g. in 501-frame stretches ``00:0:501 00:500:1001``
-...).  Synthetic frames are streamed (``render_sequence``), nothing is written.  The VO is the default ``MonocularVO`` with
-the nominal calibration (for synthetic frames: the one ``vodrnn synth`` would write to
-calib.txt, not the true rendering camera); the synthetic ground truth is the one the
-stream yields (with the GPS/IMU noise of the nuisances).
+...).  Synthetic frames are streamed (``render_sequence``), nothing is written.  The VO is
+the default ``MonocularVO`` with the nominal calibration (for synthetic frames: the one
+``vodrnn synth`` would write to calib.txt, not the true rendering camera); the synthetic
+ground truth is the one the stream yields (with the GPS/IMU noise of the nuisances).
 
 Figures (per pair (k-1, k), k = A+1..B-1):
 
@@ -247,8 +247,8 @@ def main() -> None:
         e = np.array([x for x, _ in errors])
         bench.record(f"long total seed {args.long_seed}",
                      {"frames": len(e), **{f"above_{t:g}": int(np.sum(e > t)) for t in THRESHOLDS_DEG}})
-        print("  worst: " + ", ".join(f"{name} ({x:.2f} deg)" for x, name in sorted(errors)[::-1][:args.worst]),
-              flush=True)
+        worst = sorted(errors)[::-1][:args.worst]
+        print("  worst: " + ", ".join(f"{name} ({x:.2f} deg)" for x, name in worst), flush=True)
     bench.record("cpu", {"seconds": time.process_time() - t0})
     bench.finish()
 
