@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from vodrnn.datasets.synthetic import load_nuisances, require_renderer
-from vodrnn.geometry import relative_poses
+from vodrnn.geometry import relative_poses, rotation_angle, rotvec_to_matrix
 from vodrnn.run.sources import SyntheticSource
 from vodrnn.vo.config import detector_preset
 
@@ -23,3 +23,17 @@ def test_a_sign_flip_after_a_slow_start_is_left_to_cheirality():
     error_deg = np.degrees(np.arccos(np.clip(np.sum(truth * log.direction, axis=1), -1.0, 1.0)))
     assert np.median(error_deg) < 5.0
     assert np.mean(error_deg > 20.0) < 0.1
+
+
+def test_a_wrong_first_pair_is_neither_kept_nor_a_prior():
+    require_renderer()
+    # 07 with world seed 0 opens on bare ground, one pole and a distant building: MSAC with
+    # the sampler's seed 0 put the first pair 60 deg sideways (854 inliers against ~890 for the
+    # true motion), and check 6 refitted the next 18 pairs to that prior (1.0-1.7 deg each).
+    # Restarts where no prior exists keep the lower MSAC cost; a prior must be confirmed.
+    source = SyntheticSource({"07": range(0, 23)}, 0, load_nuisances("default"))
+    log = source.vo_job("07", range(0, 23), detector_preset("klt").to_dict()).run(None)
+    rel = relative_poses(source.ground_truth("07"))
+    error_deg = [np.degrees(rotation_angle(g[:3, :3].T @ rotvec_to_matrix(xi)))
+                 for g, xi in zip(rel, log.rotvec)]
+    assert max(error_deg) < 0.2

@@ -5,6 +5,8 @@ other tests run on ``kitti_snippet``: the real snippet where ../shared has it, e
 of 06 rendered as synthetic KITTI (see conftest.py).
 """
 
+import dataclasses
+
 import cv2
 import numpy as np
 import pytest
@@ -165,13 +167,18 @@ def test_a_jump_of_the_turn_rate_is_replaced_by_the_fallback(seq):
 
 
 def test_a_jump_of_the_translation_direction_is_refitted_or_falls_back(seq):
-    """With no direction change allowed the estimate after a measured one is refitted from the previous
-    increment and, as the refit still turns its direction a little, replaced by the fallback; the one
-    after a fallback is not checked (a fallback's direction is no prior: no lock-in)."""
-    vo = MonocularVO(seq.calibration, VOConfig(max_direction_change_deg=0.0))
-    results = [vo.step(seq.image(i)) for i in range(5)][1:]
-    assert [r.status for r in results] == [FrameStatus.OK, FrameStatus.FALLBACK, FrameStatus.OK,
-                                           FrameStatus.FALLBACK]
-    assert np.array_equal(results[1].rotvec, results[0].rotvec)
+    """A direction that turns away from a confirmed prior is refitted from the previous increment and,
+    when the refit still turns (here no change is allowed from frame 3 on), replaced by the fallback;
+    the pair after a fallback is not checked (a fallback's direction is no prior: no lock-in)."""
+    vo = MonocularVO(seq.calibration, VOConfig())
+    results = [vo.step(seq.image(i)) for i in range(3)][1:]  # the second direction confirms the first
+    vo.config = dataclasses.replace(vo.config, max_direction_change_deg=0.0)
+    results += [vo.step(seq.image(i)) for i in range(3, 6)]
+    assert [r.status for r in results] == [FrameStatus.OK, FrameStatus.OK, FrameStatus.FALLBACK,
+                                           FrameStatus.OK, FrameStatus.OK]
+    assert np.array_equal(results[2].rotvec, results[1].rotvec)
+    unchecked = MonocularVO(seq.calibration, VOConfig(max_direction_change_deg=0.0))
+    # no direction ever agrees with the one before it within 0 deg, so none is a prior
+    assert all(r.status == FrameStatus.OK for r in [unchecked.step(seq.image(i)) for i in range(5)][1:])
     relaxed = MonocularVO(seq.calibration, VOConfig())
     assert all(r.status == FrameStatus.OK for r in [relaxed.step(seq.image(i)) for i in range(4)][1:])

@@ -63,6 +63,12 @@ class VOConfig:
         (:func:`~vodrnn.vo.motion.refine_from_prior`), and the pair is a FALLBACK if the
         refit jumps as well [deg].
     seed : seed of the MSAC sampler (runs are deterministic).
+    prior_free_restarts : extra MSAC runs, seeded ``seed + 1``, ``seed + 2``, ..., on a
+        pair whose previous direction is no prior for ``max_direction_change_deg`` (the
+        first pair, one after a fallback or after a direction jump); the estimate of
+        lowest MSAC cost (:func:`~vodrnn.vo.motion.msac_cost`) is kept.  Where a view is
+        nearly degenerate the sampler's luck can put MSAC on the wrong side of the
+        rotation-translation ambiguity, and no prior is there to catch it.
     scale : where the step lengths come from, one of SCALES: ``"gt"`` the ground
         truth (paper protocol), ``"camera-height"`` the road and the camera height
         (:class:`~vodrnn.vo.scale.CameraHeightScale`; no ground truth needed).
@@ -93,6 +99,7 @@ class VOConfig:
     max_rotation_change_deg: float = 3.0
     max_direction_change_deg: float = 15.0
     seed: int = 0
+    prior_free_restarts: int = 2
     scale: str = "gt"
     camera_height: float = KITTI_CAMERA_HEIGHT
 
@@ -123,7 +130,7 @@ class VOConfig:
         positive = ("fast_threshold", "klt_window", "fb_threshold", "ransac_threshold", "ransac_max_iters",
                     "max_rotation_deg", "max_rotation_change_deg")
         not_negative = ("min_corner_distance", "klt_levels", "min_matches", "min_inliers", "min_parallax",
-                        "low_parallax", "max_rotation_disagreement_deg", "seed")
+                        "low_parallax", "max_rotation_disagreement_deg", "seed", "prior_free_restarts")
         bad = [k for k in positive if getattr(self, k) <= 0] + [k for k in not_negative if getattr(self, k) < 0]
         if bad:
             raise ValueError(f"{', '.join(bad)} must be {'positive' if bad[0] in positive else '>= 0'}")

@@ -147,6 +147,13 @@ def sampson_px(prev: NDArray, cur: NDArray, K: NDArray[np.float64], estimate: Mo
                                   estimate.R_rel.T, -estimate.direction))
 
 
+def msac_cost(prev: NDArray, cur: NDArray, K: NDArray[np.float64], estimate: MotionEstimate,
+              threshold_px: float) -> float:
+    """MSAC cost of ``estimate`` on all matches: the sum of min(d^2, threshold^2), d the Sampson distance [px^2]."""
+    d = sampson_px(prev, cur, K, estimate)
+    return float(np.sum(np.minimum(d * d, threshold_px * threshold_px)))
+
+
 def refine_from_prior(prev: NDArray, cur: NDArray, K: NDArray[np.float64], R_rel0: NDArray[np.float64],
                       direction0: NDArray[np.float64], threshold_px: float) -> MotionEstimate:
     """Relative motion fitted to all matches by local optimisation from a motion prior.

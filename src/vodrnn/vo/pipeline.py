@@ -25,7 +25,9 @@ Hard frames never stop the pipeline.  Checks, in order:
    a wrong decomposition; where the parallax is still far above the matching noise,
    e.g. distant features in a turn, the essential matrix is kept);
 6. an accepted estimate whose translation direction turns by more than
-   ``max_direction_change_deg`` from the previous one, itself measured (OK) (MSAC on the wrong side of the
+   ``max_direction_change_deg`` from the previous one, itself measured (OK) and within
+   ``max_direction_change_deg`` of the one before it (so a first or single wrong pair is
+   no prior; MSAC on the wrong side of the
    rotation-translation ambiguity, when distant features dominate): refitted to all
    matches from the previous increment (:func:`~vodrnn.vo.motion.refine_from_prior`),
    FALLBACK if the refit turns as far; a turn of nearly 180 deg (a sign flip, which
@@ -49,6 +51,7 @@ Memory stays flat: only the previous frame's features are kept.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
@@ -66,8 +69,8 @@ from vodrnn.threads import opencv_threads
 from vodrnn.vo.config import VOConfig
 from vodrnn.vo.features import make_tracker
 from vodrnn.vo.log import FrameStatus, VOLog
-from vodrnn.vo.motion import (estimate_motion, motion_moments, refine_from_prior, rotation_explains_better,
-                              rotation_only, usac_params)
+from vodrnn.vo.motion import (estimate_motion, motion_moments, msac_cost, refine_from_prior,
+                              rotation_explains_better, rotation_only, usac_params)
 from vodrnn.vo.scale import CameraHeightScale, ConstantScale, GroundTruthScale, ScaleProvider, ScaleSource
 
 #: Pipeline stages timed per frame (columns of VOLog.time_ms); "read" is image decoding in run(),
@@ -132,9 +135,11 @@ class MonocularVO:
         self.threads = threads
         self.tracker = make_tracker(self.config)
         self.params = usac_params(self.config)
+        self.restart_params = [usac_params(dataclasses.replace(self.config, seed=self.config.seed + i))
+                               for i in range(1, self.config.prior_free_restarts + 1)]
         self._last_rotvec = np.zeros(3)
         self._last_direction = np.zeros(3)
-        self._last_measured = False
+        self._prior_confirmed = False
         self.n_frames = 0
         self.scale_filter = (CameraHeightScale(calibration.K, self.config.camera_height)
                              if self.config.scale == "camera-height" else None)
@@ -157,8 +162,12 @@ class MonocularVO:
         status, rotvec, direction, inliers = self._motion(corr.prev, corr.cur)
         sel = slice(None) if inliers is None else inliers
         moments = motion_moments(corr.prev[sel], corr.cur[sel])
+        # A direction is a prior for check 6 only when it was measured (a fallback's is not) and
+        # agrees with the one before it: a single wrong pair (the very first one included) is
+        # never the prior that the following right ones are refitted to (no lock-in).
+        self._prior_confirmed = status == FrameStatus.OK and _angle_deg(
+            direction, self._last_direction) <= self.config.max_direction_change_deg
         self._last_rotvec, self._last_direction = rotvec, direction
-        self._last_measured = status == FrameStatus.OK  # a fallback's direction is no prior (no lock-in)
         t1 = time.perf_counter()
         scale = {}
         if self.scale_filter is not None:
@@ -190,6 +199,10 @@ class MonocularVO:
         if len(prev) < c.min_matches:
             return FrameStatus.TOO_FEW_MATCHES, *fallback
         est = estimate_motion(prev, cur, self.calibration.K, self.params)
+        if est is not None and not self._prior_confirmed and self.restart_params:
+            runs = [est, *(estimate_motion(prev, cur, self.calibration.K, p) for p in self.restart_params)]
+            est = min((e for e in runs if e is not None),
+                      key=lambda e: msac_cost(prev, cur, self.calibration.K, e, c.ransac_threshold))
         sel = slice(None) if est is None else est.inliers
         R_rot, parallax = rotation_only(prev[sel], cur[sel], self.calibration.K)
         if parallax < c.min_parallax:  # standing still or turning on the spot
@@ -207,7 +220,7 @@ class MonocularVO:
         # A turn of nearly 180 deg is a sign flip, which the epipolar residuals cannot see and the
         # cheirality test of the new pair decides: refitting it to the prior would lock a wrong
         # first sign (a slow start) in for good.
-        if self._last_measured and c.max_direction_change_deg < turn < 180.0 - c.max_direction_change_deg:
+        if self._prior_confirmed and c.max_direction_change_deg < turn < 180.0 - c.max_direction_change_deg:
             est = refine_from_prior(prev, cur, self.calibration.K, rotvec_to_matrix(self._last_rotvec),
                                     self._last_direction, c.ransac_threshold)
             if _angle_deg(est.direction, self._last_direction) > c.max_direction_change_deg:
