@@ -4,7 +4,7 @@ Usage::
 
     PYTHONPATH=src python benchmarks/realism.py [--real ROOT:SEQ:A:B ...] [--seeds 0 1 2]
         [--nuisances default] [--long SEQ:A:B ...] [--long-seed 0] [--progress] [--worst N]
-        [--json FILE]
+        [--logs RUN/logs] [--json FILE]
 
 Comparisons (``--real``, default the shared snippet ``../shared/kitti/real_snippet`` 06
 frames 12-50): the VO runs on the real frames A..B-1 of a KITTI-layout dataset (ROOT holds
@@ -14,7 +14,11 @@ synthetic one and their ratio (bias: the difference) side by side.  Long stretch
 (``--long``, synthetic only) give the distribution of the per-frame error: frames above
 0.1, 0.2, 0.5 and 1 deg, and the worst frames, per stretch and over all of them (the
 paper split is 00, 02, 04-10 whole, e.g. in 501-frame stretches ``00:0:501 00:500:1001``
-...).  Synthetic frames are streamed (``render_sequence``), nothing is written.  The VO is
+...).  ``--logs DIR`` scores VO logs already made on whole synthetic sequences instead
+(``DIR/NN.npz``, e.g. ``benchmarks/synthetic_kitti.py``'s ``OUT/seed_N/logs`` for world seed
+``--long-seed``; they must come from the default VO and nuisances), so that one run of the
+paper split gives both the headline tables and this distribution.  Synthetic frames are
+streamed (``render_sequence``), nothing is written.  The VO is
 the default ``MonocularVO`` with the nominal calibration (for synthetic frames: the one
 ``vodrnn synth`` would write to calib.txt, not the true rendering camera); the synthetic
 ground truth is the one the stream yields (with the GPS/IMU noise of the nuisances).
@@ -56,6 +60,8 @@ from numpy.typing import NDArray
 from vodrnn.datasets.kitti import Calibration, Sequence, kitti_camera
 from vodrnn.datasets.synthetic import load_kitti_trajectory, load_nuisances, render_sequence
 from vodrnn.geometry import integrate, matrix_to_rotvec, relative_poses, rotation_angle, rotvec_to_matrix
+from vodrnn.run.sources import SyntheticSource
+from vodrnn.vo.log import VOLog
 from vodrnn.vo.pipeline import MonocularVO
 
 # repo/../shared (a worktree at work/wt/NAME finds it one level further up)
@@ -194,6 +200,16 @@ def distribution(r: Run) -> dict[str, object]:
     return out
 
 
+def log_errors(path: Path, nuisances, seed: int) -> list[tuple[float, int]]:
+    """(error [deg], frame k) of every pair (k-1, k) of a VO log of a whole synthetic sequence."""
+    log = VOLog.load(path)
+    seq = path.stem
+    gt = SyntheticSource({seq: range(len(load_kitti_trajectory(seq)))}, seed, nuisances).ground_truth(seq)
+    rel = relative_poses(gt[log.frames])
+    err = np.swapaxes(rel[:, :3, :3], 1, 2) @ rotvec_to_matrix(log.rotvec)
+    return list(zip(np.degrees(np.linalg.norm(matrix_to_rotvec(err), axis=1)).tolist(), log.frames[1:].tolist()))
+
+
 def parse_stretch(text: str) -> tuple[str, range]:
     seq, a, b = text.split(":")
     return seq, range(int(a), int(b))
@@ -221,6 +237,7 @@ def main() -> None:
     p.add_argument("--long-seed", type=int, default=0)
     p.add_argument("--progress", action="store_true", help="log the progress of long stretches to stderr")
     p.add_argument("--worst", type=int, default=5, help="list the N worst frames of each synthetic run")
+    p.add_argument("--logs", type=Path, help="score the VO logs NN.npz of whole synthetic sequences here")
     args = bench.parse()
     nz = load_nuisances(args.nuisances)
     t0 = time.process_time()
@@ -243,7 +260,9 @@ def main() -> None:
                      {**distribution(run), **{k: fig[k] for k in ("med", "p90", "max", *AXES)}})
         print(f"  worst: {worst_list(run, args.worst)}", flush=True)
         errors += [(float(e), f"{seq_id}/{k}") for e, k in zip(run.rot_err_deg, run.frames)]
-    if len(args.long) > 1:
+    for path in sorted(args.logs.glob("*.npz")) if args.logs else []:
+        errors += [(float(e), f"{path.stem}/{k}") for e, k in log_errors(path, nz, args.long_seed)]
+    if len(args.long) > 1 or args.logs:
         e = np.array([x for x, _ in errors])
         bench.record(f"long total seed {args.long_seed}",
                      {"frames": len(e), **{f"above_{t:g}": int(np.sum(e > t)) for t in THRESHOLDS_DEG}})
