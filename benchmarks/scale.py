@@ -8,6 +8,10 @@ trajectory is the same log integrated with the ground-truth step lengths.  Per s
 * ``path_ratio``: VO path length (sum of step lengths) / ground-truth path length;
 * ``step_err_median_pct``, ``step_err_p90_pct``: per-pair |s / s_gt - 1| [%] on pairs
   where the ground truth moves at least 0.2 m (a standstill has no relative error);
+* the same with ``_rendered`` and ``t_rel_cam_rendered_pct`` (synthetic): against the camera
+  motion the frames were rendered from (:func:`~vodrnn.datasets.synthetic.trajectories.drivable_poses`:
+  the ground truth without its GPS altitude glitches, e.g. 08 frames 0-100), which is what
+  the images show;
 * ``predicted_pct``: pairs whose step is the filter's prediction (no usable road);
 * ``t_rel_gt_pct``, ``t_rel_cam_pct``: KITTI t_rel [%] with ground-truth and with
   camera-height scale (NaN on stretches shorter than 100 m);
@@ -30,6 +34,7 @@ from _harness import Bench
 
 from vodrnn.datasets.kitti import Sequence, kitti_camera
 from vodrnn.datasets.synthetic import load_kitti_trajectory, load_nuisances, render_sequence
+from vodrnn.datasets.synthetic.trajectories import drivable_poses
 from vodrnn.evaluation.metrics import evaluate
 from vodrnn.geometry import integrate, rebase, relative_poses
 from vodrnn.parallel import run_jobs
@@ -43,21 +48,32 @@ SHARED = next((p / "shared" for p in Path(__file__).resolve().parents[1:4] if (p
 MIN_STEP_M = 0.2
 
 
-def figures(log: VOLog, gt: np.ndarray) -> dict[str, float]:
-    """The benchmark's figures for one log and the ground truth (N, 4, 4) of its frames."""
+def step_figures(scale: np.ndarray, truth: np.ndarray, suffix: str = "") -> dict[str, float]:
+    """Path ratio and per-pair step error [%] of step lengths ``scale`` against ``truth`` (N-1,) [m]."""
+    moving = truth >= MIN_STEP_M
+    err = np.abs(scale[moving] / truth[moving] - 1.0)
+    return {f"path_ratio{suffix}": float(scale.sum() / truth.sum()),
+            f"step_err_median{suffix}_pct": 100 * float(np.median(err)),
+            f"step_err_p90{suffix}_pct": 100 * float(np.percentile(err, 90))}
+
+
+def figures(log: VOLog, gt: np.ndarray, rendered: np.ndarray | None = None) -> dict[str, float]:
+    """The benchmark's figures for one log and the ground truth (N, 4, 4) of its frames.
+
+    ``rendered`` : (N, 4, 4) the poses the frames were rendered from (synthetic), or None.
+    """
     gt_steps = np.linalg.norm(relative_poses(gt)[:, :3, 3], axis=1)
-    moving = gt_steps >= MIN_STEP_M
-    err = np.abs(log.scale[moving] / gt_steps[moving] - 1.0)
     cam = integrate(log.rotvec, log.direction, log.scale, gt[0])
     with_gt = integrate(log.rotvec, log.direction, gt_steps, gt[0])
     stage = {name: log.time_ms[:, i] for i, name in enumerate(STAGES)}
-    return {"frames": len(log.frames), "distance_m": float(gt_steps.sum()),
-            "path_ratio": float(log.scale.sum() / gt_steps.sum()),
-            "step_err_median_pct": 100 * float(np.median(err)), "step_err_p90_pct": 100 * float(np.percentile(err, 90)),
-            "predicted_pct": 100 * float(np.mean(log.scale_source == ScaleSource.PREDICTED)),
-            "t_rel_gt_pct": evaluate(gt, with_gt).metrics["t_rel_percent"],
-            "t_rel_cam_pct": evaluate(gt, cam).metrics["t_rel_percent"],
-            "vo_ms": float(np.mean(stage["detect"] + stage["match"] + stage["motion"])),
+    row = {"frames": len(log.frames), "distance_m": float(gt_steps.sum()), **step_figures(log.scale, gt_steps),
+           "predicted_pct": 100 * float(np.mean(log.scale_source == ScaleSource.PREDICTED)),
+           "t_rel_gt_pct": evaluate(gt, with_gt).metrics["t_rel_percent"],
+           "t_rel_cam_pct": evaluate(gt, cam).metrics["t_rel_percent"]}
+    if rendered is not None:
+        row.update(step_figures(log.scale, np.linalg.norm(relative_poses(rendered)[:, :3, 3], axis=1), "_rendered"))
+        row["t_rel_cam_rendered_pct"] = evaluate(rendered, cam).metrics["t_rel_percent"]
+    return {**row, "vo_ms": float(np.mean(stage["detect"] + stage["match"] + stage["motion"])),
             "scale_ms": float(np.mean(stage["scale"])), "load": os.getloadavg()[0]}
 
 
@@ -71,7 +87,7 @@ def synthetic_job(job: tuple, report) -> dict[str, float]:
                                                       seed, frames=frames))
     vo = MonocularVO(calibration, VOConfig.from_dict(vo_dict))
     log = vo.run_stream(images, frames, seq, {"synthetic": seq}, progress=report)
-    return figures(log, rebase(poses[start:stop]))
+    return figures(log, rebase(poses[start:stop]), rebase(drivable_poses(poses)[start:stop]))
 
 
 def main() -> None:
@@ -106,7 +122,8 @@ def main() -> None:
         if rows:
             mean = {k: float(np.nanmean([r[k] for r in rows.values()]))
                     for k in ("path_ratio", "step_err_median_pct", "step_err_p90_pct", "predicted_pct",
-                              "t_rel_gt_pct", "t_rel_cam_pct", "vo_ms", "scale_ms")}
+                              "t_rel_gt_pct", "t_rel_cam_pct", "path_ratio_rendered", "step_err_median_rendered_pct",
+                              "t_rel_cam_rendered_pct", "vo_ms", "scale_ms")}
             bench.record("synthetic mean", {"frames": sum(r["frames"] for r in rows.values()), **mean})
     if not args.no_real:
         root, seq = args.real

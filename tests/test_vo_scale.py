@@ -209,3 +209,21 @@ def test_filter_recovers_from_a_bad_start():
         steps.append(f.update(blank, prev, cur, rv, d, True))
     assert steps[0].source == ScaleSource.PREDICTED
     assert steps[-1].source == ScaleSource.ROAD and steps[-1].scale == pytest.approx(1.2, rel=0.02)
+
+
+def test_filter_catches_up_with_a_braking_it_lost():
+    # synthetic 08 frames 395-410: the filter held 0.84 m for 15 frames while the car braked to 0.55 m
+    normal = tilted(1.0)
+    f, blank, rv, d = started_filter()
+    for k in range(8):
+        prev, cur, _, _ = road_pair(1.0, normal, seed=k)
+        f.update(blank, prev, cur, rv, d, True)
+    truth = 0.75 - 0.03 * np.arange(14)  # braking at 3 m/s^2, 0.25 m below the filter from the start
+    steps = []
+    for k, step in enumerate(truth):
+        prev, cur, _, _ = road_pair(step, normal, seed=20 + k)
+        steps.append(f.update(blank, prev, cur, rv, d, True))
+    assert steps[0].source == ScaleSource.PREDICTED
+    assert all(s.source == ScaleSource.ROAD for s in steps[-6:])
+    # within the lag of a constant-speed filter behind a steady braking (~0.01 m a frame)
+    assert steps[-1].scale == pytest.approx(truth[-1], rel=0.05)

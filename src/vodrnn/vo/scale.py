@@ -121,9 +121,13 @@ class CameraHeightScale:
     (:attr:`ScaleSource.PREDICTED`), whose variance grows every frame, so that the
     gate widens and a real change of speed is taken up after a few frames.  The
     filter restarts from the measurements only when :data:`RESTART_AFTER` precise
-    ones in a row were rejected and agree with each other within :data:`MODEL_REL_SD`
-    (a bad start; one rejected measurement does not restart it, or a parked car
-    filling the lower image for a few frames would take over the speed).
+    ones in a row were rejected and lie on one straight line of speed against frame
+    (a constant acceleration) within :data:`MODEL_REL_SD` plus ``accel_sd``: a bad start,
+    or a braking the filter lost after one wrong measurement (synthetic 08 frames
+    395-410: a constant-speed filter whose gate widens by ``accel_sd`` a frame never
+    catches up with a car braking at 3 m/s^2).  It restarts at the line's last value;
+    one rejected measurement does not restart it, or a parked car filling the lower
+    image for a frame or two would take over the speed.
 
     The road matches are the VO's own plus those of a :class:`~vodrnn.vo.road.RoadTracker`
     (the VO's strong corners are rare on asphalt).  The road normal used by the fit
@@ -146,8 +150,8 @@ class CameraHeightScale:
     GATE_SD = 3.0
     #: Relative sd of the first measurement (a single pair, possibly a bad one).
     START_REL_SD = 0.3
-    #: Rejected precise measurements in a row, agreeing within MODEL_REL_SD, that restart the filter.
-    RESTART_AFTER = 10
+    #: Rejected precise measurements in a row, on one line within MODEL_REL_SD + accel_sd, that restart the filter.
+    RESTART_AFTER = 6
     #: Memory of the road normal's running mean [pairs].
     NORMAL_MEMORY = 50.0
     #: The free normal is ill-determined on shorter steps [m] (near a standstill).
@@ -167,7 +171,8 @@ class CameraHeightScale:
         self._direction_sum = np.zeros(3)
         self.speed: float | None = None  # filtered step length [m]
         self.variance = math.inf  # its variance [m^2]
-        self._rejected: list[float] = []  # the last rejected precise measurements [m]
+        self._pairs = 0  # pairs seen (the time axis of the restart rule)
+        self._rejected: list[tuple[int, float]] = []  # the last rejected precise measurements (pair, step [m])
 
     def start(self, image: NDArray[np.uint8]) -> None:
         """Take the first frame of the sequence (8-bit grayscale)."""
@@ -186,6 +191,7 @@ class CameraHeightScale:
             straight ahead is assumed).
         ok : the VO's estimate is its own (status OK): its direction updates the normal.
         """
+        self._pairs += 1
         d = np.asarray(direction, dtype=np.float64)
         d = d / np.linalg.norm(d) if np.any(d) else np.array([0.0, 0.0, 1.0])
         R = rotvec_to_matrix(rotvec).T
@@ -229,16 +235,29 @@ class CameraHeightScale:
             return True
         innovation = step - self.speed
         if innovation ** 2 > self.GATE_SD ** 2 * (self.variance + r):
-            self._rejected = (self._rejected + [step])[-self.RESTART_AFTER:] if precise else self._rejected
-            recent = np.array(self._rejected)
-            if len(recent) < self.RESTART_AFTER or recent.std() > self.MODEL_REL_SD * recent.mean():
+            if precise:
+                self._rejected = (self._rejected + [(self._pairs, step)])[-self.RESTART_AFTER:]
+            restart = self._restart_speed()
+            if restart is None:
                 return False
-            # many precise measurements in a row agree with each other, not with the filter:
-            # the filter is wrong (e.g. it started on a bad first pair)
-            self.speed, self.variance, self._rejected = max(step, 0.0), r, []
+            # precise measurements in a row agree with each other (on a line), not with the
+            # filter: the filter is wrong (a bad first pair, or a braking it lost)
+            self.speed, self.variance, self._rejected = restart, r, []
             return True
         self._rejected = []
         gain = self.variance / (self.variance + r)
         self.speed = max(self.speed + gain * innovation, 0.0)
         self.variance *= 1.0 - gain
         return True
+
+    def _restart_speed(self) -> float | None:
+        """The speed [m] to restart from: the last value of the straight line through the rejected
+        precise measurements, or None when they are too few or off the line."""
+        if len(self._rejected) < self.RESTART_AFTER:
+            return None
+        pair, step = np.array(self._rejected).T
+        slope, intercept = np.polyfit(pair - pair[-1], step, 1)
+        rms = float(np.sqrt(np.mean((step - (slope * (pair - pair[-1]) + intercept)) ** 2)))
+        if rms > self.MODEL_REL_SD * float(np.mean(step)) + self.accel_sd:
+            return None
+        return max(float(intercept), 0.0)
