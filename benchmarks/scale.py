@@ -21,7 +21,8 @@ trajectory is the same log integrated with the ground-truth step lengths.  Per s
     python benchmarks/scale.py [--seqs 00 ... 10] [--frames A:B | --length F] [--seed 0]
         [--nuisance default] [--real ROOT SEQ] [--no-real] [--workers N] [--json FILE]
 
-The whole of 00-10 is ~23,000 frames (render ~30 ms + VO ~40 ms a frame on a free core).
+The whole of 00-10 is 23,201 frames (render ~30 ms + VO ~40 ms a frame on a free core): one
+run gives both scale modes (62 min wall with ``--workers 2`` on a shared 2-core machine, load 4-9).
 """
 
 from __future__ import annotations
