@@ -5,6 +5,10 @@ Usage::
     PYTHONPATH=src python benchmarks/vo_speed.py [--dataset ROOT --seq NN] [--configs default fast ...]
         [--threads N] [--json FILE]
 
+A configuration is a preset name, optionally with ``+camera-height`` (the same preset with its
+step lengths from the road: ``default default+camera-height`` gives the scale's extra cost
+beside the plain VO in one run).
+
 Defaults to the real KITTI snippet in ../shared (sequence 06, 51 frames).  First the
 floor of any VO here: decoding the same PNGs with ``cv2.imread`` (grayscale), in
 the same run.  Then, per configuration, the frame rate: the wall time of
@@ -21,6 +25,7 @@ memory while streaming many frames (it must stay flat).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
@@ -30,7 +35,7 @@ from _harness import Bench
 
 from vodrnn.datasets.kitti import Sequence
 from vodrnn.geometry import rotation_angle
-from vodrnn.vo.config import PRESETS
+from vodrnn.vo.config import PRESETS, VOConfig
 from vodrnn.vo.matching import mutual_nearest
 from vodrnn.vo.pipeline import STAGES, MonocularVO
 
@@ -62,11 +67,17 @@ def bench_decode(bench: Bench, seq: Sequence, repeats: int) -> float:
     return 1e3 * wall / n
 
 
+def config(name: str) -> VOConfig:
+    """The preset ``name``, or with ``PRESET+camera-height`` that preset with camera-height scale."""
+    preset, _, scale = name.partition("+")
+    return dataclasses.replace(PRESETS[preset], scale=scale) if scale else PRESETS[preset]
+
+
 def bench_config(bench: Bench, seq: Sequence, name: str, repeats: int, threads: int | None,
                  decode_ms: float) -> None:
     wall = cpu = np.inf
     for _ in range(repeats):
-        vo = MonocularVO(seq.calibration, PRESETS[name], threads=threads)
+        vo = MonocularVO(seq.calibration, config(name), threads=threads)
         t, c = time.perf_counter(), time.process_time()
         log = vo.run(seq)
         wall, cpu = min(wall, time.perf_counter() - t), min(cpu, time.process_time() - c)
