@@ -1,6 +1,7 @@
 import importlib.util
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -27,6 +28,22 @@ def test_run_jobs_in_processes_forwards_progress_and_keeps_order():
 
 def test_run_jobs_in_process():
     assert run_jobs(square_with_progress, {"x": 5}, workers=1) == {"x": 25}
+
+
+def square_or_fail_late(job, report):
+    if job < 0:
+        time.sleep(1.0)  # the other job is long done
+        raise ValueError("job failed")
+    return job * job
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_each_result_is_handed_over_as_it_arrives_even_when_a_later_job_fails(workers):
+    kept = []
+    with pytest.raises(ValueError, match="job failed"):
+        run_jobs(square_or_fail_late, {"a": 3, "b": -1}, workers=workers,
+                 finished=lambda name, result: kept.append((name, result)))
+    assert kept == [("a", 9)]  # the stages write it to disk here, so a stopped run resumes
 
 
 @pytest.fixture()

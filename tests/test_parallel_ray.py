@@ -139,7 +139,10 @@ def test_job_error_is_raised_as_the_job_raised_it(local_ray, tmp_path):
     with pytest.raises(InputError, match="sequences/99: sequence folder not found") as info:
         run_jobs(frame_count_job, {"99": (str(tmp_path), "99")}, cluster="ray")
     assert type(info.value) is InputError
-    assert run_jobs(square_job, {"a": 3}, cluster="ray") == {"a": 9}  # Ray still serves
+    kept = []
+    assert run_jobs(square_job, {"a": 3}, cluster="ray",
+                    finished=lambda name, result: kept.append((name, result))) == {"a": 9}  # Ray still serves
+    assert kept == [("a", 9)]
 
 
 TINY_WORKER = """

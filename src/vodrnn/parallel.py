@@ -176,7 +176,7 @@ def _discard(ray: Any, refs: list[Any]) -> None:
 
 
 def _run_on_ray(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, Any],
-                progress: NamedProgress | None) -> dict[str, R]:
+                progress: NamedProgress | None, finished: Callable[[str, R], None] | None) -> dict[str, R]:
     import ray
 
     task = ray.remote(num_cpus=1)(_ray_task)
@@ -190,11 +190,13 @@ def _run_on_ray(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, An
     pending, results = list(names), {}
     try:
         while pending:
-            finished, pending = ray.wait(pending, num_returns=1, timeout=_POLL_S)
+            ready, pending = ray.wait(pending, num_returns=1, timeout=_POLL_S)
             drain()
-            for ref in finished:
+            for ref in ready:
                 # a copy: Ray hands out read-only arrays, the local pool writable ones
                 results[names[ref]] = copy.deepcopy(ray.get(ref))
+                if finished is not None:
+                    finished(names[ref], results[names[ref]])
     except ray.exceptions.RayTaskError as err:
         _discard(ray, pending)
         # the job's own exception (e.g. an InputError), as the local pool raises it
@@ -204,7 +206,7 @@ def _run_on_ray(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, An
 
 
 def _run_in_pool(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, Any], workers: int,
-                 progress: NamedProgress | None) -> dict[str, R]:
+                 progress: NamedProgress | None, finished: Callable[[str, R], None] | None) -> dict[str, R]:
     ctx = multiprocessing.get_context("spawn")
     results: dict[str, R] = {}
     with ctx.Manager() as manager:
@@ -218,17 +220,19 @@ def _run_in_pool(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, A
             futures = {pool.submit(_run_job, worker, name, job, queue): name for name, job in jobs.items()}
             pending = set(futures)
             while pending:
-                finished, pending = wait(pending, timeout=_POLL_S, return_when=FIRST_COMPLETED)
+                done, pending = wait(pending, timeout=_POLL_S, return_when=FIRST_COMPLETED)
                 drain()
-                for future in finished:
+                for future in done:
                     results[futures[future]] = future.result()
+                    if finished is not None:
+                        finished(futures[future], results[futures[future]])
         drain()
     return results
 
 
 def run_jobs(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, Any],
              workers: int | None = None, progress: NamedProgress | None = None,
-             cluster: str | None = None) -> dict[str, R]:
+             cluster: str | None = None, finished: Callable[[str, R], None] | None = None) -> dict[str, R]:
     """Run ``worker(job, report)`` for every named job; returns name -> result, in the order of ``jobs``.
 
     Parameters
@@ -242,6 +246,8 @@ def run_jobs(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, Any],
         one CPU (see :func:`cluster_session`; :func:`parse_cluster` checks the spec). On Ray,
         every ``report`` of a job reaches ``progress`` through a small actor, and all of them
         before the job's result.
+    finished : ``finished(name, result)``, called in this process as each job's result
+        arrives (so that a caller can keep it, e.g. on disk, before the other jobs end).
 
     Raises
     ------
@@ -253,11 +259,15 @@ def run_jobs(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, Any],
         return {}
     if cluster is not None:
         with cluster_session(cluster, workers):
-            results = _run_on_ray(worker, jobs, progress)
+            results = _run_on_ray(worker, jobs, progress, finished)
     else:
         processes = min(len(jobs), workers or os.cpu_count() or 1)
         if processes <= 1:
-            return {name: worker(job, None if progress is None else
-                                 (lambda d, t, n=name: progress(n, d, t))) for name, job in jobs.items()}
-        results = _run_in_pool(worker, jobs, processes, progress)
+            results = {}
+            for name, job in jobs.items():
+                results[name] = worker(job, None if progress is None else (lambda d, t, n=name: progress(n, d, t)))
+                if finished is not None:
+                    finished(name, results[name])
+            return results
+        results = _run_in_pool(worker, jobs, processes, progress, finished)
     return {name: results[name] for name in jobs}

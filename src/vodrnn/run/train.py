@@ -125,7 +125,8 @@ def train_correctors(folder: RunFolder, names: tuple[str, ...], options: dict[st
             for name in names}
     done = {name: _cached(folder, name, keys[name], params[name], notice) for name in names}
     jobs = {name: (name, options, data.X, data.Y, data.groups, data.folds) for name in names if done[name] is None}
-    for name, (model, record) in run_jobs(fit_worker, jobs, workers, progress, cluster=cluster).items():
+    def keep(name: str, result: tuple[Corrector, dict[str, Any]]) -> None:  # on disk as soon as it is done
+        model, record = result
         model.save(folder.model(name))
         write_text_atomic(folder.model_record(name), json.dumps(
             {"fingerprint": keys[name], "sha256": file_digest(folder.model(name)), "record": record},
@@ -133,4 +134,6 @@ def train_correctors(folder: RunFolder, names: tuple[str, ...], options: dict[st
         done[name] = (model, record)
         if record.get("status") in (1, 2):  # stopped before its epochs: say why, not just "1094/1500"
             tell(notice, f"{name}: {record['stop']}")
+
+    run_jobs(fit_worker, jobs, workers, progress, cluster=cluster, finished=keep)
     return {n: done[n][0] for n in names}, {n: done[n][1] for n in names}

@@ -84,11 +84,13 @@ def run_vo(source: Source, requests: Mapping[str, FrameRange | None], config: VO
     logs: dict[str, Any] = {seq: _cached(folder, seq, keys[seq], notice) for seq in spans}
     todo = sorted((seq for seq, log in logs.items() if log is None), key=lambda s: -len(spans[s]))
     jobs = {seq: source.vo_job(seq, spans[seq], settings) for seq in todo}  # longest first: load balance
-    for seq, log in run_jobs(vo_worker, jobs, workers, progress, cluster=cluster).items():
+    def keep(seq: str, log: VOLog) -> None:  # on disk as soon as it is done: a stopped run resumes
         log.header["fingerprint"] = keys[seq]
         log.save(folder.log(seq))
         write_poses(folder.vo_poses(seq), log.trajectory())
         logs[seq] = log
+
+    run_jobs(vo_worker, jobs, workers, progress, cluster=cluster, finished=keep)
     for seq, log in logs.items():
         if not folder.vo_poses(seq).is_file():
             write_poses(folder.vo_poses(seq), log.trajectory())
