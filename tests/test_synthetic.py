@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from vodrnn.cli import main
 from vodrnn.datasets.kitti import Calibration, Sequence, kitti_camera
@@ -15,7 +16,9 @@ from vodrnn.datasets.synthetic import (DEFAULT, INSTALL_COMMAND, KITTI_TRAJECTOR
                                        load_nuisances, render_sequence, write_sequence)
 from vodrnn.datasets.synthetic.path import CAMERA_HEIGHT, STATION_SPACING, road_path
 from vodrnn.datasets.synthetic.textures import LAYER
-from vodrnn.datasets.synthetic.world import World, mesh_from_quads
+from vodrnn.datasets.synthetic.trajectories import drivable_poses
+from vodrnn.datasets.synthetic.world import (CELL_REACH, CENTRE_LINE, CHUNK_STATIONS, ROAD, World,
+                                             mesh_from_quads)
 from vodrnn.errors import InputError
 
 SHARED = Path(__file__).parents[2] / "shared"
@@ -67,14 +70,35 @@ def test_world_is_seeded_and_chunked() -> None:
     w1, w2, w3 = (World(path, s, times, 10.0) for s in (1, 1, 2))
     a, b, c = w1.chunk_mesh(5)[0], w2.chunk_mesh(5)[0], w3.chunk_mesh(5)[0]
     assert np.array_equal(a, b) and not (a.shape == c.shape and np.array_equal(a, c))
-    # The chunks in view do not depend on how far along the trajectory the camera is.
+    # The chunks in view do not depend on how far along the trajectory the camera is: those along
+    # the path, and the ones of nearby stretches that own ground next to them.
     counts = {len(w1.chunks_near(s)) for s in np.linspace(0, path.frame_s[-1], 50)}
-    assert max(counts) <= 7
+    assert max(counts) <= 7 + 2 * CELL_REACH // CHUNK_STATIONS
     # Moving cars exist and move.
     s0 = w1.traffic[3].meet_s
     t0 = w1.traffic[3].meet_t
     m1, m2 = w1.traffic_mesh(t0 - 1.0, s0 - 10.0), w1.traffic_mesh(t0 - 0.5, s0 - 10.0)
     assert len(m1) > 0 and len(m1) == len(m2) and not np.allclose(m1, m2)
+
+
+def test_a_returning_stretch_keeps_its_verges_off_the_road_it_passes() -> None:
+    """06 turns back onto the other carriageway of the road it came along, 12 m to the left: each
+    stretch's raised pavements and verges stop halfway, so none covers the other's road, and the
+    other stretch is loaded wherever it owns ground next to a chunk in view."""
+    path = road_path(drivable_poses(load_kitti_trajectory("06")))
+    world = World(path, 0, 0.1 * np.arange(len(path.frame_s)), 0.0)
+    centres = path.centre + CENTRE_LINE * path.right
+    half_road = ROAD[1] - CENTRE_LINE
+    raised = [LAYER[name] for name in ("grass", "gravel", "pavement")]
+    for index in (6, 9, 18, 22):
+        j0 = index * CHUNK_STATIONS
+        others = np.r_[max(j0 - CELL_REACH, 0):max(j0 - 60, 0), j0 + 100:j0 + CHUNK_STATIONS + CELL_REACH]
+        verge = world.chunk_mesh(index)[0]
+        verge = verge[np.isin(verge[:, 5], raised), :3]
+        tree = cKDTree(centres[others])
+        assert tree.query(verge)[0].min() > half_road - 0.35, index
+        across = others[tree.query(centres[j0 + CHUNK_STATIONS // 2])[1]]  # the other carriageway
+        assert across // CHUNK_STATIONS in world.chunks_near(path.s[j0])
 
 
 def test_nuisances_presets_and_toml(tmp_path: Path) -> None:

@@ -44,6 +44,13 @@ BACKDROP_LATERAL = (35.0, 110.0)
 BACKDROP_HEIGHT = (4.0, 12.0)
 BACKDROP_CLEARANCE = 30.0
 BACKDROP_COVER = 0.8
+#: Ground cells: a point of the ground belongs to the road whose centre line is nearest; it is
+#: another stretch's when that one's centre line is nearer than this station's by this much [m]
+#: (the centre line is sampled every metre), searched outward in steps of CELL_STEP [m].
+CELL_TOLERANCE = 0.3
+CELL_STEP = 0.25
+#: Stations this far along the path [stations] or farther never share a view (see ``chunks_near``).
+CELL_REACH = 300
 #: Chunks kept around the camera: this far behind and ahead [m].
 VIEW_BEHIND, VIEW_AHEAD = 40.0, 180.0
 _SUN = np.array([0.45, -0.8, 0.35]) / np.linalg.norm([0.45, -0.8, 0.35])
@@ -58,6 +65,9 @@ def world_parameters() -> dict[str, object]:
             "no_parking_radius_m": NO_PARKING_RADIUS,
             "building_clearance_m": BUILDING_CLEARANCE,
             "backdrop_lateral_m": list(BACKDROP_LATERAL), "backdrop_height_m": list(BACKDROP_HEIGHT), "chunk_length_m": CHUNK_STATIONS,
+            "ground_cells": {"rule": "nearest centre line", "tolerance_m": CELL_TOLERANCE,
+                             "reach_stations": CELL_REACH},
+            "corner_trees": {"bend_radius_below_m": NO_PARKING_RADIUS, "every_m": 4, "depth_m": [1.0, 14.0]},
             "view_behind_m": VIEW_BEHIND, "view_ahead_m": VIEW_AHEAD}
 
 
@@ -154,6 +164,8 @@ class World:
         self.path = path
         self.seed = seed
         self._centre_tree: cKDTree = centreline_tree(path, CENTRE_LINE)
+        self._cell_cache: dict[int, tuple[NDArray[np.float64], NDArray[np.float64], frozenset[int]]] = {}
+        self._nearby_cache: dict[int, tuple[cKDTree, int]] = {}
         self.traffic = self._make_traffic(frame_times, moving_cars_per_km)
 
     def _make_traffic(self, times: NDArray[np.float64], per_km: float) -> list[MovingCar]:
@@ -172,21 +184,28 @@ class World:
 
     # -- chunks -------------------------------------------------------------------------------
     def chunks_near(self, s: float) -> list[int]:
-        """Indices of the chunks within the view range of a camera at arc length ``s`` [m]."""
+        """Indices of the chunks a camera at arc length ``s`` [m] needs: those within the view range
+        along the path, and the chunks of other stretches that own ground cut out of them."""
         n_chunks = (len(self.path.s) - 2) // CHUNK_STATIONS + 1
         lo = int((self.path.index(s - VIEW_BEHIND)) // CHUNK_STATIONS)
         hi = int((self.path.index(s + VIEW_AHEAD)) // CHUNK_STATIONS)
-        return list(range(max(lo, 0), min(hi, n_chunks - 1) + 1))
+        along = range(max(lo, 0), min(hi, n_chunks - 1) + 1)
+        return sorted(set(along).union(*(self._cells(i)[2] for i in along)))
+
+    def _stations(self, index: int) -> tuple[int, int]:
+        """First and last station of chunk ``index``."""
+        j0 = index * CHUNK_STATIONS
+        return j0, min(j0 + CHUNK_STATIONS, len(self.path.s) - 1)
 
     def chunk_mesh(self, index: int) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
         """Vertices of chunk ``index`` (stations ``40 index`` .. ``40 (index + 1)``): opaque, cut-out (foliage)."""
         rng = np.random.default_rng([self.seed, index])
-        j0 = index * CHUNK_STATIONS
-        j1 = min(j0 + CHUNK_STATIONS, len(self.path.s) - 1)
-        ground = self._ground(rng, j0, j1)
+        j0, j1 = self._stations(index)
+        ground = self._ground(rng, index)
         parts = []
         for side in (+1, -1):
             parts += self._roadside(rng, j0, j1, side)
+            parts += self._corner_trees(np.random.default_rng([self.seed, index, side + 2]), j0, j1, side)
         parts += ground  # occluders first: the depth test then skips the ground hidden behind them
         for side in (+1, -1):
             parts.append(self._backdrop(rng, j0, j1, side))
@@ -207,9 +226,12 @@ class World:
         left = p.centre[sl] + a * p.right[sl] + h * p.up[sl]
         right = p.centre[sl] + b * p.right[sl] + h * p.up[sl]
         pos = np.stack([left[:-1], right[:-1], right[1:], left[1:]], axis=1)
+        width = (b - a)[:, 0]
+        pos = pos[(width[:-1] > 1e-6) | (width[1:] > 1e-6)]  # strips cut away by a ground cell
         return pos, pos[..., [0, 2]] / tile, np.full(len(pos), layer, float)
 
-    def _kerb(self, j0: int, j1: int, lateral: float) -> Quads:
+    def _kerb(self, j0: int, j1: int, lateral: float, owned: NDArray[np.bool_]) -> Quads:
+        """Kerb faces along stations j0..j1 at ``lateral`` [m], where both ends are ``owned`` (per station)."""
         p = self.path
         sl = slice(j0, j1 + 1)
         base = p.centre[sl] + lateral * p.right[sl]
@@ -218,20 +240,86 @@ class World:
         s = p.s[sl]
         uv = np.stack([np.stack([s[:-1], s[1:], s[1:], s[:-1]], 1) / 2.0,
                        np.tile([0.0, 0.0, 0.25, 0.25], (len(s) - 1, 1))], axis=-1)
-        return pos, uv, np.full(len(pos), LAYER["kerb"], float)
+        keep = owned[:-1] & owned[1:]
+        return pos[keep], uv[keep], np.full(int(keep.sum()), LAYER["kerb"], float)
 
-    def _ground(self, rng: np.random.Generator, j0: int, j1: int) -> list[Quads]:
+    def _cells(self, index: int) -> tuple[NDArray[np.float64], NDArray[np.float64], frozenset[int]]:
+        """Ground cells of chunk ``index``: the lateral extent [m] its stations own on the left and
+        on the right, and the chunks that own the ground cut away from it.
+
+        A point of the ground belongs to the road whose centre line is nearest.  Where the
+        trajectory comes back along or beside a road it drove before (a U-turn onto the other
+        carriageway, a loop driven twice), each stretch draws its road, kerbs and verges only
+        on its own side of the line halfway between the two centre lines: a raised verge then
+        never covers the other stretch's road, and two surfaces never fight for one pixel.
+        The boundary is found by stepping outward from the centre line and interpolating where
+        another centre line becomes nearer.
+        """
+        if index in self._cell_cache:
+            return self._cell_cache[index]
         p = self.path
+        j0, j1 = self._stations(index)
+        sl = slice(j0, j1 + 1)
+        tree, lo = self._nearby_centres(index)
+        extents, owners = [], set()
+        for side, edge in ((-1, ROAD[0]), (+1, ROAD[1])):
+            reach = abs(edge - CENTRE_LINE) + PAVEMENT_WIDTH + GROUND_WIDTH
+            offsets = np.arange(0.0, reach + CELL_STEP, CELL_STEP)
+            points = p.centre[sl, None] + (CENTRE_LINE + side * offsets)[None, :, None] * p.right[sl, None]
+            d, nearest = tree.query(points.reshape(-1, 3))
+            nearest = nearest + lo
+            margin = d.reshape(points.shape[:2]) - offsets + CELL_TOLERANCE  # < 0: another road's
+            foreign = margin < 0
+            owners.update((nearest[foreign.ravel()] // CHUNK_STATIONS).tolist())
+            k = np.maximum(np.where(foreign.any(axis=1), foreign.argmax(axis=1), len(offsets) - 1), 1)
+            rows = np.arange(len(k))
+            m0, m1 = margin[rows, k - 1], margin[rows, k]
+            cut = offsets[k - 1] + CELL_STEP * np.where(m1 < 0, m0 / np.maximum(m0 - m1, 1e-9), 1.0)
+            extents.append(CENTRE_LINE + side * cut)
+        owners.discard(index)
+        self._cell_cache[index] = (extents[0], extents[1], frozenset(owners))
+        return self._cell_cache[index]
+
+    def _nearby_centres(self, index: int) -> tuple[cKDTree, int]:
+        """KD-tree of the centre-line points within ``CELL_REACH`` stations of chunk ``index``, and
+        the station of its first point.
+
+        Only stretches near in arc length share a view with the chunk; a far revisit (a loop
+        closed kilometres later) is never loaded with it, and disagrees with it in height and
+        attitude by the ground truth's drift, so it does not cut the chunk's ground cells.
+        """
+        if index not in self._nearby_cache:
+            j0, j1 = self._stations(index)
+            lo, hi = max(j0 - CELL_REACH, 0), min(j1 + CELL_REACH, len(self.path.s) - 1)
+            centres = self.path.centre[lo:hi + 1] + CENTRE_LINE * self.path.right[lo:hi + 1]
+            self._nearby_cache[index] = (cKDTree(centres), lo)
+        return self._nearby_cache[index]
+
+    def _owned(self, index: int, point: NDArray[np.float64], lateral: float) -> bool:
+        """Whether a ground point of chunk ``index``, ``lateral`` metres right of the track, lies in
+        the chunk's ground cell (no nearby stretch's centre line is nearer)."""
+        d, _ = self._nearby_centres(index)[0].query(point)
+        return bool(d >= abs(lateral - CENTRE_LINE) - CELL_TOLERANCE)
+
+    def _ground(self, rng: np.random.Generator, index: int) -> list[Quads]:
+        p = self.path
+        j0, j1 = self._stations(index)
+        left, right, _ = self._cells(index)
+
+        def strip(a, b, h: float, layer: int, tile: float) -> Quads:
+            return self._strip(j0, j1, np.clip(a, left, right), np.clip(b, left, right), h, layer, tile)
+
         asphalt = LAYER["asphalt_worn" if rng.random() < 0.4 else "asphalt"]
-        parts = [self._strip(j0, j1, ROAD[0], ROAD[1], 0.0, asphalt, 5.0)]
+        parts = [strip(ROAD[0], ROAD[1], 0.0, asphalt, 5.0)]
         # Lane markings: dashed centre line (3 m dash, 6 m gap), solid edge lines.
         for j in range(j0, j1):
             if int(np.rint(p.s[j])) % 9 < 3:
                 parts.append(self._strip(j, j + 1, CENTRE_LINE - 0.06, CENTRE_LINE + 0.06, 0.01,
                                          LAYER["marking"], 2.0))
         for lat in (ROAD[0] + 0.25, ROAD[1] - 0.2):
-            parts.append(self._strip(j0, j1, lat - 0.06, lat + 0.06, 0.01, LAYER["marking"], 2.0))
-        parts += [self._kerb(j0, j1, ROAD[0]), self._kerb(j0, j1, ROAD[1])]
+            parts.append(strip(lat - 0.06, lat + 0.06, 0.01, LAYER["marking"], 2.0))
+        for lat in ROAD:
+            parts.append(self._kerb(j0, j1, lat, (left <= lat) & (lat <= right)))
         # Pavements and verges; on the inside of a bend the verge is cut short so it does not fold over.
         kappa = p.curvature[j0:j1 + 1]
         inside = np.where(np.abs(kappa) > 1e-4, 0.7 / np.maximum(np.abs(kappa), 1e-4), 1e4)
@@ -246,8 +334,8 @@ class World:
             walk_layer = LAYER["grass" if rng.random() < GRASS_STRIP_FRACTION else "pavement"]
             lo_w, hi_w = (edge, walk) if side > 0 else (walk, edge)
             lo_g, hi_g = (walk, far) if side > 0 else (far, walk)
-            parts.append(self._strip(j0, j1, lo_w, hi_w, KERB_HEIGHT, walk_layer, 4.0))
-            parts.append(self._strip(j0, j1, lo_g, hi_g, KERB_HEIGHT, verge, 6.0))
+            parts.append(strip(lo_w, hi_w, KERB_HEIGHT, walk_layer, 4.0))
+            parts.append(strip(lo_g, hi_g, KERB_HEIGHT, verge, 6.0))
         return parts
 
     def _footprint(self, j: int, jb: int, side: int, front: float, back: float
@@ -342,8 +430,10 @@ class World:
         s = p.s[j0] + rng.uniform(0, 30)
         while s < p.s[j1]:
             base = p.point(s, walk_edge - side * 0.4)
-            parts.append(self._post(base, p.heading(s), p.up[p.index(s)], 0.16, 7.0))
-            if rng.random() < 0.3:
+            owned = self._owned(j0 // CHUNK_STATIONS, base, walk_edge - side * 0.4)
+            if owned:
+                parts.append(self._post(base, p.heading(s), p.up[p.index(s)], 0.16, 7.0))
+            if rng.random() < 0.3 and owned:
                 parts.append(self._board(base - 0.1 * p.heading(s), p.heading(s), p.up[p.index(s)],
                                          0.9, 2.2, 3.1, LAYER[f"sign{rng.integers(3)}"]))
             s += rng.uniform(25, 40)
@@ -351,16 +441,19 @@ class World:
         s = p.s[j0] + rng.uniform(0, 10)
         while s < p.s[j1]:
             if rng.random() < (0.35 if urban else 0.8):
-                parts.append(self._tree(rng, p.point(s, walk_edge - side * 0.9), p.heading(s),
-                                        p.up[p.index(s)]))
+                base = p.point(s, walk_edge - side * 0.9)
+                tree = self._tree(rng, base, p.heading(s), p.up[p.index(s)])
+                if self._owned(j0 // CHUNK_STATIONS, base, walk_edge - side * 0.9):
+                    parts.append(tree)
             s += rng.uniform(8, 18)
         # Billboards in suburban set-backs.
         if not urban and rng.random() < 0.5:
             sb = p.s[j0] + rng.uniform(0, CHUNK_STATIONS)
             base = p.point(sb, walk_edge + side * 1.5)
-            parts.append(self._post(base, p.heading(sb), p.up[p.index(sb)], 0.12, 2.0))
-            parts.append(self._board(base - 0.08 * p.heading(sb), p.heading(sb), p.up[p.index(sb)],
-                                     2.4, 1.8, 3.6, LAYER[f"sign{rng.integers(3)}"]))
+            board = self._board(base - 0.08 * p.heading(sb), p.heading(sb), p.up[p.index(sb)],
+                                2.4, 1.8, 3.6, LAYER[f"sign{rng.integers(3)}"])
+            if self._owned(j0 // CHUNK_STATIONS, base, walk_edge + side * 1.5):
+                parts += [self._post(base, p.heading(sb), p.up[p.index(sb)], 0.12, 2.0), board]
         # Parked cars half on the pavement, in gaps of random length.
         s = p.s[j0] + rng.uniform(0, 6)
         while s < p.s[j1] - 2.5:
@@ -371,11 +464,37 @@ class World:
                 lat = kerb + side * 1.0
                 centre = p.point(s, lat, KERB_HEIGHT * 0.5)
                 f = p.heading(s)
-                parts.append(car_quads(centre, f, p.right[p.index(s)], p.up[p.index(s)],
-                                       LAYER[f"car{rng.integers(4)}"]))
+                car = car_quads(centre, f, p.right[p.index(s)], p.up[p.index(s)], LAYER[f"car{rng.integers(4)}"])
+                if all(self._owned(j0 // CHUNK_STATIONS, centre + end * f, lat) for end in (-2.2, 0.0, 2.2)):
+                    parts.append(car)
                 s += 4.3 + rng.uniform(0.8, 2.5)
             else:
                 s += rng.uniform(4, 12)
+        return parts
+
+    def _corner_trees(self, rng: np.random.Generator, j0: int, j1: int, side: int) -> list[Quads]:
+        """Trees in the corner plot on the inside of a tight bend (side +1 right, -1 left).
+
+        The rows of buildings stop on the inside of a bend tighter than ``NO_PARKING_RADIUS``
+        (their footprints would fold over the road), and the distant tree lines keep clear of
+        every road, so the view into a junction's inside corner used to be bare ground and sky:
+        a turning camera then saw features on one side only.  Real corners are gardens, hedges
+        and trees; two trees are tried every 4 m at random depths behind the pavement, and kept
+        where they stand clear of every road and in this road's ground cell.
+        """
+        p = self.path
+        walk_edge = (ROAD[1] if side > 0 else ROAD[0]) + side * PAVEMENT_WIDTH
+        parts: list[Quads] = []
+        for j in range(j0, j1, 4):
+            if np.sign(p.curvature[j]) != side or abs(p.curvature[j]) < 1.0 / NO_PARKING_RADIUS:
+                continue
+            for depth in rng.uniform(1.0, 14.0, 2):
+                lateral = walk_edge + side * depth
+                base = p.centre[j] + lateral * p.right[j]
+                tree = self._tree(rng, base, p.forward[j], p.up[j])
+                clear = self._centre_tree.query(base)[0] >= BUILDING_CLEARANCE
+                if clear and self._owned(j0 // CHUNK_STATIONS, base, lateral):
+                    parts.append(tree)
         return parts
 
     @staticmethod
