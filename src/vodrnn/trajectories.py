@@ -11,7 +11,8 @@ Formats read by :func:`read_trajectory` (one pose a line, blank lines and ``#`` 
   frame that close, or two poses on one frame, is an :class:`InputError`.
 
 Every pose is checked: finite numbers, a rotation block with ``|R^T R - I| <``
-:data:`ORTHO_TOLERANCE` and ``det R > 0`` (published files round to 7-9 digits).
+:data:`~vodrnn.datasets.kitti.ROTATION_TOLERANCE` and ``det R > 0`` (KITTI files are read by
+:func:`~vodrnn.datasets.kitti.read_pose_file`), a unit quaternion (TUM).
 
 From a trajectory T_k (frames k) the per-frame motion is ``T_rel,k = T_{k-1}^-1 T_k``
 (DESIGN.md): the rotation increment ``xi_k = log(R_rel,k)`` [rad] and the translation
@@ -33,7 +34,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from vodrnn.datasets.kitti import _parse_floats, _read_lines, read_poses, read_times, write_poses
+from vodrnn.datasets.kitti import (ROTATION_TOLERANCE, _parse_floats, _read_lines, read_pose_file, read_poses,
+                                   read_times, write_poses)
 from vodrnn.drnn.correct import predict_runs
 from vodrnn.drnn.correctors import Corrector
 from vodrnn.drnn.inputs import TrainingSet, gt_increments, segment_labels, stack
@@ -44,8 +46,6 @@ from vodrnn.splits import Part, Split
 PathLike = str | os.PathLike[str]
 FloatArray = NDArray[np.float64]
 
-#: Largest accepted |R^T R - I| (max abs entry) of a pose's rotation block.
-ORTHO_TOLERANCE = 1e-3
 #: Default TUM-to-KITTI association tolerance [s].
 TUM_TOLERANCE_S = 0.02
 #: A relative pose whose rotation angle [rad] and step [m] are both below this is "held".
@@ -82,13 +82,6 @@ def _frame_list(frames: list[int]) -> str:
     return shown + (f" and {len(frames) - 5} more" if len(frames) > 5 else "")
 
 
-def _check_rotation(path: PathLike, lineno: int, R: FloatArray) -> None:
-    err = float(np.max(np.abs(R.T @ R - np.eye(3))))
-    if err > ORTHO_TOLERANCE or np.linalg.det(R) <= 0:
-        raise located(path, lineno, f"rotation block is not a rotation (|R^T R - I| = {err:.2g}, "
-                                    f"det = {np.linalg.det(R):.4f})")
-
-
 def read_trajectory(path: PathLike, times: PathLike | FloatArray | None = None,
                     tolerance: float = TUM_TOLERANCE_S) -> Trajectory:
     """Read a KITTI (12/13 columns) or TUM (8 columns) trajectory file, checking every line.
@@ -99,45 +92,32 @@ def read_trajectory(path: PathLike, times: PathLike | FloatArray | None = None,
     times : the sequence's ``times.txt`` (or its timestamps [s]); needed for TUM files only.
     tolerance : largest |t_pose - t_frame| [s] of a TUM pose and its KITTI frame.
     """
-    rows, linenos = [], []
-    for lineno, line in enumerate(_read_lines(path), start=1):
-        text = line.strip()
-        if not text or text.startswith("#"):
-            continue
-        values = _parse_floats(path, lineno, text)
-        if values.size not in (8, 12, 13):
-            raise located(path, lineno, f"{values.size} columns, expected 12 or 13 (KITTI) or 8 (TUM)")
-        if rows and values.size != rows[0].size:
-            raise located(path, lineno, f"{values.size} columns, earlier lines have {rows[0].size}")
-        rows.append(values)
-        linenos.append(lineno)
-    if not rows:
+    lines = [(lineno, line.strip()) for lineno, line in enumerate(_read_lines(path), start=1)]
+    lines = [(lineno, text) for lineno, text in lines if text and not text.startswith("#")]
+    if not lines:
         raise InputError(f"{path}: no poses")
+    first = _parse_floats(path, *lines[0])
+    if first.size in (12, 13):
+        poses = read_pose_file(path)
+        return Trajectory(poses.poses, poses.frames, Path(path))
+    if first.size != 8:
+        raise located(path, lines[0][0], f"{first.size} columns, expected 12 or 13 (KITTI) or 8 (TUM)")
+    rows = []
+    for lineno, text in lines:
+        values = _parse_floats(path, lineno, text)
+        if values.size != 8:
+            raise located(path, lineno, f"{values.size} columns, earlier lines have 8")
+        rows.append(values)
     V = np.asarray(rows)
+    linenos = [lineno for lineno, _ in lines]
+    norm = np.linalg.norm(V[:, 4:], axis=1)
+    bad = np.flatnonzero(np.abs(norm - 1.0) > ROTATION_TOLERANCE)
+    if bad.size:
+        raise located(path, linenos[bad[0]], f"quaternion norm {norm[bad[0]]:.4f}, expected 1")
     poses = np.tile(np.eye(4), (len(V), 1, 1))
-    if V.shape[1] == 8:
-        norm = np.linalg.norm(V[:, 4:], axis=1)
-        bad = np.flatnonzero(np.abs(norm - 1.0) > ORTHO_TOLERANCE)
-        if bad.size:
-            raise located(path, linenos[bad[0]], f"quaternion norm {norm[bad[0]]:.4f}, expected 1")
-        poses[:, :3, :3] = Rotation.from_quat(V[:, 4:]).as_matrix()
-        poses[:, :3, 3] = V[:, 1:4]
-        frames = _associate(path, linenos, V[:, 0], times, tolerance)
-    else:
-        poses[:, :3, :] = V[:, -12:].reshape(-1, 3, 4)
-        for R, lineno in zip(poses[:, :3, :3], linenos):
-            _check_rotation(path, lineno, R)
-        frames = np.arange(len(V), dtype=np.int64)
-        if V.shape[1] == 13:
-            frames = V[:, 0].astype(np.int64)
-            bad = np.flatnonzero((V[:, 0] != frames) | (frames < 0))
-            if bad.size:
-                raise located(path, linenos[bad[0]], f"frame index {V[bad[0], 0]!r} is not a "
-                                                     f"non-negative integer")
-            bad = np.flatnonzero(np.diff(frames) <= 0)
-            if bad.size:
-                raise located(path, linenos[bad[0] + 1], f"frame index {frames[bad[0] + 1]} does not increase")
-    return Trajectory(poses, frames, Path(path))
+    poses[:, :3, :3] = Rotation.from_quat(V[:, 4:]).as_matrix()
+    poses[:, :3, 3] = V[:, 1:4]
+    return Trajectory(poses, _associate(path, linenos, V[:, 0], times, tolerance), Path(path))
 
 
 def _associate(path: PathLike, linenos: list[int], stamps: FloatArray,

@@ -8,7 +8,9 @@ Layout (as in the KITTI odometry benchmark)::
     ROOT/poses/NN.txt                           ground truth, 3x4 row-major T_wc a line
 
 Pose files have 12 numbers a line, or 13 with a leading frame index (then
-frames may be missing).  Every parse error names the file and line.
+frames may be missing); blank lines and ``#`` comments are skipped.  Every rotation
+block is checked (``|R^T R - I| <`` :data:`ROTATION_TOLERANCE`, ``det R > 0``:
+published files round to 7-9 digits), and every parse error names the file and line.
 """
 
 from __future__ import annotations
@@ -26,8 +28,8 @@ from vodrnn.fileio import write_text_atomic
 
 PathLike = str | os.PathLike[str]
 
-#: Tolerance on det(R) - 1 for the 3x3 block of a pose line.
-DET_TOLERANCE = 1e-2
+#: Tolerance on the entries of R^T R - I for the 3x3 block of a pose line.
+ROTATION_TOLERANCE = 1e-3
 
 
 @dataclass(frozen=True)
@@ -167,12 +169,20 @@ class PoseFile:
     frames: NDArray[np.int64]
 
 
+def check_rotation(path: PathLike, lineno: int, R: NDArray[np.float64]) -> None:
+    """Raise an :class:`InputError` naming ``path:lineno`` unless ``R`` (3, 3) is a rotation."""
+    err = float(np.max(np.abs(R.T @ R - np.eye(3))))
+    if not err <= ROTATION_TOLERANCE or np.linalg.det(R) <= 0:
+        raise located(path, lineno, f"rotation block is not a rotation (|R^T R - I| = {err:.2g}, "
+                                    f"det = {np.linalg.det(R):.4f})")
+
+
 def read_pose_file(path: PathLike) -> PoseFile:
     """Read a 12- or 13-column KITTI pose file, checking every line."""
     poses, frames = [], []
     ncols = None
     for lineno, line in enumerate(_read_lines(path), start=1):
-        if not line.strip():
+        if not line.strip() or line.lstrip().startswith("#"):
             continue
         values = _parse_floats(path, lineno, line)
         if values.size not in (12, 13):
@@ -192,9 +202,7 @@ def read_pose_file(path: PathLike) -> PoseFile:
             frame = len(frames)
         T = np.eye(4)
         T[:3, :] = values.reshape(3, 4)
-        det = np.linalg.det(T[:3, :3])
-        if abs(det - 1.0) > DET_TOLERANCE:
-            raise located(path, lineno, f"rotation block is not a rotation (det = {det:.4f})")
+        check_rotation(path, lineno, T[:3, :3])
         poses.append(T)
         frames.append(frame)
     if not poses:
