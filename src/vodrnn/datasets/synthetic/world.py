@@ -51,6 +51,8 @@ CELL_TOLERANCE = 0.3
 CELL_STEP = 0.25
 #: Stations this far along the path [stations] or farther never share a view (see ``chunks_near``).
 CELL_REACH = 300
+#: Corner trees at tight bends: how far behind the pavement, inside and outside the bend [m].
+CORNER_DEPTH = (14.0, 25.0)
 #: Chunks kept around the camera: this far behind and ahead [m].
 VIEW_BEHIND, VIEW_AHEAD = 40.0, 180.0
 _SUN = np.array([0.45, -0.8, 0.35]) / np.linalg.norm([0.45, -0.8, 0.35])
@@ -67,7 +69,8 @@ def world_parameters() -> dict[str, object]:
             "backdrop_lateral_m": list(BACKDROP_LATERAL), "backdrop_height_m": list(BACKDROP_HEIGHT), "chunk_length_m": CHUNK_STATIONS,
             "ground_cells": {"rule": "nearest centre line", "tolerance_m": CELL_TOLERANCE,
                              "reach_stations": CELL_REACH},
-            "corner_trees": {"bend_radius_below_m": NO_PARKING_RADIUS, "every_m": 4, "depth_m": [1.0, 14.0]},
+            "corner_trees": {"bend_radius_below_m": NO_PARKING_RADIUS, "every_m": 4,
+                             "depth_inside_outside_m": list(CORNER_DEPTH)},
             "view_behind_m": VIEW_BEHIND, "view_ahead_m": VIEW_AHEAD}
 
 
@@ -473,22 +476,26 @@ class World:
         return parts
 
     def _corner_trees(self, rng: np.random.Generator, j0: int, j1: int, side: int) -> list[Quads]:
-        """Trees in the corner plot on the inside of a tight bend (side +1 right, -1 left).
+        """Trees in the corner plots of a tight bend, on one side (+1 right, -1 left).
 
-        The rows of buildings stop on the inside of a bend tighter than ``NO_PARKING_RADIUS``
-        (their footprints would fold over the road), and the distant tree lines keep clear of
-        every road, so the view into a junction's inside corner used to be bare ground and sky:
-        a turning camera then saw features on one side only.  Real corners are gardens, hedges
-        and trees; two trees are tried every 4 m at random depths behind the pavement, and kept
+        The world is built along the driven road only, so a bend tighter than
+        ``NO_PARKING_RADIUS`` (a junction) used to show bare ground and sky: on the inside the
+        rows of buildings stop (their footprints would fold over the road) and the distant tree
+        lines keep clear of every road; straight ahead, where the camera looks halfway round
+        the bend, lies the outside corner, which belongs to the crossing street that is not
+        built.  A turning camera then saw features on one side only.  Real corners are gardens,
+        hedges and trees: two trees are tried every 4 m at random depths behind the pavement
+        (inside up to ``CORNER_DEPTH[0]``, outside up to ``CORNER_DEPTH[1]`` metres), and kept
         where they stand clear of every road and in this road's ground cell.
         """
         p = self.path
         walk_edge = (ROAD[1] if side > 0 else ROAD[0]) + side * PAVEMENT_WIDTH
         parts: list[Quads] = []
         for j in range(j0, j1, 4):
-            if np.sign(p.curvature[j]) != side or abs(p.curvature[j]) < 1.0 / NO_PARKING_RADIUS:
+            if abs(p.curvature[j]) < 1.0 / NO_PARKING_RADIUS:
                 continue
-            for depth in rng.uniform(1.0, 14.0, 2):
+            reach = CORNER_DEPTH[0] if np.sign(p.curvature[j]) == side else CORNER_DEPTH[1]
+            for depth in rng.uniform(1.0, reach, 2):
                 lateral = walk_edge + side * depth
                 base = p.centre[j] + lateral * p.right[j]
                 tree = self._tree(rng, base, p.forward[j], p.up[j])
