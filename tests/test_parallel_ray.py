@@ -6,6 +6,7 @@ compared exactly (the VO logs' ``time_ms``, wall time per stage, excepted).
 
 from __future__ import annotations
 
+import inspect
 import os
 import subprocess
 import sys
@@ -145,16 +146,9 @@ def test_job_error_is_raised_as_the_job_raised_it(local_ray, tmp_path):
     assert kept == [("a", 9)]
 
 
-TINY_WORKER = """
-def square_job(job, report):
-    report(1, 1)
-    return job * job
-"""
-
-
 def test_attach_to_a_running_cluster_leaves_it_running(local_ray, tmp_path):
     """A second process attaches with ray=ADDRESS, runs its jobs, and disconnects; the cluster lives on."""
-    (tmp_path / "tiny.py").write_text(TINY_WORKER)
+    (tmp_path / "tiny.py").write_text(inspect.getsource(square_job))  # a module the driver imports
     code = ("import tiny; from vodrnn.parallel import run_jobs; seen = []; "
             f"print(run_jobs(tiny.square_job, {{'b': 3, 'a': 2}}, cluster='ray={local_ray}', "
             "progress=lambda *a: seen.append(a)), sorted(seen))")
