@@ -17,8 +17,8 @@ from vodrnn.datasets.synthetic import (DEFAULT, INSTALL_COMMAND, KITTI_TRAJECTOR
 from vodrnn.datasets.synthetic.path import CAMERA_HEIGHT, STATION_SPACING, road_path
 from vodrnn.datasets.synthetic.textures import LAYER
 from vodrnn.datasets.synthetic.trajectories import drivable_poses
-from vodrnn.datasets.synthetic.world import (CELL_REACH, CENTRE_LINE, CHUNK_STATIONS, ROAD, World,
-                                             mesh_from_quads)
+from vodrnn.datasets.synthetic.world import (BUILDING_CLEARANCE, CELL_REACH, CENTRE_LINE, CHUNK_STATIONS, ROAD,
+                                             World, mesh_from_quads)
 from vodrnn.errors import InputError
 
 SHARED = Path(__file__).parents[2] / "shared"
@@ -99,6 +99,20 @@ def test_a_returning_stretch_keeps_its_verges_off_the_road_it_passes() -> None:
         assert tree.query(verge)[0].min() > half_road - 0.35, index
         across = others[tree.query(centres[j0 + CHUNK_STATIONS // 2])[1]]  # the other carriageway
         assert across // CHUNK_STATIONS in world.chunks_near(path.s[j0])
+
+
+def test_a_junction_turn_has_houses_in_its_corner_plots() -> None:
+    """05 turns left at a junction around frame 508 (radius 7 m): the corner plots hold houses,
+    every corner of them clear of every road, so the view halfway round is not bare ground."""
+    path = road_path(drivable_poses(load_kitti_trajectory("05")))
+    world = World(path, 0, 0.1 * np.arange(len(path.frame_s)), 0.0)
+    index = path.index(path.frame_s[508]) // CHUNK_STATIONS
+    j0, j1 = index * CHUNK_STATIONS, (index + 1) * CHUNK_STATIONS
+    houses = [world._corner_houses(np.random.default_rng([0, index, side + 2]), j0, j1, side) for side in (-1, 1)]
+    walls = np.concatenate([pos.reshape(-1, 3) for side in houses for pos, _, _ in side])
+    assert len(walls) >= 16  # at least one house of four walls
+    centres = cKDTree(path.centre + CENTRE_LINE * path.right)
+    assert centres.query(walls)[0].min() >= BUILDING_CLEARANCE - 1e-9
 
 
 def test_nuisances_presets_and_toml(tmp_path: Path) -> None:

@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from vodrnn.datasets.kitti import kitti_camera
 from vodrnn.datasets.synthetic import load_nuisances, require_renderer
 from vodrnn.geometry import relative_poses, rotation_angle, rotvec_to_matrix
 from vodrnn.run.sources import SyntheticSource
 from vodrnn.vo.config import detector_preset
+from vodrnn.vo import pipeline
+from vodrnn.vo.log import FrameStatus
+from vodrnn.vo.pipeline import MonocularVO
 
 
 def test_a_sign_flip_after_a_slow_start_is_left_to_cheirality():
@@ -37,3 +41,23 @@ def test_a_wrong_first_pair_is_neither_kept_nor_a_prior():
     error_deg = [np.degrees(rotation_angle(g[:3, :3].T @ rotvec_to_matrix(xi)))
                  for g, xi in zip(rel, log.rotvec)]
     assert max(error_deg) < 0.2
+
+
+
+def test_a_near_pure_rotation_without_an_essential_matrix_keeps_the_rotation_fit(monkeypatch):
+    # Distant scenery in a turn: 0.9 deg of rotation and 1 m of travel leave about 1 px of
+    # parallax, where MSAC may find no essential matrix with the points in front (synthetic 10,
+    # first pair, before corner houses): the pair is DEGENERATE with the pure-rotation fit, not
+    # the previous increment (zero for a first pair, a 0.9 deg error).
+    calibration, _ = kitti_camera("10")
+    K = calibration.K
+    rng = np.random.default_rng(3)
+    X = np.column_stack([rng.uniform(-150, 150, 600), rng.uniform(-20, 5, 600), rng.uniform(60, 400, 600)])
+    R = rotvec_to_matrix(np.radians([0.0, 0.9, 0.0]))  # camera k-1 -> camera k rotation (R_rel)
+    Xk = (X - [0.0, 0.0, 1.0]) @ R  # points in camera k
+    prev, cur = ((K @ (P / P[:, 2:]).T).T[:, :2].astype(np.float32) for P in (X, Xk))
+    vo = MonocularVO(calibration)
+    monkeypatch.setattr(pipeline, "estimate_motion", lambda *args: None)
+    status, rotvec, _, _ = vo._estimate(prev, cur)
+    assert status == FrameStatus.DEGENERATE
+    assert np.degrees(rotation_angle(rotvec_to_matrix(rotvec).T @ R)) < 0.05

@@ -13,8 +13,10 @@ Hard frames never stop the pipeline.  Checks, in order:
    translation is unobservable, DEGENERATE with the rotation of that pure-rotation
    fit (zero for a still camera) and the previous direction; repeating the
    previous increment here would accumulate a turn while the car waits;
-3. no essential matrix or fewer than ``min_inliers`` inliers: DEGENERATE, the
-   previous increment is repeated;
+3. no essential matrix or fewer than ``min_inliers`` inliers: DEGENERATE with the
+   pure-rotation fit where the parallax is below ``low_parallax`` px (distant scenery in
+   a turn: MSAC then finds an essential matrix with every point behind a camera), else
+   the previous increment is repeated;
 4. a rotation above ``max_rotation_deg``: FALLBACK, the previous increment is repeated;
 5. a parallax below ``low_parallax`` px, where the essential matrix is
    ill-conditioned (short baseline, e.g. pulling away while turning), and a
@@ -208,6 +210,8 @@ class MonocularVO:
         if parallax < c.min_parallax:  # standing still or turning on the spot
             return FrameStatus.DEGENERATE, matrix_to_rotvec(R_rot), self._last_direction, None
         if est is None or est.n_inliers < c.min_inliers:
+            if parallax < c.low_parallax:  # a near pure rotation, which no essential matrix fits
+                return FrameStatus.DEGENERATE, matrix_to_rotvec(R_rot), self._last_direction, None
             return FrameStatus.DEGENERATE, *fallback
         if np.degrees(rotation_angle(est.R_rel)) > c.max_rotation_deg:
             return FrameStatus.FALLBACK, *fallback

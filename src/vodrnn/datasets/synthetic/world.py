@@ -51,7 +51,7 @@ CELL_TOLERANCE = 0.3
 CELL_STEP = 0.25
 #: Stations this far along the path [stations] or farther never share a view (see ``chunks_near``).
 CELL_REACH = 300
-#: Corner trees at tight bends: how far behind the pavement, inside and outside the bend [m].
+#: Corner houses at tight bends: how far behind the pavement, inside and outside the bend [m].
 CORNER_DEPTH = (14.0, 25.0)
 #: Chunks kept around the camera: this far behind and ahead [m].
 VIEW_BEHIND, VIEW_AHEAD = 40.0, 180.0
@@ -69,7 +69,7 @@ def world_parameters() -> dict[str, object]:
             "backdrop_lateral_m": list(BACKDROP_LATERAL), "backdrop_height_m": list(BACKDROP_HEIGHT), "chunk_length_m": CHUNK_STATIONS,
             "ground_cells": {"rule": "nearest centre line", "tolerance_m": CELL_TOLERANCE,
                              "reach_stations": CELL_REACH},
-            "corner_trees": {"bend_radius_below_m": NO_PARKING_RADIUS, "every_m": 4,
+            "corner_houses": {"bend_radius_below_m": NO_PARKING_RADIUS, "every_m": 8,
                              "depth_inside_outside_m": list(CORNER_DEPTH)},
             "view_behind_m": VIEW_BEHIND, "view_ahead_m": VIEW_AHEAD}
 
@@ -208,7 +208,7 @@ class World:
         parts = []
         for side in (+1, -1):
             parts += self._roadside(rng, j0, j1, side)
-            parts += self._corner_trees(np.random.default_rng([self.seed, index, side + 2]), j0, j1, side)
+            parts += self._corner_houses(np.random.default_rng([self.seed, index, side + 2]), j0, j1, side)
         parts += ground  # occluders first: the depth test then skips the ground hidden behind them
         for side in (+1, -1):
             parts.append(self._backdrop(rng, j0, j1, side))
@@ -475,33 +475,40 @@ class World:
                 s += rng.uniform(4, 12)
         return parts
 
-    def _corner_trees(self, rng: np.random.Generator, j0: int, j1: int, side: int) -> list[Quads]:
-        """Trees in the corner plots of a tight bend, on one side (+1 right, -1 left).
+    def _corner_houses(self, rng: np.random.Generator, j0: int, j1: int, side: int) -> list[Quads]:
+        """Houses in the corner plots of a tight bend, on one side (+1 right, -1 left).
 
         The world is built along the driven road only, so a bend tighter than
         ``NO_PARKING_RADIUS`` (a junction) used to show bare ground and sky: on the inside the
         rows of buildings stop (their footprints would fold over the road) and the distant tree
         lines keep clear of every road; straight ahead, where the camera looks halfway round
         the bend, lies the outside corner, which belongs to the crossing street that is not
-        built.  A turning camera then saw features on one side only.  Real corners are gardens,
-        hedges and trees: two trees are tried every 4 m at random depths behind the pavement
-        (inside up to ``CORNER_DEPTH[0]``, outside up to ``CORNER_DEPTH[1]`` metres), and kept
-        where they stand clear of every road and in this road's ground cell.
+        built.  A turning camera then saw features on one side only (05/508, 09/1502: 0.6-0.8
+        deg).  Real corners are built up: every 8 m of such a bend a house (6-10 m square,
+        4-8 m high, its front parallel to the road) is tried at a random depth behind the
+        pavement (inside up to ``CORNER_DEPTH[0]``, outside up to ``CORNER_DEPTH[1]`` metres),
+        and kept where it stands clear of every road and in this road's ground cell.  (Trees
+        there, drawn as alpha-cut crossed sprites with aliased outlines, made the VO worse.)
         """
         p = self.path
         walk_edge = (ROAD[1] if side > 0 else ROAD[0]) + side * PAVEMENT_WIDTH
         parts: list[Quads] = []
-        for j in range(j0, j1, 4):
+        for j in range(j0, j1, 8):
             if abs(p.curvature[j]) < 1.0 / NO_PARKING_RADIUS:
                 continue
             reach = CORNER_DEPTH[0] if np.sign(p.curvature[j]) == side else CORNER_DEPTH[1]
-            for depth in rng.uniform(1.0, reach, 2):
-                lateral = walk_edge + side * depth
-                base = p.centre[j] + lateral * p.right[j]
-                tree = self._tree(rng, base, p.forward[j], p.up[j])
-                clear = self._centre_tree.query(base)[0] >= BUILDING_CLEARANCE
-                if clear and self._owned(j0 // CHUNK_STATIONS, base, lateral):
-                    parts.append(tree)
+            width, height = rng.uniform(6.0, 10.0), rng.uniform(4.0, 8.0)
+            front = walk_edge + side * rng.uniform(1.0, max(reach - width, 1.5))
+            back = front + side * width
+            f, r, c = p.forward[j], p.right[j], p.centre[j]
+            ahead, behind = (0.5 * width, -0.5 * width) if side > 0 else (-0.5 * width, 0.5 * width)
+            bottom = np.array([c + ahead * f + front * r, c + behind * f + front * r,
+                               c + behind * f + back * r, c + ahead * f + back * r])
+            house = box_quads(bottom, p.up[j], -0.5, height, LAYER[f"facade{rng.integers(8)}"], (12.0, 12.0),
+                              (0, 1, 2, 3), (float(rng.uniform(0, 1)), float(rng.uniform(0, 1))))
+            centre = bottom.mean(axis=0)
+            if self._clear_of_road(bottom) and self._owned(j0 // CHUNK_STATIONS, centre, 0.5 * (front + back)):
+                parts.append(house)
         return parts
 
     @staticmethod
