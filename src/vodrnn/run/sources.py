@@ -241,7 +241,7 @@ class KittiSource:
 
 @dataclass(frozen=True)
 class SyntheticVOJob:
-    """VO work on frames of a synthetic stretch, rendered in the worker and streamed into the VO."""
+    """VO work on frames of a synthetic stretch, rendered beside the worker and streamed into the VO."""
 
     name: str
     frames: range
@@ -266,8 +266,9 @@ class SyntheticVOJob:
         calibration, size = kitti_camera(self.name)
         first = self.stretch.start + self.frames.start
         wanted = range(first, first + len(self.frames))
+        # Rendered in a child process: beside the VO, on another core when one is free.
         for image, _ in render_sequence(load_kitti_trajectory(self.name), calibration, size,
-                                        self.nuisances, self.seed, wanted):
+                                        self.nuisances, self.seed, wanted, processes=1):
             yield image
 
     def poses(self) -> FloatArray:

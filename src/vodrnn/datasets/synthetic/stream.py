@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
+from contextlib import closing
 
 import numpy as np
 from numpy.typing import NDArray
 
 from vodrnn.datasets.kitti import Calibration
+from vodrnn.datasets.synthetic.farm import RenderTask, render_in_processes
 from vodrnn.datasets.synthetic.nuisances import DEFAULT, Nuisances
 from vodrnn.datasets.synthetic.path import CAMERA_HEIGHT, road_path
 from vodrnn.datasets.synthetic.renderer import Exposure, Mesh, Renderer, TrueCamera
@@ -100,10 +102,19 @@ class StreetRenderer:
         return Exposure(velocity, omega, nz.exposure_time_s, float(self.gains[k]),
                         nz.vignetting, nz.noise_read_dn, nz.noise_shot, (self.seed, k))
 
-    def frame(self, k: int, extra: tuple[Mesh, ...] = ()) -> NDArray[np.uint8]:
-        """Frame ``k`` as the camera delivers it: (h, w) uint8; ``extra`` meshes are drawn too."""
+    def advance(self, k: int) -> float:
+        """Load the world chunks in view of frame ``k`` and drop the others; returns its arc length [m].
+
+        :meth:`frame` does it; a renderer that skips frames of a stream calls it for those, so
+        that the chunks it holds (and the order they are drawn in) are a single renderer's.
+        """
         s = float(self.path.frame_s[k])
         self._update_chunks(s)
+        return s
+
+    def frame(self, k: int, extra: tuple[Mesh, ...] = ()) -> NDArray[np.uint8]:
+        """Frame ``k`` as the camera delivers it: (h, w) uint8; ``extra`` meshes are drawn too."""
+        s = self.advance(k)
         self._traffic = self.renderer.update(self._traffic, self.world.traffic_mesh(self.times[k], s))
         # Nearest chunks first: the depth test then rejects most hidden fragments before shading.
         here = self.path.index(s) // CHUNK_STATIONS
@@ -112,9 +123,15 @@ class StreetRenderer:
         return self.renderer.render(self.poses[k], meshes, self.exposure(k))
 
 
+def _render_here(task: RenderTask) -> Iterator[NDArray[np.uint8]]:
+    with StreetRenderer(task.poses, task.calibration, task.image_size, task.nuisances, task.seed) as street:
+        for k in task.frames:
+            yield street.frame(k)
+
+
 def render_sequence(poses: NDArray[np.float64], calibration: Calibration, image_size: tuple[int, int],
                     nuisances: Nuisances = DEFAULT, seed: int = 0, frames: range | None = None,
-                    progress: Callable[[int, int], None] | None = None,
+                    progress: Callable[[int, int], None] | None = None, processes: int = 0,
                     ) -> Iterator[tuple[NDArray[np.uint8], NDArray[np.float64]]]:
     """Render frames of a trajectory, yielding ``(image, T_wc)`` one frame at a time.
 
@@ -124,6 +141,8 @@ def render_sequence(poses: NDArray[np.float64], calibration: Calibration, image_
     calibration, image_size, nuisances, seed : see :class:`StreetRenderer`.
     frames : the frames to render (default all); the world does not depend on it.
     progress : optional ``progress(done, total)`` callback.
+    processes : 0 renders in this process; N >= 1 in N child processes (:mod:`.farm`), which
+        leaves this process free for the consumer of the frames: the same images.
 
     Yields
     ------
@@ -137,9 +156,9 @@ def render_sequence(poses: NDArray[np.float64], calibration: Calibration, image_
         return
     measured = nuisances.measured_poses(poses, seed)
     origin_inv = inverse_pose(measured[frames[0]])
-    with StreetRenderer(poses, calibration, image_size, nuisances, seed) as street:
-        for i, k in enumerate(frames):
-            image = street.frame(k)
+    task = RenderTask(poses, calibration, image_size, nuisances, seed, frames)
+    with closing(render_in_processes(task, processes) if processes else _render_here(task)) as images:
+        for i, (k, image) in enumerate(zip(frames, images)):
             yield image, origin_inv @ measured[k]
             if progress is not None:
                 progress(i + 1, len(frames))

@@ -64,7 +64,7 @@ def write_sequence(root: str | os.PathLike[str], seq: str, poses: NDArray[np.flo
                    calibration: Calibration, image_size: tuple[int, int],
                    nuisances: Nuisances = DEFAULT, seed: int = 0, frames: range | None = None,
                    source: str = "", progress: Callable[[int, int], None] | None = None,
-                   workers: int = 2) -> Path:
+                   workers: int = 2, renderers: int | None = None) -> Path:
     """Render ``frames`` of trajectory ``poses`` and write them as KITTI sequence ``seq`` under ``root``.
 
     Parameters
@@ -79,6 +79,8 @@ def write_sequence(root: str | os.PathLike[str], seq: str, poses: NDArray[np.flo
     source : a description of where ``poses`` came from, recorded in synth.json.
     progress : ``progress(done, total)`` callback.
     workers : PNG writer threads.
+    renderers : processes that render the frames (default: one per core), beside this one,
+        which encodes and writes them; 0 renders here. Any number writes the same images.
 
     Returns
     -------
@@ -101,9 +103,10 @@ def write_sequence(root: str | os.PathLike[str], seq: str, poses: NDArray[np.flo
     (seq_dir / "synth.json").unlink(missing_ok=True)
     gt = np.empty((len(frames), 4, 4))
     pending: deque[Future[None]] = deque()
+    renderers = (os.cpu_count() or 1) if renderers is None else renderers
     with ThreadPoolExecutor(max_workers=workers) as pool:
         for i, (image, T) in enumerate(render_sequence(poses, calibration, image_size, nuisances, seed,
-                                                       frames, progress)):
+                                                       frames, progress, renderers)):
             gt[i] = T
             pending.append(pool.submit(_write_png, image_dir / f"{i:06d}.png", image))
             while len(pending) > 2 * workers:  # bound the images held in memory

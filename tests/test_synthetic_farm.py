@@ -1,0 +1,53 @@
+"""Rendering in child processes: the same frames as in this process, failures raised, children stopped."""
+
+from __future__ import annotations
+
+import multiprocessing
+
+import numpy as np
+import pytest
+
+from vodrnn.datasets.kitti import Calibration
+from vodrnn.datasets.synthetic import DEFAULT, load_kitti_trajectory, render_sequence
+from vodrnn.datasets.synthetic.farm import LOOKAHEAD, RenderTask, render_in_processes
+
+SMALL_CAL = Calibration.from_intrinsics(310.0, 308.0, 201.3, 62.7)
+SMALL_SIZE = (400, 128)
+
+
+def test_frames_from_child_processes_are_the_frames_rendered_here() -> None:
+    T = load_kitti_trajectory("07")
+    frames = range(118, 125)  # chunks load and drop in this stretch
+    here = list(render_sequence(T, SMALL_CAL, SMALL_SIZE, DEFAULT, 3, frames))
+    for processes in (1, 2):
+        done = []
+        there = list(render_sequence(T, SMALL_CAL, SMALL_SIZE, DEFAULT, 3, frames,
+                                     progress=lambda d, t: done.append((d, t)), processes=processes))
+        assert len(there) == len(here) == len(frames)
+        for (a, pa), (b, pb) in zip(here, there):
+            assert np.array_equal(a, b) and np.array_equal(pa, pb)
+            assert b.flags.writeable and b.dtype == np.uint8
+        assert done == [(i + 1, len(frames)) for i in range(len(frames))]
+    assert not multiprocessing.active_children()
+
+
+def test_an_error_of_a_child_is_raised_in_the_consumer() -> None:
+    T = load_kitti_trajectory("07")
+    n = len(T)
+    task = RenderTask(T, SMALL_CAL, SMALL_SIZE, DEFAULT, 0, range(n - 1, n + 1))  # frame n does not exist
+    images = render_in_processes(task, 2)
+    assert next(images).shape == (SMALL_SIZE[1], SMALL_SIZE[0])
+    with pytest.raises(IndexError):
+        next(images)
+    assert not multiprocessing.active_children()
+
+
+def test_a_consumer_that_stops_early_stops_the_children() -> None:
+    T = load_kitti_trajectory("07")
+    task = RenderTask(T, SMALL_CAL, SMALL_SIZE, DEFAULT, 0, range(0, 4 * LOOKAHEAD))
+    images = render_in_processes(task, 2)
+    next(images)
+    images.close()
+    assert not multiprocessing.active_children()
+    with pytest.raises(ValueError):
+        next(render_in_processes(task, 0))
