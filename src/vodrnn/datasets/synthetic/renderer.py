@@ -167,15 +167,20 @@ def undistorted_coordinates(K: NDArray[np.float64], width: int, height: int, k1:
                             k2: float) -> NDArray[np.float32]:
     """Normalised pinhole coordinates (h, w, 2) seen by each pixel of a camera with radial k1, k2.
 
-    Inverts x_d = x_u (1 + k1 r^2 + k2 r^4) (OpenCV's radial model) by fixed-point iteration.
+    Inverts x_d = x_u (1 + k1 r^2 + k2 r^4) (OpenCV's radial model) by fixed-point iteration
+    (at most 20 steps; it stops where a step no longer changes any value).
     """
-    u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
-    xd = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1]], axis=-1)
-    xu = xd.copy()
+    xd = np.broadcast_to((np.arange(width, dtype=np.float64) - K[0, 2]) / K[0, 0], (height, width))
+    yd = np.broadcast_to(((np.arange(height, dtype=np.float64) - K[1, 2]) / K[1, 1])[:, None], (height, width))
+    xu, yu = xd, yd
     for _ in range(20):
-        r2 = np.sum(xu ** 2, axis=-1, keepdims=True)
-        xu = xd / (1.0 + k1 * r2 + k2 * r2 ** 2)
-    return xu.astype(np.float32)
+        r2 = xu * xu + yu * yu
+        scale = 1.0 + k1 * r2 + k2 * r2 ** 2
+        x_next, y_next = xd / scale, yd / scale
+        if np.array_equal(x_next, xu) and np.array_equal(y_next, yu):
+            break
+        xu, yu = x_next, y_next
+    return np.stack([xu, yu], axis=-1).astype(np.float32)
 
 
 @dataclass(frozen=True)

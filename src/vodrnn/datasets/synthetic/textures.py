@@ -8,6 +8,7 @@ uploads them as one mipmapped texture array.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import cv2
@@ -20,16 +21,35 @@ N = TEXTURE_SIZE
 Tex = NDArray[np.float32]
 
 
+def periodic_upsample(grid: NDArray[np.float32]) -> Tex:
+    """A (c, c) grid repeated periodically and resized to (N, N) texels by bicubic interpolation.
+
+    The values are those of resizing the 3 x 3 tiling of ``grid`` to 3N x 3N (OpenCV's
+    INTER_CUBIC) and keeping the middle tile, from a tiling only ``m`` cells wider than one
+    period on each side: ``m`` >= 2 (the cubic's reach), a whole number of output texels
+    (m N / c), and an output width a multiple of 64, so that every texel goes through the same
+    vector loop of the resize with the same source position (c / N is a dyadic fraction for the
+    grids here).  A third to a half of the time of the 3 x 3 tiling.
+    """
+    c = grid.shape[0]
+    step = c // math.gcd(c, N)
+    m = step * -(-2 // step)
+    while ((c + 2 * m) * N // c) % 64:
+        m += step
+    if m > c:
+        m = c  # the 3 x 3 tiling itself
+    size, offset = (c + 2 * m) * N // c, m * N // c
+    tiled = np.tile(grid, (3, 3))[c - m:2 * c + m, c - m:2 * c + m]
+    return cv2.resize(tiled, (size, size), interpolation=cv2.INTER_CUBIC)[offset:offset + N, offset:offset + N]
+
+
 def _noise(rng: np.random.Generator, cells: int, octaves: int = 4) -> Tex:
     """Periodic value noise in [-1, 1] (sum of octaves, each twice as fine)."""
     out = np.zeros((N, N), np.float32)
     amp, total = 1.0, 0.0
     for o in range(octaves):
         c = cells * 2 ** o
-        grid = rng.standard_normal((c, c)).astype(np.float32)
-        tiled = np.tile(grid, (3, 3))
-        big = cv2.resize(tiled, (3 * N, 3 * N), interpolation=cv2.INTER_CUBIC)
-        out += amp * big[N:2 * N, N:2 * N]
+        out += amp * periodic_upsample(rng.standard_normal((c, c)).astype(np.float32))
         total += amp
         amp *= 0.5
     return out / (total * 1.5)
