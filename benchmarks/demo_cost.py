@@ -2,19 +2,22 @@
 
     python benchmarks/demo_cost.py [--frames 60] [--epochs 300] [--samples 805] [--json FILE]
 
-Renders ``--frames`` frames of the demo's first stretch in memory, runs the demo's VO
-on them, and fits every corrector of the demo configuration for ``--epochs`` epochs on
-``--samples`` random rows (LM-BR's cost per epoch depends on the number of rows, not on
-their values; the demo's training set has about 805), with one OpenCV and one BLAS
-thread as in the demo's worker processes.  CPU time (``process_time``,
-every thread of the process) is measured beside wall time, so that a figure taken on a
-busy machine still says what the work costs.  The projection multiplies the per-frame
-CPU cost by the demo's frame count and adds the trainings: divided by two, it is the
-demo's wall time on two free cores if both were kept busy all the time.
+Streams ``--frames`` frames of the demo's first stretch from a renderer child process into
+the demo's VO, as a demo job does (``SyntheticVOJob``), and fits every corrector of the demo
+configuration for ``--epochs`` epochs on ``--samples`` random rows (LM-BR's cost per epoch
+depends on the number of rows, not on their values; the demo's training set has about 805),
+with one OpenCV and one BLAS thread as in the demo's worker processes.  CPU time is measured
+beside wall time: ``process_time`` for this process (the VO), the reaped children's
+``getrusage`` for the renderer (its start-up measured alone on one frame, and taken off), so
+that a figure taken on a busy machine still says what the work costs.  The projection
+multiplies the per-frame CPU costs by the demo's frame count and adds a renderer start-up per
+stretch and the trainings: divided by two, it is the demo's wall time on two free cores if
+both were kept busy all the time.
 """
 
 from __future__ import annotations
 
+import resource
 import time
 
 import numpy as np
@@ -28,8 +31,10 @@ from vodrnn.experiment import load_config
 from vodrnn.vo.pipeline import MonocularVO
 
 
-def _clock() -> tuple[float, float]:
-    return time.perf_counter(), time.process_time()
+def _clock() -> tuple[float, float, float]:
+    """Wall time, this process's CPU time and the CPU time of its reaped children [s]."""
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.perf_counter(), time.process_time(), children.ru_utime + children.ru_stime
 
 
 def main() -> None:
@@ -46,37 +51,41 @@ def main() -> None:
     demo = config.demo
     stretch = demo.stretches[0]
     calibration, size = kitti_camera(stretch.trajectory)
+    poses = load_kitti_trajectory(stretch.trajectory)
     frames = range(stretch.frames.start, stretch.frames.start + args.frames)
-    w0, c0 = _clock()
-    images = [image for image, _ in render_sequence(load_kitti_trajectory(stretch.trajectory), calibration, size,
-                                                    demo.nuisances, demo.seed, frames)]
-    w1, c1 = _clock()
+    w0, _, r0 = _clock()
+    for _ in render_sequence(poses, calibration, size, demo.nuisances, demo.seed, frames[:1], processes=1):
+        pass
+    w1, c1, r1 = _clock()
+    startup_cpu = r1 - r0  # the child's imports, textures, renderer set-up and its one frame
     vo = MonocularVO(calibration, config.vo)
-    for image in images:
+    for image, _ in render_sequence(poses, calibration, size, demo.nuisances, demo.seed, frames, processes=1):
         vo.step(image)
-    w2, c2 = _clock()
-    n = len(images)
-    render_cpu, vo_cpu = (c1 - c0) / n, (c2 - c1) / n
-    bench.record("render", {"frames": n, "ms_per_frame_wall": 1e3 * (w1 - w0) / n, "ms_per_frame_cpu": 1e3 * render_cpu})
-    bench.record("vo", {"frames": n, "ms_per_frame_wall": 1e3 * (w2 - w1) / n, "ms_per_frame_cpu": 1e3 * vo_cpu})
+    w2, c2, r2 = _clock()
+    n = len(frames)
+    render_cpu, vo_cpu = (r2 - r1 - startup_cpu) / (n - 1), (c2 - c1) / n
+    bench.record("renderer start-up", {"wall_s": w1 - w0, "cpu_s": startup_cpu})
+    bench.record("render (child process)", {"frames": n, "ms_per_frame_cpu": 1e3 * render_cpu})
+    bench.record("vo (this process)", {"frames": n, "ms_per_frame_cpu": 1e3 * vo_cpu})
+    bench.record("stream render -> vo", {"frames": n, "ms_per_frame_wall": 1e3 * (w2 - w1) / n})
     rng = np.random.default_rng(0)
     X, Y = rng.normal(size=(args.samples, 11)) * 0.01, rng.normal(size=(args.samples, 3)) * 0.01
     epochs = args.epochs or config.training.epochs
     train_cpu = 0.0
     for name in config.correctors:
         model = make_corrector(name, **{**config.training.to_dict(), "epochs": epochs})
-        t0, p0 = _clock()
+        t0, p0, _ = _clock()
         model.fit(X, Y)
-        t1, p1 = _clock()
+        t1, p1, _ = _clock()
         train_cpu += p1 - p0
         bench.record(f"train {name}", {"epochs_run": model.fit_info_.get("epochs"), "wall_s": t1 - t0,
                                        "cpu_s": p1 - p0})
     total_frames = sum(len(s.frames) for s in demo.stretches)
-    vo_total = total_frames * (render_cpu + vo_cpu)
-    bench.record("demo projection", {"frames": total_frames, "render_cpu_s": total_frames * render_cpu,
+    render_total = total_frames * render_cpu + len(demo.stretches) * startup_cpu
+    total = render_total + total_frames * vo_cpu + train_cpu
+    bench.record("demo projection", {"frames": total_frames, "render_cpu_s": render_total,
                                      "vo_cpu_s": total_frames * vo_cpu, "train_cpu_s": train_cpu,
-                                     "total_cpu_s": vo_total + train_cpu,
-                                     "two_core_floor_s": (vo_total + train_cpu) / 2})
+                                     "total_cpu_s": total, "two_core_floor_s": total / 2})
     bench.finish()
 
 

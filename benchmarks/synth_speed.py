@@ -3,14 +3,15 @@
 Usage: PYTHONPATH=src python benchmarks/synth_speed.py [--frames N] [--skip-tracking] [--json FILE]
 
 - rendering alone at 1241x376 (KITTI 00 calibration) along trajectory 00, nuisances none and default;
-- the whole ``write_sequence`` (rendering + PNG writing threads), what ``vodrnn synth`` does;
+- the whole ``write_sequence`` (rendering + PNG writing threads), rendering in this process and in
+  one renderer process a core (the default, what ``vodrnn synth`` does);
 - PNG encoding of one rendered frame alone: the writer's parameters against level 1 alone
   (the earlier setting) and OpenCV's default (CPU ms, file size, decode ms);
 - resident memory and live world chunks early and late in the 3.7 km trajectory 00;
 - ORB cross-checked matches and essential-matrix rotation error on KITTI 07 (nuisances none/default).
 
-Rates: frames/s of wall time, the CPU time per frame of all threads, and the idle 2-core
-bound 2 / CPU time (on a shared machine the wall rate drops while the CPU time stays).
+Rates: frames/s of wall time, the CPU time per frame of all threads and renderer processes,
+and the idle 2-core bound 2 / CPU time (on a shared machine the wall rate drops while the CPU time stays).
 """
 
 from __future__ import annotations
@@ -38,8 +39,14 @@ def rss_mb() -> float:
     return float("nan")
 
 
+def cpu_time() -> float:
+    """CPU time of this process (all threads) and of its reaped children, the renderer processes [s]."""
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + children.ru_utime + children.ru_stime
+
+
 def rate(n: int, wall: float, cpu: float) -> dict[str, float]:
-    """Frames/s measured, the CPU time per frame of all threads, and the idle 2-core bound."""
+    """Frames/s measured, the CPU time per frame of all threads and processes, and the idle 2-core bound."""
     return {"frames_s": n / wall, "cpu_ms_frame": 1000 * cpu / n, "idle_2core_frames_s": 2 * n / cpu}
 
 
@@ -110,10 +117,12 @@ def main() -> None:
     for label, nz in (("none", NONE), ("default", DEFAULT)):
         bench.record(f"render only {size[0]}x{size[1]} nuisances {label}", render_rate(T, cal, size, nz, frames))
     with tempfile.TemporaryDirectory() as tmp:
-        t, c = time.perf_counter(), time.process_time()
-        write_sequence(tmp, "00", T, cal, size, DEFAULT, seed=0, frames=frames)
-        bench.record("write_sequence with PNGs, nuisances default (with start-up)",
-                     rate(len(frames), time.perf_counter() - t, time.process_time() - c))
+        for renderers in (0, None):  # in this process; one renderer process a core (the default)
+            t, c = time.perf_counter(), cpu_time()
+            write_sequence(tmp, "00", T, cal, size, DEFAULT, seed=0, frames=frames, renderers=renderers)
+            label = "in this process" if renderers == 0 else "renderer processes (default)"
+            bench.record(f"write_sequence with PNGs, nuisances default, {label} (with start-up)",
+                         rate(len(frames), time.perf_counter() - t, cpu_time() - c))
         png_encoding(bench, cv2.imread(f"{tmp}/sequences/00/image_0/000000.png", cv2.IMREAD_UNCHANGED))
     with StreetRenderer(T, cal, size, DEFAULT, seed=0) as street:
         for start in (0, 2000, 4400):
