@@ -3,13 +3,19 @@
 from __future__ import annotations
 
 import multiprocessing
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from vodrnn.datasets.kitti import Calibration
 from vodrnn.datasets.synthetic import DEFAULT, load_kitti_trajectory, render_sequence
-from vodrnn.datasets.synthetic.farm import LOOKAHEAD, RenderTask, render_in_processes
+from vodrnn.datasets.synthetic.farm import RenderTask, render_in_processes
 
 SMALL_CAL = Calibration.from_intrinsics(310.0, 308.0, 201.3, 62.7)
 SMALL_SIZE = (400, 128)
@@ -44,10 +50,52 @@ def test_an_error_of_a_child_is_raised_in_the_consumer() -> None:
 
 def test_a_consumer_that_stops_early_stops_the_children() -> None:
     T = load_kitti_trajectory("07")
-    task = RenderTask(T, SMALL_CAL, SMALL_SIZE, DEFAULT, 0, range(0, 4 * LOOKAHEAD))
+    task = RenderTask(T, SMALL_CAL, SMALL_SIZE, DEFAULT, 0, range(0, 12))
     images = render_in_processes(task, 2)
     next(images)
     images.close()
     assert not multiprocessing.active_children()
     with pytest.raises(ValueError):
         next(render_in_processes(task, 0))
+
+
+CONSUMER = """
+import sys, time
+from vodrnn.datasets.kitti import Calibration
+from vodrnn.datasets.synthetic import DEFAULT, load_kitti_trajectory
+from vodrnn.datasets.synthetic.farm import RenderTask, render_in_processes
+if __name__ == "__main__":
+    import multiprocessing
+    task = RenderTask(load_kitti_trajectory("07"), Calibration.from_intrinsics(310.0, 308.0, 201.3, 62.7),
+                      (400, 128), DEFAULT, 0, range(0, 50))
+    images = render_in_processes(task, 1)
+    next(images)
+    print(multiprocessing.active_children()[0].pid, flush=True)
+    time.sleep(60)
+"""
+
+
+def _ended(pid: int) -> bool:
+    """Whether process ``pid`` has ended (gone, or a zombie waiting to be reaped)."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] == "Z"
+    except FileNotFoundError:
+        return True
+
+
+def test_a_child_ends_when_its_consumer_is_killed(tmp_path: Path) -> None:
+    script = tmp_path / "consumer.py"
+    script.write_text(CONSUMER)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    consumer = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True, env=env)
+    child = int(consumer.stdout.readline())
+    consumer.send_signal(signal.SIGKILL)
+    consumer.wait()
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        if _ended(child):
+            return
+        time.sleep(0.2)
+    os.kill(child, signal.SIGKILL)
+    raise AssertionError("the renderer process outlived its killed consumer")

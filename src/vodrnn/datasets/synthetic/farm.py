@@ -8,26 +8,23 @@ each frame is drawn from the state a single renderer would have: the images are 
 to rendering in the calling process.
 
 A child runs llvmpipe without rasteriser threads of its own (``LP_NUM_THREADS=0``, unless set
-already): the processes are the parallelism, and on the 2-core machine one thread spent 15 %
-less CPU a frame than llvmpipe's default two (``benchmarks/synth_speed.py``).
+already): the processes are the parallelism, and on the 2-core machine rendering in the calling
+thread spent 15 % less CPU a frame than llvmpipe's default two threads (57.5 against 67.6 ms,
+default nuisances, KITTI 00 frames 3301-3360), with the same images.
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import os
-import queue as queue_module
+import pickle
 from collections.abc import Iterator
 from dataclasses import dataclass
+from multiprocessing.connection import Connection
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-
-#: Frames a child may render ahead of the consumer (bounds the memory held in the pipes).
-LOOKAHEAD = 4
-#: How often the consumer checks that a child it waits for is still alive [s].
-_POLL_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -49,7 +46,18 @@ class _Failure:
     error: BaseException
 
 
-def _child(task: RenderTask, index: int, count: int, out: Any) -> None:
+def _picklable(exc: BaseException) -> BaseException:
+    try:
+        pickle.dumps(exc)
+    except Exception:
+        return RuntimeError(f"{type(exc).__name__}: {exc}")
+    return exc
+
+
+def _child(task: RenderTask, index: int, count: int, out: Connection) -> None:
+    # Each send waits until the consumer has taken most of the frame before (the pipe holds less than
+    # one frame), so a child renders at most one frame ahead; when the consumer is gone (killed), the
+    # send fails and the child ends.
     os.environ.setdefault("LP_NUM_THREADS", "0")  # read by Mesa when the first context is made
     from vodrnn.datasets.synthetic.stream import StreetRenderer
 
@@ -57,30 +65,18 @@ def _child(task: RenderTask, index: int, count: int, out: Any) -> None:
         with StreetRenderer(task.poses, task.calibration, task.image_size, task.nuisances, task.seed) as street:
             for i, k in enumerate(task.frames):
                 if i % count == index:
-                    out.put(street.frame(k))
+                    out.send(street.frame(k))
                 else:
                     street.advance(k)
+    except (BrokenPipeError, ConnectionResetError):
+        return
     except BaseException as exc:  # the consumer raises it (a KeyboardInterrupt included)
         try:
-            out.put(_Failure(exc))
-        except Exception:  # an exception that does not pickle: its text
-            out.put(_Failure(RuntimeError(f"{type(exc).__name__}: {exc}")))
-    out.close()
-    out.join_thread()
-
-
-def _take(out: Any, child: Any) -> Any:
-    """The next item a child sent; RuntimeError if the child died without sending it."""
-    while True:
-        try:
-            return out.get(timeout=_POLL_S)
-        except queue_module.Empty:
-            if not child.is_alive():
-                try:
-                    return out.get(timeout=_POLL_S)  # sent just before it exited
-                except queue_module.Empty:
-                    raise RuntimeError(f"a renderer process ended (exit code {child.exitcode}) "
-                                       "without sending its frame") from None
+            out.send(_Failure(_picklable(exc)))
+        except (BrokenPipeError, ConnectionResetError):
+            return
+    finally:
+        out.close()
 
 
 def render_in_processes(task: RenderTask, processes: int) -> Iterator[NDArray[np.uint8]]:
@@ -95,13 +91,19 @@ def render_in_processes(task: RenderTask, processes: int) -> Iterator[NDArray[np
         return
     count = min(processes, len(task.frames))
     ctx = multiprocessing.get_context("spawn")
-    pipes = [ctx.Queue(maxsize=LOOKAHEAD) for _ in range(count)]
-    children = [ctx.Process(target=_child, args=(task, i, count, pipes[i]), daemon=True) for i in range(count)]
+    pipes = [ctx.Pipe(duplex=False) for _ in range(count)]
+    children = [ctx.Process(target=_child, args=(task, i, count, pipes[i][1]), daemon=True) for i in range(count)]
     try:
-        for child in children:
+        for child, (_, send_end) in zip(children, pipes):
             child.start()
+            send_end.close()  # the child's alone: the pipe ends (EOFError here) when the child does
         for i in range(len(task.frames)):
-            item = _take(pipes[i % count], children[i % count])
+            try:
+                item = pipes[i % count][0].recv()
+            except EOFError:
+                children[i % count].join()
+                raise RuntimeError(f"a renderer process ended (exit code {children[i % count].exitcode}) "
+                                   "without sending its frame") from None
             if isinstance(item, _Failure):
                 raise item.error
             yield item
@@ -109,8 +111,8 @@ def render_in_processes(task: RenderTask, processes: int) -> Iterator[NDArray[np
         for child in children:
             if child.is_alive():
                 child.terminate()
-        for child, pipe in zip(children, pipes):
-            pipe.cancel_join_thread()
-            pipe.close()
+        for child, (receive_end, send_end) in zip(children, pipes):
+            receive_end.close()
+            send_end.close()
             if child.pid is not None:
                 child.join()
