@@ -99,3 +99,25 @@ def test_a_child_ends_when_its_consumer_is_killed(tmp_path: Path) -> None:
         time.sleep(0.2)
     os.kill(child, signal.SIGKILL)
     raise AssertionError("the renderer process outlived its killed consumer")
+
+
+UNGUARDED = """
+from vodrnn.datasets.kitti import Calibration
+from vodrnn.datasets.synthetic import DEFAULT, load_kitti_trajectory
+from vodrnn.datasets.synthetic.farm import RenderTask, render_in_processes
+task = RenderTask(load_kitti_trajectory("07"), Calibration.from_intrinsics(310.0, 308.0, 201.3, 62.7),
+                  (400, 128), DEFAULT, 0, range(0, 3))
+for image in render_in_processes(task, 1):
+    pass
+"""
+
+
+def test_a_script_without_a_main_guard_fails_instead_of_hanging(tmp_path: Path) -> None:
+    # The child re-runs such a script and cannot start; the task (with the whole trajectory) must not
+    # sit in the child's start-up pipe, where the parent would wait for it to be read forever.
+    script = tmp_path / "unguarded.py"
+    script.write_text(UNGUARDED)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env, timeout=120)
+    assert done.returncode != 0
+    assert "renderer process ended" in done.stderr and "__main__" in done.stderr

@@ -3,7 +3,8 @@
 The stretches come from the ``[demo]`` table of the configuration (``configs/demo.toml``):
 each ``[[demo.stretch]]`` names a shipped KITTI trajectory and a frame range, rendered
 as the sequence of that name (so it gets that sequence's KITTI calibration).  By
-default the frames are streamed straight into the VO (:class:`~vodrnn.run.sources.SyntheticSource`);
+default the frames are streamed straight into the VO (:class:`~vodrnn.run.sources.SyntheticSource`),
+each job's frames rendered by a child process beside its VO (:mod:`vodrnn.datasets.synthetic.farm`);
 with ``keep_dataset`` they are also written as a KITTI folder ``OUT/dataset`` and
 the experiment reads them back from there.
 """

@@ -54,29 +54,32 @@ def _picklable(exc: BaseException) -> BaseException:
     return exc
 
 
-def _child(task: RenderTask, index: int, count: int, out: Connection) -> None:
-    # Each send waits until the consumer has taken most of the frame before (the pipe holds less than
-    # one frame), so a child renders at most one frame ahead; when the consumer is gone (killed), the
-    # send fails and the child ends.
+def _child(index: int, count: int, conn: Connection) -> None:
+    # The task comes through the pipe, not in the process's arguments: the parent writes those
+    # before the child runs, and a child that fails to start (a script without a main guard)
+    # would leave that write, and the parent, blocked.  Each send waits until the consumer has
+    # taken most of the frame before (a pipe holds less than one frame), so a child renders at
+    # most one frame ahead; when the consumer is gone (killed), the send fails and the child ends.
     os.environ.setdefault("LP_NUM_THREADS", "0")  # read by Mesa when the first context is made
     from vodrnn.datasets.synthetic.stream import StreetRenderer
 
     try:
+        task: RenderTask = conn.recv()
         with StreetRenderer(task.poses, task.calibration, task.image_size, task.nuisances, task.seed) as street:
             for i, k in enumerate(task.frames):
                 if i % count == index:
-                    out.send(street.frame(k))
+                    conn.send(street.frame(k))
                 else:
                     street.advance(k)
-    except (BrokenPipeError, ConnectionResetError):
+    except (BrokenPipeError, ConnectionResetError, EOFError):
         return
     except BaseException as exc:  # the consumer raises it (a KeyboardInterrupt included)
         try:
-            out.send(_Failure(_picklable(exc)))
+            conn.send(_Failure(_picklable(exc)))
         except (BrokenPipeError, ConnectionResetError):
             return
     finally:
-        out.close()
+        conn.close()
 
 
 def render_in_processes(task: RenderTask, processes: int) -> Iterator[NDArray[np.uint8]]:
@@ -91,16 +94,21 @@ def render_in_processes(task: RenderTask, processes: int) -> Iterator[NDArray[np
         return
     count = min(processes, len(task.frames))
     ctx = multiprocessing.get_context("spawn")
-    pipes = [ctx.Pipe(duplex=False) for _ in range(count)]
-    children = [ctx.Process(target=_child, args=(task, i, count, pipes[i][1]), daemon=True) for i in range(count)]
+    pipes = [ctx.Pipe() for _ in range(count)]
+    children = [ctx.Process(target=_child, args=(i, count, pipes[i][1]), daemon=True) for i in range(count)]
     try:
-        for child, (_, send_end) in zip(children, pipes):
+        for child, (_, theirs) in zip(children, pipes):
             child.start()
-            send_end.close()  # the child's alone: the pipe ends (EOFError here) when the child does
+            theirs.close()  # the child's alone: the pipe ends (EOFError here) when the child does
+        for mine, _ in pipes:
+            try:
+                mine.send(task)
+            except (BrokenPipeError, ConnectionResetError):
+                pass  # the child has ended: receiving its first frame says so
         for i in range(len(task.frames)):
             try:
                 item = pipes[i % count][0].recv()
-            except EOFError:
+            except (EOFError, ConnectionResetError):
                 children[i % count].join()
                 raise RuntimeError(f"a renderer process ended (exit code {children[i % count].exitcode}) "
                                    "without sending its frame") from None
@@ -111,8 +119,8 @@ def render_in_processes(task: RenderTask, processes: int) -> Iterator[NDArray[np
         for child in children:
             if child.is_alive():
                 child.terminate()
-        for child, (receive_end, send_end) in zip(children, pipes):
-            receive_end.close()
-            send_end.close()
+        for child, (mine, theirs) in zip(children, pipes):
+            mine.close()
+            theirs.close()
             if child.pid is not None:
                 child.join()
