@@ -29,7 +29,11 @@ from numpy.typing import NDArray
 
 @dataclass(frozen=True)
 class RenderTask:
-    """What a child needs to build its :class:`~.stream.StreetRenderer` (all picklable)."""
+    """What a child needs to build its :class:`~.stream.StreetRenderer` (all picklable).
+
+    ``poses`` (N, 4, 4) T_wc [m] of the whole trajectory, ``image_size`` (width, height) [px],
+    ``frames`` the indices of ``poses`` to render, in the order they are handed over.
+    """
 
     poses: NDArray[np.float64]
     calibration: Any  # vodrnn.datasets.kitti.Calibration
