@@ -3,7 +3,8 @@
 The stretches come from the ``[demo]`` table of the configuration (``configs/demo.toml``):
 each ``[[demo.stretch]]`` names a shipped KITTI trajectory and a frame range, rendered
 as the sequence of that name (so it gets that sequence's KITTI calibration).  By
-default the frames are streamed straight into the VO (:class:`~vodrnn.run.sources.SyntheticSource`);
+default the frames are streamed straight into the VO (:class:`~vodrnn.run.sources.SyntheticSource`),
+each job's frames rendered by a child process beside its VO (:mod:`vodrnn.datasets.synthetic.farm`);
 with ``keep_dataset`` they are also written as a KITTI folder ``OUT/dataset`` and
 the experiment reads them back from there.
 """
@@ -42,7 +43,8 @@ def render_worker(job: tuple, report: Callable[[int, int], None] | None) -> str:
     root, name, frames, nuisances, seed = job
     calibration, size = kitti_camera(name)
     write_sequence(root, name, load_kitti_trajectory(name), calibration, size, nuisances, seed, frames,
-                   source=f"KITTI ground truth {name}, frames {frames.start}:{frames.stop}", progress=report)
+                   source=f"KITTI ground truth {name}, frames {frames.start}:{frames.stop}", progress=report,
+                   renderers=1)  # one renderer a job: the pool's processes already fill the cores
     return name
 
 
