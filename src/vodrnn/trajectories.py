@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from vodrnn.datasets.kitti import (ROTATION_TOLERANCE, _parse_floats, _read_lines, read_pose_file, read_poses,
+from vodrnn.datasets.kitti import (ROTATION_TOLERANCE, _data_lines, _parse_floats, _pose_lines, read_poses,
                                    read_times, write_poses)
 from vodrnn.drnn.correct import predict_runs
 from vodrnn.drnn.correctors import Corrector
@@ -92,13 +92,12 @@ def read_trajectory(path: PathLike, times: PathLike | FloatArray | None = None,
     times : the sequence's ``times.txt`` (or its timestamps [s]); needed for TUM files only.
     tolerance : largest |t_pose - t_frame| [s] of a TUM pose and its KITTI frame.
     """
-    lines = [(lineno, line.strip()) for lineno, line in enumerate(_read_lines(path), start=1)]
-    lines = [(lineno, text) for lineno, text in lines if text and not text.startswith("#")]
+    lines = _data_lines(path)
     if not lines:
         raise InputError(f"{path}: no poses")
     first = _parse_floats(path, *lines[0])
     if first.size in (12, 13):
-        poses = read_pose_file(path)
+        poses = _pose_lines(path, lines)
         return Trajectory(poses.poses, poses.frames, Path(path))
     if first.size != 8:
         raise located(path, lines[0][0], f"{first.size} columns, expected 12 or 13 (KITTI) or 8 (TUM)")

@@ -179,11 +179,20 @@ def check_rotation(path: PathLike, lineno: int, R: NDArray[np.float64]) -> None:
 
 def read_pose_file(path: PathLike) -> PoseFile:
     """Read a 12- or 13-column KITTI pose file, checking every line."""
+    return _pose_lines(path, _data_lines(path))
+
+
+def _data_lines(path: PathLike) -> list[tuple[int, str]]:
+    """(line number, text) of every line of ``path`` that is neither blank nor a ``#`` comment."""
+    lines = ((lineno, line.strip()) for lineno, line in enumerate(_read_lines(path), start=1))
+    return [(lineno, text) for lineno, text in lines if text and not text.startswith("#")]
+
+
+def _pose_lines(path: PathLike, lines: list[tuple[int, str]]) -> PoseFile:
+    """The poses of the numbered KITTI pose lines ``lines`` of ``path`` (see :func:`_data_lines`)."""
     poses, frames = [], []
     ncols = None
-    for lineno, line in enumerate(_read_lines(path), start=1):
-        if not line.strip() or line.lstrip().startswith("#"):
-            continue
+    for lineno, line in lines:
         values = _parse_floats(path, lineno, line)
         if values.size not in (12, 13):
             raise located(path, lineno, f"{values.size} columns, expected 12 or 13")
