@@ -51,7 +51,9 @@ CELL_TOLERANCE = 0.3
 CELL_STEP = 0.25
 #: Stations this far along the path [stations] or farther never share a view (see ``chunks_near``).
 CELL_REACH = 300
-#: Corner houses at tight bends: how far behind the pavement, inside and outside the bend [m].
+#: Corner houses at tight bends: one tried every CORNER_EVERY stations, this far behind the
+#: pavement, inside and outside the bend [m].
+CORNER_EVERY = 8
 CORNER_DEPTH = (14.0, 25.0)
 #: Chunks kept around the camera: this far behind and ahead [m].
 VIEW_BEHIND, VIEW_AHEAD = 40.0, 180.0
@@ -69,7 +71,7 @@ def world_parameters() -> dict[str, object]:
             "backdrop_lateral_m": list(BACKDROP_LATERAL), "backdrop_height_m": list(BACKDROP_HEIGHT), "chunk_length_m": CHUNK_STATIONS,
             "ground_cells": {"rule": "nearest centre line", "tolerance_m": CELL_TOLERANCE,
                              "reach_stations": CELL_REACH},
-            "corner_houses": {"bend_radius_below_m": NO_PARKING_RADIUS, "every_m": 8,
+            "corner_houses": {"bend_radius_below_m": NO_PARKING_RADIUS, "every_m": CORNER_EVERY,
                              "depth_inside_outside_m": list(CORNER_DEPTH)},
             "view_behind_m": VIEW_BEHIND, "view_ahead_m": VIEW_AHEAD}
 
@@ -394,8 +396,13 @@ class World:
         return _concat(parts)
 
     def _roadside(self, rng: np.random.Generator, j0: int, j1: int, side: int) -> list[Quads]:
-        """Buildings, poles, signs, trees and parked cars on one side (+1 right, -1 left)."""
+        """Buildings, poles, signs, trees and parked cars on one side (+1 right, -1 left).
+
+        Objects outside the chunk's ground cell (:meth:`_owned`) are left out after they are
+        drawn from ``rng``, so that leaving one out does not change the rest of the chunk.
+        """
         p = self.path
+        index = j0 // CHUNK_STATIONS
         urban = rng.random() < 0.6
         kerb = ROAD[1] if side > 0 else ROAD[0]
         walk_edge = kerb + side * PAVEMENT_WIDTH
@@ -433,7 +440,7 @@ class World:
         s = p.s[j0] + rng.uniform(0, 30)
         while s < p.s[j1]:
             base = p.point(s, walk_edge - side * 0.4)
-            owned = self._owned(j0 // CHUNK_STATIONS, base, walk_edge - side * 0.4)
+            owned = self._owned(index, base, walk_edge - side * 0.4)
             if owned:
                 parts.append(self._post(base, p.heading(s), p.up[p.index(s)], 0.16, 7.0))
             if rng.random() < 0.3 and owned:
@@ -446,7 +453,7 @@ class World:
             if rng.random() < (0.35 if urban else 0.8):
                 base = p.point(s, walk_edge - side * 0.9)
                 tree = self._tree(rng, base, p.heading(s), p.up[p.index(s)])
-                if self._owned(j0 // CHUNK_STATIONS, base, walk_edge - side * 0.9):
+                if self._owned(index, base, walk_edge - side * 0.9):
                     parts.append(tree)
             s += rng.uniform(8, 18)
         # Billboards in suburban set-backs.
@@ -455,7 +462,7 @@ class World:
             base = p.point(sb, walk_edge + side * 1.5)
             board = self._board(base - 0.08 * p.heading(sb), p.heading(sb), p.up[p.index(sb)],
                                 2.4, 1.8, 3.6, LAYER[f"sign{rng.integers(3)}"])
-            if self._owned(j0 // CHUNK_STATIONS, base, walk_edge + side * 1.5):
+            if self._owned(index, base, walk_edge + side * 1.5):
                 parts += [self._post(base, p.heading(sb), p.up[p.index(sb)], 0.12, 2.0), board]
         # Parked cars half on the pavement, in gaps of random length.
         s = p.s[j0] + rng.uniform(0, 6)
@@ -468,7 +475,7 @@ class World:
                 centre = p.point(s, lat, KERB_HEIGHT * 0.5)
                 f = p.heading(s)
                 car = car_quads(centre, f, p.right[p.index(s)], p.up[p.index(s)], LAYER[f"car{rng.integers(4)}"])
-                if all(self._owned(j0 // CHUNK_STATIONS, centre + end * f, lat) for end in (-2.2, 0.0, 2.2)):
+                if all(self._owned(index, centre + end * f, lat) for end in (-2.2, 0.0, 2.2)):
                     parts.append(car)
                 s += 4.3 + rng.uniform(0.8, 2.5)
             else:
@@ -484,16 +491,17 @@ class World:
         lines keep clear of every road; straight ahead, where the camera looks halfway round
         the bend, lies the outside corner, which belongs to the crossing street that is not
         built.  A turning camera then saw features on one side only (05/508, 09/1502: 0.6-0.8
-        deg).  Real corners are built up: every 8 m of such a bend a house (6-10 m square,
+        deg).  Real corners are built up: every ``CORNER_EVERY`` m of such a bend a house (6-10 m square,
         4-8 m high, its front parallel to the road) is tried at a random depth behind the
         pavement (inside up to ``CORNER_DEPTH[0]``, outside up to ``CORNER_DEPTH[1]`` metres),
         and kept where it stands clear of every road and in this road's ground cell.  (Trees
         there, drawn as alpha-cut crossed sprites with aliased outlines, made the VO worse.)
         """
         p = self.path
+        index = j0 // CHUNK_STATIONS
         walk_edge = (ROAD[1] if side > 0 else ROAD[0]) + side * PAVEMENT_WIDTH
         parts: list[Quads] = []
-        for j in range(j0, j1, 8):
+        for j in range(j0, j1, CORNER_EVERY):
             if abs(p.curvature[j]) < 1.0 / NO_PARKING_RADIUS:
                 continue
             reach = CORNER_DEPTH[0] if np.sign(p.curvature[j]) == side else CORNER_DEPTH[1]
@@ -507,7 +515,7 @@ class World:
             house = box_quads(bottom, p.up[j], -0.5, height, LAYER[f"facade{rng.integers(8)}"], (12.0, 12.0),
                               (0, 1, 2, 3), (float(rng.uniform(0, 1)), float(rng.uniform(0, 1))))
             centre = bottom.mean(axis=0)
-            if self._clear_of_road(bottom) and self._owned(j0 // CHUNK_STATIONS, centre, 0.5 * (front + back)):
+            if self._clear_of_road(bottom) and self._owned(index, centre, 0.5 * (front + back)):
                 parts.append(house)
         return parts
 
