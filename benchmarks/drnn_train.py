@@ -91,7 +91,7 @@ def floor(model: DRNN, X: np.ndarray, repeats: int) -> dict[str, float]:
     w, Xn = model.weights_, model.x_scaler_.forward(X)
     W1, W2 = net.unpack(w)
     Xt = np.vstack([Xn.T, np.ones(len(Xn))])
-    B = np.vstack([net.hidden_layer(w, Xn).T, np.ones(len(Xn)), np.zeros((net.n_out, len(Xn)))])
+    B = np.vstack([net.hidden_layer(w, Xn).T, np.ones(len(Xn))])  # [a; 1], as the normal equations pass it
 
     def factors() -> np.ndarray:
         return net._act_slope(net._act(W1 @ Xt))

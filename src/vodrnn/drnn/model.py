@@ -168,23 +168,26 @@ class Network:
         W1, W2 = self.unpack(w)
         m, h, d1, o = len(Xn), self.hidden, self.n_in + 1, self.n_out
         Xt = with_ones(Xn)  # one column a sample throughout: contiguous rows for the products
-        B = self.layers(w, Xt) if layers is None else layers  # [a; 1; e]: the right-hand side of every cross product
+        B = self.layers(w, Xt) if layers is None else layers  # [a; 1; e]
         A, E0 = B[:h + 1], B[h + 1:]
         E0 -= Yn.T
         slope = self._act_slope(A[:h])
         weights, multi = _split_metric(S, m)
-        ZtZ, ZB = kron_gram(slope, Xt, weights, B)
+        W2h = W2[:, :-1]
+        Wrep = np.repeat(W2h, d1, axis=1)  # (O, H(D+1)): W2[o, h] for each (h, d)
+        ZtZ, ZA = kron_gram(slope, Xt, weights, A)
+        Ew = E0 if weights is None else E0 * weights
+        grad1 = ((W2h.T @ Ew) * slope) @ Xt.T  # first-layer part of J^T r, back-propagated (H, D+1)
         AB = (A if weights is None else A * weights) @ B.T
         if multi is not None:
             Zm = multi @ (slope.T[:, :, None] * Xt.T[:, None, :]).reshape(m, h * d1)
             Bm = multi @ B.T
             ZtZ += Zm.T @ Zm
-            ZB += Zm.T @ Bm
+            ZA += Zm.T @ Bm[:, :h + 1]
+            grad1 += ((Zm.T @ Bm[:, h + 1:]) * Wrep.T).sum(axis=1).reshape(h, d1)
             AB += Bm[:, :h + 1].T @ Bm
-        W2h = W2[:, :-1]
-        Wrep = np.repeat(W2h, d1, axis=1)  # (O, H(D+1)): W2[o, h] for each (h, d)
         k = h * d1
-        ZA, ZE, AA, AE = ZB[:, :h + 1], ZB[:, h + 1:], AB[:, :h + 1], AB[:, h + 1:]
+        AA, AE = AB[:, :h + 1], AB[:, h + 1:]
         JtJ = np.zeros((self.n_params, self.n_params))
         JtJ[:k, :k] = ZtZ
         JtJ[:k, :k] *= Wrep.T @ Wrep
@@ -193,7 +196,7 @@ class Network:
             JtJ[:k, cols] = Wrep[j][:, None] * ZA
             JtJ[cols, :k] = JtJ[:k, cols].T
             JtJ[cols, cols] = AA
-        Jtr = np.concatenate([(ZE * Wrep.T).sum(axis=1), AE.T.ravel()])
+        Jtr = np.concatenate([grad1.ravel(), AE.T.ravel()])
         r = E0.T if S is None else S @ E0.T
         return JtJ, Jtr, np.ascontiguousarray(r).ravel()
 
