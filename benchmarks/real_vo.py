@@ -2,7 +2,7 @@
 
 Usage (from the repository root)::
 
-    OPENBLAS_NUM_THREADS=1 PYTHONPATH=src python benchmarks/real_vo.py [--est DIR] [--gt DIR]
+    PYTHONPATH=src python benchmarks/real_vo.py [--est DIR] [--gt DIR]
         [--correctors affine,drnn3,...] [--epochs 1500] [--json FILE]
 
 Each corrector is trained on the trajectories' training parts of the paper split
