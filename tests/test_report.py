@@ -112,7 +112,7 @@ def test_gain_from_cancelling_errors_is_stated(report):
 def test_trajectories_show_the_vo_and_the_best_corrector(report, tmp_path, parts):
     folder, _ = report
     md = (folder / "report.md").read_text()
-    assert "the VO and good (the largest mean translation RMSE reduction)" in md
+    assert "the VO and good (the largest mean rotation RMSE reduction)" in md
     write_report(tmp_path / "b", parts[:1], {}, {"split": {"name": "demo"}},
                  trajectory_correctors=["bad", "good"])
     md_b = (tmp_path / "b" / "report.md").read_text()
@@ -163,3 +163,13 @@ def test_aggregate_report_links_the_runs(report, tmp_path):
     assert "[seed 0](seed_0/index.html)" in md and "<a href='summary.json'>" in html
     cell = results["test_parts"]["07"]["good"]["rmse_rot_deg"]
     assert f"| {cell:.2f} (sd 0.00) |" in md.split("## Table I: good")[1]
+
+
+def test_a_corrector_that_changes_nothing_is_shown_as_no_change(tmp_path, parts):
+    part = parts[0]
+    same = PartResult(part.name, part.frames, part.gt, {"vo": part.trajectories["vo"],
+                                                         "identity": part.trajectories["vo"].copy()})
+    results = write_report(tmp_path, [same], {}, {"split": {"name": "demo"}})
+    assert results["summary"]["identity"]["mean_rot_reduction_percent"] == 0.0
+    html = (tmp_path / "index.html").read_text()
+    assert "class='better'" not in html and "class='worse'" not in html  # neither green nor red

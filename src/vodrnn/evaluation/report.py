@@ -163,8 +163,10 @@ def summary(test_parts: dict[str, dict[str, Any]], correctors: list[str]) -> dic
 
 
 def best_corrector(summ: Mapping[str, Mapping[str, float]]) -> str | None:
-    """The corrector with the largest mean translation RMSE reduction (None without correctors)."""
-    return max(summ, key=lambda c: summ[c]["mean_trans_reduction_percent"]) if summ else None
+    """The corrector with the largest mean rotation RMSE reduction (what every corrector is trained
+    to lower), ties broken by the translation's; None without correctors."""
+    return max(summ, key=lambda c: (summ[c]["mean_rot_reduction_percent"],
+                                    summ[c]["mean_trans_reduction_percent"])) if summ else None
 
 
 # --- figures -------------------------------------------------------------------------------------
@@ -222,8 +224,14 @@ def _pct(value: float) -> str:
     return f"{value:+.0f} %"
 
 
+#: reductions [%] smaller than this in magnitude are shown as no change (the report prints 0.1 % at best)
+NO_CHANGE_PERCENT = 0.05
+
+
 def verdict(value: float) -> str:
-    """The HTML class of a reduction [%]: "better" above 0, else "worse"."""
+    """The HTML class of a reduction [%]: "better" above 0, "worse" below, "" for no change."""
+    if abs(value) < NO_CHANGE_PERCENT:
+        return ""
     return "better" if value > 0 else "worse"
 
 
@@ -376,7 +384,7 @@ def _content(test_parts: dict, summ: dict, figures: dict, correctors: list[str],
     blocks.append(Heading("Figures"))
     drawn = ", ".join(shown) if shown else "no corrector"
     best = len(shown) == 1 and shown[0] == best_corrector(summ)
-    why = " (the largest mean translation RMSE reduction)" if best else ""
+    why = " (the largest mean rotation RMSE reduction)" if best else ""
     blocks.append(Paragraph(f"Drawn: the ground truth (grey band), the VO and {drawn}{why}; a figure with every "
                             "corrector is linked below each part. Frame axes: the dataset's frame numbers."))
     for name, (images, linked) in figures.items():
@@ -403,7 +411,7 @@ def write_report(folder: PathLike, parts: list[PartResult], training: dict[str, 
     notes : sentences for the header (absolute paths in them are made relative).
     skipped : corrector -> why it was not run, listed in the header.
     trajectory_correctors : the correctors drawn in the main figures beside the VO (default:
-        the one with the largest mean translation RMSE reduction); every corrector is drawn
+        the one with the largest mean rotation RMSE reduction); every corrector is drawn
         in a linked figure per part.
     """
     folder = Path(folder)
@@ -421,7 +429,8 @@ def write_report(folder: PathLike, parts: list[PartResult], training: dict[str, 
         unknown = [c for c in shown if c not in correctors]
         if unknown:
             raise InputError(f"trajectory_correctors {unknown}: not among the correctors {correctors}")
-    colours = _colours([BASELINE, *correctors])
+    # the correctors drawn beside the VO take the first (clearest) colours
+    colours = _colours([BASELINE, *shown, *(c for c in correctors if c not in shown)])
     figures = {p.name: _figures(folder, p, shown, colours) for p in parts}
     results = {"test_parts": test_parts, "summary": summ, "training": training, "config": config,
                "skipped": skipped}
