@@ -96,8 +96,7 @@ def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, prog
              "scale_source": _scale_text(config) if source.runs_vo else "the other VO's own steps"},
             title=f"vodrnn experiment '{config.name}'",
             notes=(notes or []) + [f"Source: {source.description}.",
-                                   (f"VO detector {config.vo.detector}; {_scale_text(config)}; "
-                                    if source.runs_vo else "The other VO's own rotation increments and steps; ")
+                                   ("" if source.runs_vo else "The other VO's own rotation increments and steps; ")
                                    + f"{len(data)} training frames."], skipped=skipped)
         if report is not None:
             report("figures", 1, 1)
