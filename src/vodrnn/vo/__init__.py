@@ -7,6 +7,7 @@ Modules, in data-flow order:
   patented and not in the PyPI OpenCV wheels) giving correspondences per frame pair;
 * :mod:`~vodrnn.vo.matching` -- mutual nearest-neighbour descriptor matching;
 * :mod:`~vodrnn.vo.motion` -- five-point essential matrix with MSAC, ``recoverPose``;
+* :mod:`~vodrnn.vo.threeview` -- the three-view check: frame k posed on the previous pair's points;
 * :mod:`~vodrnn.vo.scale` -- scale providers (ground truth in the paper protocol) and the
   online camera-height scale with its speed filter;
 * :mod:`~vodrnn.vo.ground` -- the road plane of a frame pair and the metric step length;

@@ -62,6 +62,11 @@ class VOConfig:
         rotation-translation ambiguity: it is refitted from the previous increment
         (:func:`~vodrnn.vo.motion.refine_from_prior`), and the pair is a FALLBACK if the
         refit jumps as well [deg].
+    three_view_gate_deg : a pair whose translation direction turns by more than this from
+        the previous one is checked against three views (check 6a of
+        :mod:`~vodrnn.vo.pipeline`): frame k posed on the points of the previous pair,
+        and the better model of all three views' observations kept [deg].  Below a few
+        degrees the check runs on ordinary frames (the direction's noise); 180 disables it.
     seed : seed of the MSAC sampler (runs are deterministic).
     prior_free_restarts : extra MSAC runs, seeded ``seed + 1``, ``seed + 2``, ..., on a
         pair whose previous direction is no prior for ``max_direction_change_deg`` (the
@@ -98,6 +103,7 @@ class VOConfig:
     max_rotation_disagreement_deg: float = 0.5
     max_rotation_change_deg: float = 3.0
     max_direction_change_deg: float = 15.0
+    three_view_gate_deg: float = 2.0
     seed: int = 0
     prior_free_restarts: int = 2
     scale: str = "gt"
@@ -128,7 +134,7 @@ class VOConfig:
         if not 0.0 < self.ransac_confidence < 1.0 or not 0.0 <= self.ratio < 1.0:
             raise ValueError("ransac_confidence must be in (0, 1) and ratio in [0, 1)")
         positive = ("fast_threshold", "klt_window", "fb_threshold", "ransac_threshold", "ransac_max_iters",
-                    "max_rotation_deg", "max_rotation_change_deg")
+                    "max_rotation_deg", "max_rotation_change_deg", "three_view_gate_deg")
         not_negative = ("min_corner_distance", "klt_levels", "min_matches", "min_inliers", "min_parallax",
                         "low_parallax", "max_rotation_disagreement_deg", "seed", "prior_free_restarts")
         bad = [k for k in positive if getattr(self, k) <= 0] + [k for k in not_negative if getattr(self, k) < 0]

@@ -34,6 +34,18 @@ Hard frames never stop the pipeline.  Checks, in order:
    matches from the previous increment (:func:`~vodrnn.vo.motion.refine_from_prior`),
    FALLBACK if the refit turns as far; a turn of nearly 180 deg (a sign flip, which
    the epipolar residuals cannot tell) is left to the pair's own cheirality test;
+   6a. before it, an estimate whose direction turns by more than ``three_view_gate_deg``
+   from the previous one, when the previous pair is trusted structure (it was examined
+   here, or it is OK and its direction was confirmed as for check 6): three-view check
+   (:mod:`~vodrnn.vo.threeview`).  The previous pair's inliers, triangulated with its
+   reported motion (its step the unit of length), are found again among this pair's
+   matches (the same corner in frame k-1 within ``THREE_VIEW_RADIUS_PX``), frame k is
+   posed against them (RANSAC PnP), and of the two-view and the three-view answer the
+   one of lower cost on the pair's matches and the tracks together is kept (OK either
+   way; check 6 then applies to it).  Known depths tell a turn from a sideways step,
+   which two views of distant features at the end of a turn cannot: synthetic 00 frames
+   1244-1246 drifted 6, 15 then 25 deg off in direction, each step under check 6's test,
+   and 0.79 deg off in rotation;
 7. an increment (from any check above but the first) that differs from the
    previous one by more than ``max_rotation_change_deg``: FALLBACK, the previous
    increment is repeated.  A car cannot change its turn rate that fast: the
@@ -47,8 +59,9 @@ road (:class:`~vodrnn.vo.scale.CameraHeightScale`), no ground truth needed.
 
 "Previous increment" is the last one reported (constant-velocity model); before
 any, it is zero rotation and a zero (unknown) direction.  Moments are taken on
-the inlier matches when the estimate is accepted, else on all matches.
-Memory stays flat: only the previous frame's features are kept.
+the inlier matches when the estimate is accepted (a three-view answer's: the matches
+within ``ransac_threshold`` of it), else on all matches.
+Memory stays flat: only the previous frame's features and the previous pair's inliers are kept.
 """
 
 from __future__ import annotations
@@ -71,15 +84,20 @@ from vodrnn.threads import opencv_threads
 from vodrnn.vo.config import VOConfig
 from vodrnn.vo.features import make_tracker
 from vodrnn.vo.log import FrameStatus, VOLog
-from vodrnn.vo.motion import (estimate_motion, motion_moments, msac_cost, refine_from_prior,
+from vodrnn.vo.motion import (MotionEstimate, estimate_motion, motion_moments, msac_cost, refine_from_prior,
                               rotation_explains_better, rotation_only, usac_params)
 from vodrnn.vo.scale import CameraHeightScale, ConstantScale, GroundTruthScale, ScaleProvider, ScaleSource
+from vodrnn.vo.threeview import associate, pose_from_structure, three_view_cost, triangulate, with_pair_inliers
 
 #: Pipeline stages timed per frame (columns of VOLog.time_ms); "read" is image decoding in run(),
 #: "scale" the camera-height scale (0 with ground-truth scale).
 STAGES = ("read", "detect", "match", "motion", "scale")
 
 ProgressCallback = Callable[[int, int], None]
+
+#: A structure point (tracked into frame k-1) and a corner detected in frame k-1 within this
+#: distance are the same feature (three-view check) [px].
+THREE_VIEW_RADIUS_PX = 1.0
 
 
 def _angle_deg(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
@@ -142,6 +160,11 @@ class MonocularVO:
         self._last_rotvec = np.zeros(3)
         self._last_direction = np.zeros(3)
         self._prior_confirmed = False
+        # the last pair as structure for the three-view check: (inlier pixels in its frames k-2 and
+        # k-1, R_rel, direction), None when it is no trusted structure
+        self._last_pair: tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float64],
+                               NDArray[np.float64]] | None = None
+        self._three_view_ran = False
         self.n_frames = 0
         self.scale_filter = (CameraHeightScale(calibration.K, self.config.camera_height)
                              if self.config.scale == "camera-height" else None)
@@ -169,6 +192,12 @@ class MonocularVO:
         # never the prior that the following right ones are refitted to (no lock-in).
         self._prior_confirmed = status == FrameStatus.OK and _angle_deg(
             direction, self._last_direction) <= self.config.max_direction_change_deg
+        # structure for the next pair's three-view check: a pair that the check examined, or a
+        # confirmed one (a pair that turned more than the gate and was not examined had no
+        # structure to be checked against, e.g. after a fallback: as for check 6, its confirmation)
+        trusted = status == FrameStatus.OK and (self._prior_confirmed or self._three_view_ran)
+        self._last_pair = (corr.prev[inliers], corr.cur[inliers], rotvec_to_matrix(rotvec),
+                           direction) if trusted else None
         self._last_rotvec, self._last_direction = rotvec, direction
         t1 = time.perf_counter()
         scale = {}
@@ -197,6 +226,7 @@ class MonocularVO:
                   ) -> tuple[FrameStatus, NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_] | None]:
         """Checks 1-6 of the module docstring."""
         c = self.config
+        self._three_view_ran = False
         fallback = (self._last_rotvec, self._last_direction, None)
         if len(prev) < c.min_matches:
             return FrameStatus.TOO_FEW_MATCHES, *fallback
@@ -220,6 +250,8 @@ class MonocularVO:
             if disagreement > c.max_rotation_disagreement_deg and rotation_explains_better(
                     prev, cur, self.calibration.K, est, R_rot):
                 return FrameStatus.DEGENERATE, matrix_to_rotvec(R_rot), self._last_direction, None
+        if self._last_pair is not None and _angle_deg(est.direction, self._last_direction) > c.three_view_gate_deg:
+            est = self._three_view(prev, cur, est)
         turn = _angle_deg(est.direction, self._last_direction)
         # A turn of nearly 180 deg is a sign flip, which the epipolar residuals cannot see and the
         # cheirality test of the new pair decides: refitting it to the prior would lock a wrong
@@ -230,6 +262,31 @@ class MonocularVO:
             if _angle_deg(est.direction, self._last_direction) > c.max_direction_change_deg:
                 return FrameStatus.FALLBACK, *fallback
         return FrameStatus.OK, matrix_to_rotvec(est.R_rel), est.direction, est.inliers
+
+    def _three_view(self, prev: NDArray[np.float32], cur: NDArray[np.float32], est: MotionEstimate
+                    ) -> MotionEstimate:
+        """Check 6a: the two-view estimate against frame k posed on the last pair's structure.
+
+        The last pair's inliers, triangulated with its reported motion, are found among the
+        new pair's matches (:func:`~vodrnn.vo.threeview.associate`), frame k is posed against
+        them (PnP); of that answer and ``est``, the one of lower :func:`~vodrnn.vo.threeview.three_view_cost`
+        is returned.  ``est`` is returned unchanged when fewer than ``min_inliers`` points are
+        found again or PnP fails (and the check counts as not run).
+        """
+        c, K = self.config, self.calibration.K
+        pair_prev, pair_cur, R_rel, direction = self._last_pair
+        structure = triangulate(pair_prev, pair_cur, K, R_rel, direction)
+        keep, pixels = associate(structure, prev, cur, THREE_VIEW_RADIUS_PX)
+        if len(keep) < c.min_inliers:
+            return est
+        points = structure.points[keep]
+        posed = pose_from_structure(points, pixels, K, 2.0 * c.ransac_threshold)
+        if posed is None:
+            return est
+        self._three_view_ran = True
+        posed = with_pair_inliers(posed[0], prev, cur, K, c.ransac_threshold)
+        costs = [three_view_cost(e, prev, cur, points, pixels, K, c.ransac_threshold) for e in (est, posed)]
+        return posed if costs[1] < costs[0] else est
 
     def run(self, sequence: Sequence, progress: ProgressCallback | None = None,
             frames: range | None = None, scale: ScaleProvider | None = None) -> VOLog:
