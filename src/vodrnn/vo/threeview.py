@@ -30,8 +30,9 @@ from scipy.spatial import cKDTree
 
 from vodrnn.vo.motion import MotionEstimate, msac_cost, sampson_px
 
-#: The reprojection error of a track in frame k is scored as this fraction of it: besides the
-#: matching noise it carries the triangulation error of the previous pair [1].
+#: The reprojection error of a track in frame k is divided by this before it is scored beside the
+#: pair's Sampson distances: besides the matching noise it carries the triangulation error of
+#: the previous pair [1].
 TRACK_NOISE = 2.0
 
 
