@@ -7,8 +7,8 @@ the H sigmoid slopes of sample m, ``x_m``: its D inputs with a trailing 1), so
 
 which is symmetric in (h, g) and in (i, j) separately.  With ``p_m`` the H(H+1)/2
 products ``s_mh s_mg`` (h <= g) and ``q_m`` the D(D+1)/2 products ``d_m x_mi x_mj``
-(i <= j), every entry of it is an entry of ``sum_m p_m q_m^T``: one matrix product
-of (H(H+1)/2, M) by (M, D(D+1)/2).  For the 11-30-3 network that is 36,270
+(i <= j), every entry of it is an entry of ``sum_m q_m p_m^T``: one matrix product
+of (D(D+1)/2, M) by (M, H(H+1)/2).  For the 11-30-3 network that is 36,270
 multiply-adds a sample instead of the 64,980 of the symmetric product ``Z^T Z``
 (syrk), and a general product runs closer to the machine's peak than syrk.
 
@@ -67,7 +67,7 @@ def pairs(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
 
 @lru_cache(maxsize=16)
 def _gram_gather(n_s: int, n_x: int) -> NDArray[np.intp]:
-    """Flat positions in ``P Q^T`` (n_s pairs, n_x pairs) of the Gram entries [(h, i), (g, j)]."""
+    """Flat positions in ``Q P^T`` (n_x pairs, n_s pairs) of the Gram entries [(h, i), (g, j)]."""
     index = []
     for n in (n_s, n_x):
         i, j = pairs(n)
@@ -75,7 +75,7 @@ def _gram_gather(n_s: int, n_x: int) -> NDArray[np.intp]:
         where[i, j] = where[j, i] = np.arange(len(i))
         index.append(where)
     ps, px = index
-    flat = ps[:, None, :, None] * len(pairs(n_x)[0]) + px[None, :, None, :]
+    flat = px[None, :, None, :] * len(pairs(n_s)[0]) + ps[:, None, :, None]
     flat = flat.reshape(n_s * n_x, n_s * n_x)
     flat.setflags(write=False)
     return flat
@@ -105,14 +105,14 @@ def kron_gram(S: FloatArray, X: FloatArray, weights: FloatArray | None,
     else:
         Q = pair_products(X)
     n_p = n_s * (n_s + 1) // 2
-    G, G_part = np.zeros((n_p, len(Q))), np.empty((n_p, len(Q)))
+    G, G_part = np.zeros((len(Q), n_p)), np.empty((len(Q), n_p))
     cross, cross_part = np.zeros((n_s * n_x, len(B))), np.empty((n_s * n_x, len(B)))
     P_buf, Z_buf = np.empty(n_p * CHUNK), np.empty(n_s * n_x * CHUNK)
     for start in range(0, m, CHUNK):
         cols = slice(start, min(start + CHUNK, m))
         c = cols.stop - cols.start
         P = pair_products(S[:, cols], P_buf[:n_p * c].reshape(n_p, c))
-        np.matmul(P, Q[:, cols].T, out=G_part)  # (pairs of S) x (pairs of X): BLAS runs this shape fastest
+        np.matmul(Q[:, cols], P.T, out=G_part)
         G += G_part
         Z = Z_buf[:n_s * n_x * c].reshape(n_s, n_x, c)
         np.multiply(S[:, None, cols], X[None, :, cols], out=Z)
