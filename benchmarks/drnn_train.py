@@ -9,7 +9,7 @@ Speed: ``--epochs`` LM-BR epochs of the 11-30-3 DRNN on 10,000 samples in the
 default environment (the trainer chooses its BLAS threads; ``--threads 1,2`` also
 times other counts through ``vodrnn.threads.configure``), wall and CPU time.
 Beside it, in the same run, the floor: the epoch's dominant products timed alone
-on the trained weights, i.e. the Jacobian factors (hidden layer and slopes) and the
+(mean of ``--repeats`` calls, as the epoch time is a mean) on the trained weights, i.e. the Jacobian factors (hidden layer and slopes) and the
 structured Gram and cross products of the normal equations (``kron_gram``, which
 builds its own pair products); the ratio epoch / floor says how much the rest of
 the epoch (solves, trace, residual evaluations, assembly) costs.  For reference:
@@ -61,15 +61,17 @@ def training_data() -> tuple[np.ndarray, np.ndarray]:
     return X, Y + rng.normal(0, 0.05, Y.shape)
 
 
-def best_of(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
-    """Best wall and best CPU time [ms] of ``repeats`` calls (after one warm-up call)."""
+def mean_of(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
+    """Mean wall and CPU time [ms] of ``repeats`` calls (after one warm-up call).
+
+    A mean, as the epoch time it is compared with is (a best-of would flatter the floor on a
+    shared machine and inflate the ratio).
+    """
     fn()
-    wall = cpu = np.inf
+    t, c = time.perf_counter(), time.process_time()
     for _ in range(repeats):
-        t, c = time.perf_counter(), time.process_time()
         fn()
-        wall, cpu = min(wall, time.perf_counter() - t), min(cpu, time.process_time() - c)
-    return 1e3 * wall, 1e3 * cpu
+    return 1e3 * (time.perf_counter() - t) / repeats, 1e3 * (time.process_time() - c) / repeats
 
 
 def train(X: np.ndarray, Y: np.ndarray, epochs: int) -> tuple[DRNN, dict[str, float]]:
@@ -86,7 +88,7 @@ def train(X: np.ndarray, Y: np.ndarray, epochs: int) -> tuple[DRNN, dict[str, fl
 
 
 def floor(model: DRNN, X: np.ndarray, repeats: int) -> dict[str, float]:
-    """The epoch's dominant products on the trained weights, each timed alone [ms]."""
+    """The epoch's dominant products on the trained weights, each timed alone (mean of ``repeats``) [ms]."""
     net: Network = model.network_
     w, Xn = model.weights_, model.x_scaler_.forward(X)
     W1, W2 = net.unpack(w)
@@ -103,7 +105,7 @@ def floor(model: DRNN, X: np.ndarray, repeats: int) -> dict[str, float]:
     fig: dict[str, float] = {}
     for name, fn in (("factors", factors), ("gram_cross", lambda: kron_gram(slope, Xt, None, B)),
                      ("gemm_alone", lambda: (Q @ P.T, Z @ B.T)), ("syrk_ZtZ", lambda: Z @ Z.T)):
-        fig[f"{name}_ms"], fig[f"{name}_cpu_ms"] = best_of(fn, repeats)
+        fig[f"{name}_ms"], fig[f"{name}_cpu_ms"] = mean_of(fn, repeats)
     fig["floor_ms"] = fig["factors_ms"] + fig["gram_cross_ms"]
     fig["floor_cpu_ms"] = fig["factors_cpu_ms"] + fig["gram_cross_cpu_ms"]
     fig["gflop_epoch"] = 2 * len(Xn) * (Q.shape[0] * P.shape[0] + k * a) / 1e9
@@ -207,7 +209,7 @@ def main() -> None:
     p.add_argument("--epochs", type=int, default=1500)
     p.add_argument("--threads", default="default",
                    help="BLAS thread counts to time, e.g. default,1,2 (default: the library's choice)")
-    p.add_argument("--repeats", type=int, default=10, help="repetitions of each floor product (best kept)")
+    p.add_argument("--repeats", type=int, default=10, help="repetitions of each floor product (their mean is kept)")
     p.add_argument("--accuracy-epochs", type=int, default=300)
     p.add_argument("--seeds", default="0", help="noise realisations for the accuracy part")
     p.add_argument("--poses", type=Path,
