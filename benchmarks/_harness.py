@@ -15,6 +15,10 @@ The JSON file holds ``{"benchmark", "args", "machine", "rows"}``; ``machine`` ha
 average at the start and at the end of the run, the thread settings (BLAS pools as
 threadpoolctl sees them, OpenCV's thread count), versions and the git commit, so that two
 runs can be compared side by side and a figure measured on a busy machine is recognised.
+It also has a probe of the host's speed at the start and at the end (:func:`host_probe`:
+one-core matrix products and memory copies, a fraction of a second each): on a shared
+virtual machine the host's speed can change with no load of our own, and two runs are
+comparable only where their probes agree.
 """
 
 from __future__ import annotations
@@ -57,6 +61,26 @@ def _threads() -> dict[str, Any]:
     return info
 
 
+def host_probe() -> dict[str, float]:
+    """One-core float64 matrix-product rate [GFLOP/s] and memory-copy rate [GB/s], best of 5 each."""
+    import numpy as np
+    from threadpoolctl import threadpool_limits
+
+    a, big = np.random.default_rng(0).random((400, 400)), np.ones(8_000_000)  # 64 MB: beyond the caches
+    out = np.empty_like(big)
+    gemm = copy = np.inf
+    with threadpool_limits(1):
+        a @ a
+        for _ in range(5):
+            t = time.perf_counter()
+            a @ a
+            gemm = min(gemm, time.perf_counter() - t)
+            t = time.perf_counter()
+            np.copyto(out, big)
+            copy = min(copy, time.perf_counter() - t)
+    return {"dgemm_gflop_s": round(2 * 400 ** 3 / gemm / 1e9, 1), "copy_gb_s": round(2 * big.nbytes / copy / 1e9, 2)}
+
+
 def _fmt(value: Any) -> str:
     if isinstance(value, float):
         return f"{value:.4g}"
@@ -76,6 +100,7 @@ class Bench:
         self.rows: list[dict[str, Any]] = []
         self.args: argparse.Namespace | None = None
         self._load_start = os.getloadavg()
+        self._probe_start = host_probe()
         self._t0 = time.time()
 
     def parse(self, argv: list[str] | None = None) -> argparse.Namespace:
@@ -93,6 +118,7 @@ class Bench:
         import numpy
 
         return {"load_average_start": list(self._load_start), "load_average_end": list(os.getloadavg()),
+                "host_probe_start": self._probe_start, "host_probe_end": host_probe(),
                 "cpu_count": os.cpu_count(), "threads": _threads(), "python": platform.python_version(),
                 "numpy": numpy.__version__, "platform": platform.platform(), "commit": _git_commit(),
                 "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(self._t0)),
@@ -104,8 +130,11 @@ class Bench:
                "args": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(self.args or {}).items()},
                "machine": self.machine(), "rows": self.rows}
         m = doc["machine"]
+        start, end = m["host_probe_start"], m["host_probe_end"]
         print(f"load average {m['load_average_start'][0]:.2f} at start, {m['load_average_end'][0]:.2f} "
-              f"at end; {m['cpu_count']} cores; commit {m['commit']}", flush=True)
+              f"at end; {m['cpu_count']} cores; host probe {start['dgemm_gflop_s']:.0f} / "
+              f"{end['dgemm_gflop_s']:.0f} GFLOP/s, {start['copy_gb_s']:.1f} / {end['copy_gb_s']:.1f} GB/s "
+              f"(start / end); commit {m['commit']}", flush=True)
         path = getattr(self.args, "json", None)
         if path is not None:
             path.parent.mkdir(parents=True, exist_ok=True)
