@@ -10,8 +10,9 @@ default environment (the trainer chooses its BLAS threads; ``--threads 1,2`` als
 times other counts through ``vodrnn.threads.configure``), wall and CPU time.
 Beside it, in the same run, the floor: the epoch's dominant products timed alone
 (mean of ``--repeats`` calls, as the epoch time is a mean) on the trained weights, i.e.
-the Jacobian factors (hidden layer and slopes) and the structured Gram and cross products of the normal equations (``kron_gram``, which
-builds its own pair products); the ratio epoch / floor says how much the rest of
+the Jacobian factors (hidden layer and slopes) and the structured Gram and cross
+products of the normal equations (``kron_gram``, which builds its own pair
+products); the ratio epoch / floor says how much the rest of
 the epoch (solves, trace, residual evaluations, assembly) costs.  For reference:
 the same two matrix products on prebuilt operands, and the plain ``Z^T Z`` (syrk)
 of the first-layer factors that the structured product replaces.  CPU times
