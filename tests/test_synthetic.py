@@ -109,7 +109,7 @@ def test_a_junction_turn_has_houses_in_its_corner_plots() -> None:
     index = path.index(path.frame_s[508]) // CHUNK_STATIONS
     j0, j1 = index * CHUNK_STATIONS, (index + 1) * CHUNK_STATIONS
     houses = [world._corner_houses(np.random.default_rng([0, index, side + 2]), j0, j1, side) for side in (-1, 1)]
-    walls = np.concatenate([pos.reshape(-1, 3) for side in houses for pos, _, _ in side])
+    walls = np.concatenate([pos.reshape(-1, 3) for side in houses for pos, *_ in side])
     assert len(walls) >= 16  # at least one house of four walls
     centres = cKDTree(path.centre + CENTRE_LINE * path.right)
     assert centres.query(walls)[0].min() >= BUILDING_CLEARANCE - 1e-9
@@ -315,3 +315,30 @@ def test_meshes_draw_exactly_their_vertices() -> None:
         mesh = street.renderer.mesh(opaque)
         assert mesh.count == len(opaque) and mesh.vbo.size == opaque.nbytes
         assert street.renderer.mesh(cutout[:0]).count == 0
+
+
+def test_quads_are_wound_towards_their_visible_side() -> None:
+    """A one-sided quad's triangles turn counter-clockwise seen from its facing side; two-sided come twice."""
+    square = np.array([[[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]], float)  # right-hand normal +z
+    uv, layer = np.zeros((1, 4, 2)), np.zeros(1)
+    for facing, sign in (([0, 0, 1.0], 1.0), ([0, 0, -1.0], -1.0)):
+        tris = mesh_from_quads(square, uv, layer, np.array([facing]))[:, :3].reshape(-1, 3, 3)
+        normals = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+        assert len(tris) == 2 and np.all(np.sign(normals[:, 2]) == sign)
+    both = mesh_from_quads(square, uv, layer)[:, :3].reshape(-1, 3, 3)
+    normals = np.cross(both[:, 1] - both[:, 0], both[:, 2] - both[:, 0])
+    assert len(both) == 4 and list(np.sign(normals[:, 2])) == [1, 1, -1, -1]
+
+
+@pytest.mark.parametrize("seq, frames", [("07", range(700, 704)), ("00", range(1000, 1004))])
+def test_culling_the_hidden_sides_leaves_the_image_unchanged(seq: str, frames: range) -> None:
+    """Every surface the world draws one-sided is closed off behind it (walls, roofs, hedge tops; blocks
+    a bend would fold are left out): culling changes at most a few pixels where two surfaces meet at
+    equal depth (the shared walls of adjacent blocks)."""
+    T = load_kitti_trajectory(seq)
+    with StreetRenderer(T, SMALL_CAL, SMALL_SIZE, DEFAULT, 3) as street:
+        culled = [street.frame(k) for k in frames]
+        street.renderer.cull = False
+        both = [street.frame(k) for k in frames]
+    for a, b in zip(culled, both):
+        assert np.mean(a != b) < 2e-4

@@ -62,14 +62,13 @@ void main() {
 """
 _SCENE_FS = """
 #version 330
-uniform sampler2DArray tex;
-uniform float lod_bias;     // sharpen distant/grazing textures (anisotropic filtering is too slow on llvmpipe)
+uniform sampler2DArray tex;  // with a negative LOD bias (set on the texture, see _set_lod_bias)
 uniform float haze_per_m;   // extinction of aerial perspective [1/m] (0 = clear air)
 uniform float sky;          // luminance of the sky, which the haze tends to
 in vec2 uv; flat in float layer; in float shade; in float depth_m;
 layout(location = 0) out vec2 lum_depth;  // luminance, camera depth Z [m] (for the motion blur)
 void main() {
-    vec2 t = texture(tex, vec3(uv, layer), lod_bias).rg;
+    vec2 t = texture(tex, vec3(uv, layer)).rg;
 #if CUTOUT
     if (t.g < 0.5) discard;
 #endif
@@ -225,6 +224,29 @@ def gl_projection(K: NDArray[np.float64], width: int, height: int, near: float,
     ])
 
 
+_GL_TEXTURE_2D_ARRAY, _GL_TEXTURE_LOD_BIAS = 0x8C1A, 0x8501
+
+
+def _set_lod_bias(texture, bias: float) -> None:
+    """Set a texture array's LOD bias (``GL_TEXTURE_LOD_BIAS``), which moderngl does not expose.
+
+    The same bias given to ``texture()`` in the shader gives the same image, but llvmpipe then
+    computes the level of detail per pixel instead of per 2x2 quad: 15-20 % of the scene pass.
+    """
+    import ctypes
+    import ctypes.util
+
+    egl = ctypes.CDLL(ctypes.util.find_library("EGL"))
+    egl.eglGetProcAddress.restype = ctypes.c_void_p
+    egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+    address = egl.eglGetProcAddress(b"glTexParameterf")
+    if not address:
+        raise RendererUnavailableError(f"the EGL library has no glTexParameterf; install Mesa: {INSTALL_COMMAND}")
+    texture.use(0)  # binds it to GL_TEXTURE_2D_ARRAY of unit 0, which glTexParameterf then sets
+    ctypes.CFUNCTYPE(None, ctypes.c_uint, ctypes.c_uint, ctypes.c_float)(address)(
+        _GL_TEXTURE_2D_ARRAY, _GL_TEXTURE_LOD_BIAS, bias)
+
+
 class Mesh:
     """Triangles uploaded to the GPU (vertex rows as in :mod:`.world`).
 
@@ -264,16 +286,22 @@ class Renderer:
     max_taps : most samples along the motion-blur path (1 = no blur).
     noise : compile the sensor-noise code.
     haze_m : distance [m] over which haze lowers contrast by 1/e (0 = clear air).
+    cull : skip the triangles seen from behind (see :mod:`.world`: the side the front faces
+        hide); False draws both sides of everything, which gives the same image more slowly
+        (the attribute of that name may be changed between frames).
     """
 
     def __init__(self, camera: TrueCamera, textures: NDArray[np.uint8], near: float = 0.3,
                  far: float = 400.0, sky: float = 0.85, lod_bias: float = -0.5,
-                 max_taps: int = 1, noise: bool = False, haze_m: float = 0.0) -> None:
+                 max_taps: int = 1, noise: bool = False, haze_m: float = 0.0, cull: bool = True) -> None:
         import moderngl
 
-        self.camera, self.near, self.far, self.sky = camera, near, far, sky
+        self.camera, self.near, self.far, self.sky, self.cull = camera, near, far, sky, cull
         self.ctx = create_context()
         ctx = self.ctx
+        # A triangle wound counter-clockwise seen from its visible side is clockwise in the window,
+        # whose rows run down the image (see gl_projection).
+        ctx.front_face, ctx.cull_face = "cw", "back"
         # Margin: how far beyond the frame the distortion and blur may look.
         corners = np.array([[0, 0], [camera.width, camera.height], [0, camera.height], [camera.width, 0]])
         x = (corners - camera.K[:2, 2]) / np.diag(camera.K)[:2]
@@ -299,6 +327,7 @@ class Renderer:
                                           np.ascontiguousarray(textures).tobytes())
         self.textures.build_mipmaps()
         self.textures.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+        _set_lod_bias(self.textures, lod_bias)
         self.color = ctx.texture(self.scene_size, 2, dtype="f2")
         self.color.repeat_x = self.color.repeat_y = False
         self.scene_fbo = ctx.framebuffer([self.color], ctx.depth_renderbuffer(self.scene_size))
@@ -310,7 +339,6 @@ class Renderer:
 
         for prog in self.scene_progs.values():
             prog["tex"].value = 0
-            prog["lod_bias"].value = lod_bias
             if haze_m > 0:
                 prog["sky"].value = sky
                 prog["haze_per_m"].value = 1.0 / haze_m
@@ -351,7 +379,8 @@ class Renderer:
         ctx = self.ctx
         mvp = self.projection @ inverse_pose(T_wc)
         self.scene_fbo.use()
-        ctx.enable(moderngl.DEPTH_TEST)
+        scene_flags = moderngl.DEPTH_TEST | (moderngl.CULL_FACE if self.cull else 0)
+        ctx.enable(scene_flags)
         self.scene_fbo.clear(self.sky, self.far, 0.0, 1.0, depth=1.0)
         mvp_bytes = mvp.T.astype(np.float32).tobytes()
         for prog in self.scene_progs.values():
@@ -361,7 +390,7 @@ class Renderer:
         for m in sorted(meshes, key=lambda m: m.cutout):
             if m.count:
                 m.vao.render(moderngl.TRIANGLES, vertices=m.count)
-        ctx.disable(moderngl.DEPTH_TEST)
+        ctx.disable(scene_flags)
         self.out_fbo.use()
         self.color.use(0)
         self.ideal.use(2)

@@ -10,6 +10,13 @@ of a trajectory sees the same world, and a chunk can be dropped and rebuilt.
 Vertices are float32 rows ``(x, y, z, u, v, layer, shade)``: world position [m],
 texture coordinates, texture-array layer, and a Lambertian shade factor for a
 fixed sun.
+
+Every quad carries the direction its visible side faces (``facing``): the outside
+of a building, car or post, the top of the ground.  Its triangles are wound
+counter-clockwise seen from that side (right-hand normal towards the viewer), so
+the renderer skips the triangles seen from behind, which the front faces hide
+anyway.  A quad with ``facing`` 0 (sign boards, sprites, tree lines) is two-sided:
+its triangles come twice, once with each winding.
 """
 
 from __future__ import annotations
@@ -76,23 +83,37 @@ def world_parameters() -> dict[str, object]:
             "view_behind_m": VIEW_BEHIND, "view_ahead_m": VIEW_AHEAD}
 
 
-Quads = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
+#: corners (Q, 4, 3) [m], texture coordinates (Q, 4, 2), layers (Q,), facing (Q, 3) (0: two-sided)
+Quads = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
+#: the two triangles of a quad (corners 0-1-2 and 0-2-3), with either winding
+_WINDING = np.array([[0, 1, 2, 0, 2, 3], [0, 2, 1, 0, 3, 2]])
 
 
-def mesh_from_quads(pos: NDArray[np.float64], uv: NDArray[np.float64],
-                    layer: NDArray[np.float64]) -> NDArray[np.float32]:
-    """Triangle vertices (6 Q, 7) from quads: corners (Q, 4, 3), texture coords (Q, 4, 2), layers (Q,)."""
+def mesh_from_quads(pos: NDArray[np.float64], uv: NDArray[np.float64], layer: NDArray[np.float64],
+                    facing: NDArray[np.float64] | None = None) -> NDArray[np.float32]:
+    """Triangle vertices (6 per one-sided quad, 12 per two-sided one, 7 floats each) from quads.
+
+    ``pos`` (Q, 4, 3) corners, ``uv`` (Q, 4, 2) texture coordinates, ``layer`` (Q,) texture
+    layers, ``facing`` (Q, 3) the direction each quad's visible side faces, or 0 (and None for
+    all) for a two-sided quad.  The triangles of a one-sided quad are wound counter-clockwise
+    seen from its visible side; a two-sided quad's second pair follows its first.
+    """
     if len(pos) == 0:
         return np.zeros((0, VERTEX_FLOATS), np.float32)
     n = np.cross(pos[:, 1] - pos[:, 0], pos[:, 3] - pos[:, 0])
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
     shade = 0.5 + 0.5 * np.abs(n @ _SUN)
-    idx = np.array([0, 1, 2, 0, 2, 3])
-    v = np.empty((len(pos), 6, VERTEX_FLOATS), np.float32)
-    v[..., 0:3] = pos[:, idx]
-    v[..., 3:5] = uv[:, idx]
-    v[..., 5] = np.asarray(layer)[:, None]
-    v[..., 6] = shade[:, None]
+    towards = np.zeros(len(pos)) if facing is None else np.einsum("qi,qi->q", n, facing)
+    # one row of corner indices per drawn pair of triangles, in the quads' order
+    quad = np.repeat(np.arange(len(pos)), np.where(towards == 0.0, 2, 1))
+    first = np.r_[True, quad[1:] != quad[:-1]]
+    winding = np.where(first, (towards[quad] < 0.0).astype(int), 1)
+    idx = _WINDING[winding]
+    v = np.empty((len(quad), 6, VERTEX_FLOATS), np.float32)
+    v[..., 0:3] = pos[quad[:, None], idx]
+    v[..., 3:5] = uv[quad[:, None], idx]
+    v[..., 5] = np.asarray(layer)[quad][:, None]
+    v[..., 6] = shade[quad][:, None]
     return v.reshape(-1, VERTEX_FLOATS)
 
 
@@ -101,10 +122,12 @@ def box_quads(bottom: NDArray[np.float64], up: NDArray[np.float64], z0: float, z
               uv_offset: tuple[float, float] = (0.0, 0.0)) -> Quads:
     """Vertical faces of a prism over ``bottom`` (4, 3) corners, from height ``z0`` to ``z1`` [m].
 
-    Face i joins corners i and i+1.  ``tile`` = (width, height) [m] of one texture
-    repeat, or None to stretch the texture once over each face (cars).
+    Face i joins corners i and i+1 and faces away from the prism's axis.  ``tile`` =
+    (width, height) [m] of one texture repeat, or None to stretch the texture once over
+    each face (cars).
     """
     pos, uv = [], []
+    centre = bottom.mean(axis=0)
     for i in faces:
         a, b = bottom[i], bottom[(i + 1) % 4]
         pos.append([a + z0 * up, b + z0 * up, b + z1 * up, a + z1 * up])
@@ -115,7 +138,32 @@ def box_quads(bottom: NDArray[np.float64], up: NDArray[np.float64], z0: float, z
             u0, v0 = uv_offset
             top = v0 + (z1 - z0) / tile[1]
             uv.append([[u0, top], [u0 + w, top], [u0 + w, v0], [u0, v0]])
-    return np.array(pos, float), np.array(uv, float), np.full(len(faces), layer, float)
+    outward = np.array([(bottom[i] + bottom[(i + 1) % 4]) / 2 - centre for i in faces]).reshape(-1, 3)
+    return np.array(pos, float), np.array(uv, float), np.full(len(faces), layer, float), outward
+
+
+def convex(bottom: NDArray[np.float64], up: NDArray[np.float64]) -> bool:
+    """Whether a footprint (4, 3) is a convex quadrilateral seen along ``up``.
+
+    A block laid along a tight bend can fold over itself (its back edge shorter than the bend
+    is deep); its walls would then show their inner sides, so such blocks are left out.
+    """
+    edges = np.roll(bottom, -1, axis=0) - bottom
+    turns = np.cross(edges, np.roll(edges, -1, axis=0)) @ up
+    return bool(np.all(turns > 0) or np.all(turns < 0))
+
+
+def top_quad(bottom: NDArray[np.float64], up: NDArray[np.float64], z: float, layer: int,
+             tile: tuple[float, float] | None) -> Quads:
+    """The flat top of a prism over ``bottom`` (4, 3) corners at height ``z`` [m], facing up.
+
+    ``tile`` = (length, width) [m] of one texture repeat along edges 0-1 and 0-3, or None to
+    stretch the texture once over it.
+    """
+    scale = (1.0, 1.0) if tile is None else (np.linalg.norm(bottom[1] - bottom[0]) / tile[0],
+                                             np.linalg.norm(bottom[3] - bottom[0]) / tile[1])
+    uv = np.array([[[0, 0], [1, 0], [1, 1], [0, 1]]], float) * scale
+    return (bottom + z * up)[None], uv, np.array([float(layer)]), np.asarray(up, float)[None]
 
 
 def car_quads(centre: NDArray[np.float64], forward: NDArray[np.float64], right: NDArray[np.float64],
@@ -126,18 +174,15 @@ def car_quads(centre: NDArray[np.float64], forward: NDArray[np.float64], right: 
                                         (1.1, 0.75, 0.95, 1.45, LAYER["car_glass"])):
         f, r = half_l * forward, half_w * right
         bottom = np.array([centre - f - r, centre + f - r, centre + f + r, centre - f + r])
-        parts.append(box_quads(bottom, up, z0, z1, lay, None))
-        top = (bottom + z1 * up)[None]
-        parts.append((top, np.array([[[0, 0], [1, 0], [1, 1], [0, 1]]], float), np.array([float(lay)])))
+        parts += [box_quads(bottom, up, z0, z1, lay, None), top_quad(bottom, up, z1, lay, None)]
     return _concat(parts)
 
 
 def _concat(parts: list[Quads]) -> Quads:
     parts = [p for p in parts if len(p[0])]
     if not parts:
-        return np.zeros((0, 4, 3)), np.zeros((0, 4, 2)), np.zeros(0)
-    return (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]),
-            np.concatenate([p[2] for p in parts]))
+        return np.zeros((0, 4, 3)), np.zeros((0, 4, 2)), np.zeros(0), np.zeros((0, 3))
+    return tuple(np.concatenate([p[i] for p in parts]) for i in range(4))
 
 
 @dataclass(frozen=True)
@@ -232,8 +277,9 @@ class World:
         right = p.centre[sl] + b * p.right[sl] + h * p.up[sl]
         pos = np.stack([left[:-1], right[:-1], right[1:], left[1:]], axis=1)
         width = (b - a)[:, 0]
-        pos = pos[(width[:-1] > 1e-6) | (width[1:] > 1e-6)]  # strips cut away by a ground cell
-        return pos, pos[..., [0, 2]] / tile, np.full(len(pos), layer, float)
+        keep = (width[:-1] > 1e-6) | (width[1:] > 1e-6)  # strips cut away by a ground cell
+        pos = pos[keep]
+        return pos, pos[..., [0, 2]] / tile, np.full(len(pos), layer, float), p.up[sl][:-1][keep]
 
     def _kerb(self, j0: int, j1: int, lateral: float, owned: NDArray[np.bool_]) -> Quads:
         """Kerb faces along stations j0..j1 at ``lateral`` [m], where both ends are ``owned`` (per station)."""
@@ -246,7 +292,8 @@ class World:
         uv = np.stack([np.stack([s[:-1], s[1:], s[1:], s[:-1]], 1) / 2.0,
                        np.tile([0.0, 0.0, 0.25, 0.25], (len(s) - 1, 1))], axis=-1)
         keep = owned[:-1] & owned[1:]
-        return pos[keep], uv[keep], np.full(int(keep.sum()), LAYER["kerb"], float)
+        road = -np.sign(lateral - CENTRE_LINE) * p.right[sl][:-1]  # the face looks onto the road
+        return pos[keep], uv[keep], np.full(int(keep.sum()), LAYER["kerb"], float), road[keep]
 
     def _cells(self, index: int) -> tuple[NDArray[np.float64], NDArray[np.float64], frozenset[int]]:
         """Ground cells of chunk ``index``: the lateral extent [m] its stations own on the left and
@@ -391,7 +438,8 @@ class World:
                 uv = np.stack([np.stack([u[:-1], v[:-1, 0]], 1), np.stack([u[1:], v[1:, 0]], 1),
                                np.stack([u[1:], v[1:, 1]], 1), np.stack([u[:-1], v[:-1, 1]], 1)], axis=1)
                 keep = (d[:-1] >= BACKDROP_CLEARANCE) & (d[1:] >= BACKDROP_CLEARANCE)
-                parts.append((pos[keep], uv[keep], np.full(int(keep.sum()), LAYER["treeline"], float)))
+                parts.append((pos[keep], uv[keep], np.full(int(keep.sum()), LAYER["treeline"], float),
+                              np.zeros((int(keep.sum()), 3))))
             j = jb
         return _concat(parts)
 
@@ -422,30 +470,36 @@ class World:
             facade = LAYER[f"facade{rng.integers(8)}"]
             shop = LAYER[f"shop{rng.integers(4)}"] if urban and rng.random() < 0.6 else None
             offset = (float(rng.uniform(0, 1)), float(rng.uniform(0, 1)))
-            if self._clear_of_road(bottom):
-                # Face 0 (front) faces the road, faces 1 and 3 are the ends; the back is never seen.
+            if self._clear_of_road(bottom) and convex(bottom, up):
+                # Face 0 (front) faces the road, faces 1 and 3 are the ends, 2 the back (seen past
+                # a bend); a flat roof closes the block for a camera looking down from a hill.
                 z_shop = 4.0 if shop is not None else -0.5
-                parts.append(box_quads(bottom, up, z_shop, height, facade, (12.0, 12.0), (0, 1, 3), offset))
+                parts.append(box_quads(bottom, up, z_shop, height, facade, (12.0, 12.0), (0, 1, 2, 3), offset))
+                parts.append(top_quad(bottom, up, height, LAYER["gravel"], (6.0, 6.0)))
                 if shop is not None:
                     parts.append(box_quads(bottom, up, -0.5, 4.0, shop, (12.0, 4.0), (0,)))
-                    parts.append(box_quads(bottom, up, -0.5, 4.0, facade, (12.0, 12.0), (1, 3)))
-                if not urban and rng.random() < 0.5:  # front-garden hedge
+                    parts.append(box_quads(bottom, up, -0.5, 4.0, facade, (12.0, 12.0), (1, 2, 3)))
+                if not urban and rng.random() < 0.5:  # front-garden hedge (left out where a bend folds it)
                     hedge = front - side * 1.0
                     hb = np.array([p.centre[j] + hedge * p.right[j], p.centre[jb] + hedge * p.right[jb],
                                    p.centre[jb] + (hedge + side * 0.6) * p.right[jb],
                                    p.centre[j] + (hedge + side * 0.6) * p.right[j]])
-                    parts.append(box_quads(hb, up, 0.0, 1.3, LAYER["hedge"], (3.0, 1.5)))
+                    # closed on top: the camera (1.65 m) looks down onto a hedge of 1.3 m
+                    if convex(hb, up):
+                        parts += [box_quads(hb, up, 0.0, 1.3, LAYER["hedge"], (3.0, 1.5)),
+                                  top_quad(hb, up, 1.3, LAYER["hedge"], (3.0, 1.5))]
             j = jb + (0 if urban else int(rng.integers(2, 6)))
+        kerbside: list[Quads] = []
         # Street lamps, some with a sign board facing the traffic.
         s = p.s[j0] + rng.uniform(0, 30)
         while s < p.s[j1]:
             base = p.point(s, walk_edge - side * 0.4)
             owned = self._owned(index, base, walk_edge - side * 0.4)
             if owned:
-                parts.append(self._post(base, p.heading(s), p.up[p.index(s)], 0.16, 7.0))
+                kerbside.append(self._post(base, p.heading(s), p.up[p.index(s)], 0.16, 7.0))
             if rng.random() < 0.3 and owned:
-                parts.append(self._board(base - 0.1 * p.heading(s), p.heading(s), p.up[p.index(s)],
-                                         0.9, 2.2, 3.1, LAYER[f"sign{rng.integers(3)}"]))
+                kerbside.append(self._board(base - 0.1 * p.heading(s), p.heading(s), p.up[p.index(s)],
+                                            0.9, 2.2, 3.1, LAYER[f"sign{rng.integers(3)}"]))
             s += rng.uniform(25, 40)
         # Trees near the back of the pavement (more in suburban streets).
         s = p.s[j0] + rng.uniform(0, 10)
@@ -454,7 +508,7 @@ class World:
                 base = p.point(s, walk_edge - side * 0.9)
                 tree = self._tree(rng, base, p.heading(s), p.up[p.index(s)])
                 if self._owned(index, base, walk_edge - side * 0.9):
-                    parts.append(tree)
+                    kerbside.append(tree)
             s += rng.uniform(8, 18)
         # Billboards in suburban set-backs.
         if not urban and rng.random() < 0.5:
@@ -463,8 +517,9 @@ class World:
             board = self._board(base - 0.08 * p.heading(sb), p.heading(sb), p.up[p.index(sb)],
                                 2.4, 1.8, 3.6, LAYER[f"sign{rng.integers(3)}"])
             if self._owned(index, base, walk_edge + side * 1.5):
-                parts += [self._post(base, p.heading(sb), p.up[p.index(sb)], 0.12, 2.0), board]
+                kerbside += [self._post(base, p.heading(sb), p.up[p.index(sb)], 0.12, 2.0), board]
         # Parked cars half on the pavement, in gaps of random length.
+        cars: list[Quads] = []
         s = p.s[j0] + rng.uniform(0, 6)
         while s < p.s[j1] - 2.5:
             # No parking at junction corners (German StVO: not within 5 m of a junction): none where
@@ -476,11 +531,11 @@ class World:
                 f = p.heading(s)
                 car = car_quads(centre, f, p.right[p.index(s)], p.up[p.index(s)], LAYER[f"car{rng.integers(4)}"])
                 if all(self._owned(index, centre + end * f, lat) for end in (-2.2, 0.0, 2.2)):
-                    parts.append(car)
+                    cars.append(car)
                 s += 4.3 + rng.uniform(0.8, 2.5)
             else:
                 s += rng.uniform(4, 12)
-        return parts
+        return cars + kerbside + parts  # nearest the road first: they hide parts of what is behind
 
     def _corner_houses(self, rng: np.random.Generator, j0: int, j1: int, side: int) -> list[Quads]:
         """Houses in the corner plots of a tight bend, on one side (+1 right, -1 left).
@@ -516,7 +571,7 @@ class World:
                               (0, 1, 2, 3), (float(rng.uniform(0, 1)), float(rng.uniform(0, 1))))
             centre = bottom.mean(axis=0)
             if self._clear_of_road(bottom) and self._owned(index, centre, 0.5 * (front + back)):
-                parts.append(house)
+                parts += [house, top_quad(bottom, p.up[j], height, LAYER["gravel"], (6.0, 6.0))]
         return parts
 
     @staticmethod
@@ -532,7 +587,7 @@ class World:
         right = np.cross(forward, up)
         a, b = centre - 0.5 * width * right, centre + 0.5 * width * right
         pos = np.array([[a + z0 * up, b + z0 * up, b + z1 * up, a + z1 * up]])
-        return pos, np.array([[[0, 1], [1, 1], [1, 0], [0, 0]]], float), np.array([float(layer)])
+        return pos, np.array([[[0, 1], [1, 1], [1, 0], [0, 0]]], float), np.array([float(layer)]), np.zeros((1, 3))
 
     def _tree(self, rng: np.random.Generator, base, forward, up) -> Quads:
         trunk = self._post(base, forward, up, 0.25, 3.0, LAYER["bark"])
@@ -545,7 +600,8 @@ class World:
             a, b = base - 0.5 * size * d, base + 0.5 * size * d
             pos.append([a + z * up, b + z * up, b + (z + size) * up, a + (z + size) * up])
         uv = np.tile(np.array([[0, 1], [1, 1], [1, 0], [0, 0]], float), (len(pos), 1, 1))
-        return _concat([trunk, (np.array(pos), uv, np.full(len(pos), LAYER["foliage"], float))])
+        return _concat([trunk, (np.array(pos), uv, np.full(len(pos), LAYER["foliage"], float),
+                                np.zeros((len(pos), 3)))])
 
     # -- traffic ------------------------------------------------------------------------------
     def traffic_mesh(self, t: float, camera_s: float) -> NDArray[np.float32]:
