@@ -230,8 +230,8 @@ _GL_TEXTURE_2D_ARRAY, _GL_TEXTURE_LOD_BIAS = 0x8C1A, 0x8501
 def _set_lod_bias(texture, bias: float) -> None:
     """Set a texture array's LOD bias (``GL_TEXTURE_LOD_BIAS``), which moderngl does not expose.
 
-    The same bias given to ``texture()`` in the shader gives the same image, but llvmpipe then
-    computes the level of detail per pixel instead of per 2x2 quad: 15-20 % of the scene pass.
+    The same bias given to ``texture()`` in the shader gives the same image (to the bit on the
+    frames compared), but llvmpipe's scene pass then takes about 16 % more time.
     """
     import ctypes
     import ctypes.util
