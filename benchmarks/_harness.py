@@ -18,7 +18,8 @@ runs can be compared side by side and a figure measured on a busy machine is rec
 It also has a probe of the host's speed at the start and at the end (:func:`host_probe`:
 one-core matrix products and memory copies, a fraction of a second each): on a shared
 virtual machine the host's speed can change with no load of our own, and two runs are
-comparable only where their probes agree.
+comparable only where their probes agree.  A benchmark stopped by SIGTERM unwinds as on
+Ctrl-C (:func:`vodrnn.cli.interrupt_on_sigterm`), so that its worker processes stop with it.
 """
 
 from __future__ import annotations
@@ -32,6 +33,8 @@ import sys
 import time
 from pathlib import Path
 from typing import Any
+
+from vodrnn.cli import interrupt_on_sigterm
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -102,6 +105,7 @@ class Bench:
         self._load_start = os.getloadavg()
         self._probe_start = host_probe()
         self._t0 = time.time()
+        interrupt_on_sigterm()
 
     def parse(self, argv: list[str] | None = None) -> argparse.Namespace:
         """Parse the command line (the script's own options plus ``--json``)."""

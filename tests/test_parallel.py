@@ -1,4 +1,6 @@
 import importlib.util
+import os
+import signal
 import subprocess
 import sys
 import time
@@ -85,3 +87,59 @@ def test_importing_parallel_does_not_import_ray():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                           env={"PYTHONPATH": str(Path(vodrnn.__file__).parents[1])})
     assert done.stdout.split() == ["False", "False"]
+
+
+_STOPPED_RUN = '''
+import os, sys, time
+from pathlib import Path
+from vodrnn.cli import sigterm_as_interrupt
+from vodrnn.parallel import run_jobs
+
+def sleep_long(job, report):
+    Path(sys.argv[1], f"{os.getpid()}.pid").touch()
+    time.sleep(120)
+
+if __name__ == "__main__":
+    try:
+        with sigterm_as_interrupt():
+            run_jobs(sleep_long, {"a": 0, "b": 0, "c": 0}, workers=2)
+    except KeyboardInterrupt as exc:
+        print(type(exc).__name__)
+        sys.exit(3)
+'''
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return Path(f"/proc/{pid}").exists() and "zombie" not in Path(f"/proc/{pid}/status").read_text().lower()
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
+def test_sigterm_stops_the_workers_with_the_run(tmp_path):
+    script = tmp_path / "run.py"
+    script.write_text(_STOPPED_RUN)
+    run = subprocess.Popen([sys.executable, str(script), str(tmp_path)], stdout=subprocess.PIPE, text=True)
+    workers: list[int] = []
+    try:
+        deadline = time.monotonic() + 60
+        while len(workers) < 2 and time.monotonic() < deadline:
+            time.sleep(0.1)
+            workers = [int(p.stem) for p in tmp_path.glob("*.pid")]
+        assert len(workers) == 2, "the two workers did not start"
+        run.send_signal(signal.SIGTERM)
+        out, _ = run.communicate(timeout=30)  # the running jobs (2 minutes) are not waited for
+        assert (run.returncode, out.strip()) == (3, "Terminated")
+        deadline = time.monotonic() + 10
+        while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not any(_alive(pid) for pid in workers)
+    finally:
+        for pid in [run.pid] + [pid for pid in workers if _alive(pid)]:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        run.wait()

@@ -216,7 +216,8 @@ def _run_in_pool(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, A
             while queue is not None and not queue.empty():
                 progress(*queue.get())
 
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+        try:
             futures = {pool.submit(_run_job, worker, name, job, queue): name for name, job in jobs.items()}
             pending = set(futures)
             while pending:
@@ -226,8 +227,24 @@ def _run_in_pool(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, A
                     results[futures[future]] = future.result()
                     if finished is not None:
                         finished(futures[future], results[futures[future]])
+        except BaseException:
+            _stop_workers(pool)  # a failed job, an interrupt: the running jobs are not waited for
+            raise
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
         drain()
     return results
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Terminate the pool's worker processes (their own renderer children end with them)."""
+    terminate = getattr(pool, "terminate_workers", None)  # Python >= 3.14
+    if terminate is not None:
+        terminate()
+        return
+    for process in list((getattr(pool, "_processes", None) or {}).values()):  # no public API before 3.14
+        if process.is_alive():
+            process.terminate()
 
 
 def run_jobs(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, Any],

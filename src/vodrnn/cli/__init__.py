@@ -10,7 +10,13 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from types import FrameType
+from typing import Any
 
 from vodrnn import __version__
 from vodrnn.errors import InputError
@@ -19,6 +25,39 @@ from vodrnn.errors import InputError
 COMMANDS = ["demo", "experiment", "synth", "vo", "train", "correct", "eval"]
 #: Options whose value may start with "-" (so that "--frames -5:10" reaches our own check).
 _DASH_VALUES = ("--frames",)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that a run stops as it does on Ctrl-C."""
+
+
+def _raise_terminated(signum: int, frame: FrameType | None) -> None:
+    raise Terminated()
+
+
+def interrupt_on_sigterm() -> Any:
+    """From now on, SIGTERM (``kill``, a job scheduler) unwinds the main thread like Ctrl-C.
+
+    Python's default for SIGTERM ends the process at once: the worker and renderer processes
+    it started would be left running and temporary files behind.  Raised as
+    :class:`Terminated` (a ``KeyboardInterrupt``), it runs the same clean-up as Ctrl-C: the
+    pools stop their workers, partial outputs are not left in place.  Must be called from the
+    main thread; returns the previous handler.
+    """
+    return signal.signal(signal.SIGTERM, _raise_terminated)
+
+
+@contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """:func:`interrupt_on_sigterm` within the block (nothing outside the main thread)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = interrupt_on_sigterm()
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -55,10 +94,14 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # --help, --version, or argparse's own usage error (exit 2)
         return exc.code if isinstance(exc.code, int) else 2
     try:
-        return int(args.func(args) or 0)
+        with sigterm_as_interrupt():
+            return int(args.func(args) or 0)
     except InputError as exc:
         print(f"vodrnn {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except Terminated:
+        print(f"vodrnn {args.command}: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:
         print(f"vodrnn {args.command}: interrupted", file=sys.stderr)
         return 130
