@@ -17,24 +17,25 @@ the load average and thread settings with ``--json``).
 ``--detector`` replaces the configuration's feature back end by its preset (the paper
 configuration uses SIFT, about 2x slower than the KLT default). ``--length`` renders only
 that fraction of each trajectory (for quick trials). Everything under ``OUT/seed_N`` is
-cached and reused by a rerun; each seed folder holds its own report (``index.html``).
+cached and reused by a rerun; each seed folder holds its own report (``index.html``), and
+``OUT`` the aggregate over the seeds (:mod:`vodrnn.evaluation.spread`: mean and sample
+standard deviation; ``summary.json``, ``report.md``, ``index.html``).
 Long: tens of minutes a seed on two cores.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
 from _harness import Bench
 from tqdm import tqdm
 
 from vodrnn.datasets.synthetic import load_kitti_trajectory, load_nuisances
 from vodrnn.evaluation.report import format_table
+from vodrnn.evaluation.spread import format_aggregate, write_aggregate_report
 from vodrnn.experiment import ExperimentConfig, load_config, run_experiment, split_sequences
 from vodrnn.run.sources import SyntheticSource
 from vodrnn.vo.config import detector_preset
@@ -70,48 +71,6 @@ def run_seed(seed: int, config: ExperimentConfig, out: Path, nuisance: str, leng
                      "train_report_s": round(t_end - t_vo, 1)}
 
 
-def aggregate(per_seed: dict[int, dict]) -> dict:
-    """Mean and spread over seeds of every corrector's figures and reductions."""
-    first = next(iter(per_seed.values()))
-    correctors = list(first["summary"])
-    parts = list(first["test_parts"])
-    out: dict = {"seeds": list(per_seed), "summary": {}, "test_parts": {}}
-    for c in correctors:
-        rot = [r["summary"][c]["mean_rot_reduction_percent"] for r in per_seed.values()]
-        tra = [r["summary"][c]["mean_trans_reduction_percent"] for r in per_seed.values()]
-        improved = [r["summary"][c]["parts_rot_improved"] for r in per_seed.values()]
-        out["summary"][c] = {"rot_reduction_mean": float(np.mean(rot)), "rot_reduction_std": float(np.std(rot)),
-                             "trans_reduction_mean": float(np.mean(tra)),
-                             "trans_reduction_std": float(np.std(tra)),
-                             "parts_rot_improved_per_seed": improved, "parts": len(parts)}
-    for p in parts:
-        row = {"distance_m": first["test_parts"][p]["distance_m"]}
-        for c in ["vo", *correctors]:
-            for key in ("rmse_rot_deg", "rmse_trans_m"):
-                v = [r["test_parts"][p][c][key] for r in per_seed.values()]
-                row[f"{c}.{key}"] = (float(np.mean(v)), float(np.std(v)))
-        out["test_parts"][p] = row
-    return out
-
-
-def format_aggregate(agg: dict) -> str:
-    """Table I per corrector: mean (standard deviation) over seeds."""
-    lines = [f"seeds: {agg['seeds']}"]
-    for c, s in agg["summary"].items():
-        lines.append(f"\n{c}: rotation RMSE reduction {s['rot_reduction_mean']:+.1f} % "
-                     f"(sd {s['rot_reduction_std']:.1f}), translation RMSE reduction "
-                     f"{s['trans_reduction_mean']:+.1f} % (sd {s['trans_reduction_std']:.1f}); "
-                     f"parts with lower rotation RMSE per seed: {s['parts_rot_improved_per_seed']} of {s['parts']}")
-        lines.append(f"  {'seq':>4} {'rot NN [deg]':>16} {'rot VO [deg]':>16} {'trans NN [m]':>16} "
-                     f"{'trans VO [m]':>16} {'dist [m]':>9}")
-        for p, row in agg["test_parts"].items():
-            cells = [row[f"{c}.rmse_rot_deg"], row["vo.rmse_rot_deg"], row[f"{c}.rmse_trans_m"],
-                     row["vo.rmse_trans_m"]]
-            lines.append(f"  {p:>4} " + " ".join(f"{m:>9.2f} ({sd:4.2f})" for m, sd in cells)
-                         + f" {row['distance_m']:>9.0f}")
-    return "\n".join(lines)
-
-
 def main() -> None:
     bench = Bench("synthetic_kitti", __doc__)
     ap = bench.parser
@@ -136,11 +95,16 @@ def main() -> None:
                                           args.cluster)
         bench.record(f"seed {seed}", timing)
         print(format_table(per_seed[seed]))
-        (args.out / "summary.json").write_text(json.dumps(aggregate(per_seed), indent=2) + "\n")
-    agg = aggregate(per_seed)
+        agg = write_aggregate_report(args.out, {f"seed {s}": r for s, r in per_seed.items()},
+                                     links={f"seed {s}": f"seed_{s}/index.html" for s in per_seed},
+                                     title="vodrnn on synthetic KITTI over world seeds")
     for c, figures in agg["summary"].items():
-        bench.record(c, {k: v for k, v in figures.items() if k != "parts_rot_improved_per_seed"}
-                     | {"parts_rot_improved_per_seed": "/".join(map(str, figures["parts_rot_improved_per_seed"]))})
+        rot, tra = figures["mean_rot_reduction_percent"], figures["mean_trans_reduction_percent"]
+        bench.record(c, {"rot_reduction_mean": rot["mean"], "rot_reduction_sd": rot["sd"],
+                         "trans_reduction_mean": tra["mean"], "trans_reduction_sd": tra["sd"],
+                         "parts_rot_improved_per_seed": "/".join(str(r["summary"][c]["parts_rot_improved"])
+                                                                 for r in per_seed.values()),
+                         "parts": figures["parts"]["mean"]})
     print(f"\nconfig {config.name}, detector {config.vo.detector}, epochs {config.training.epochs}, "
           f"nuisances {args.nuisance}, length {args.length}")
     print(format_aggregate(agg))

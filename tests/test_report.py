@@ -35,7 +35,8 @@ def parts(shipped_poses_dir):
 
 
 CONFIG = {"name": "t", "split": {"name": "paper"}, "vo": {"detector": "klt"},
-          "scale_source": "camera height above the road"}
+          "scale_source": "camera height above the road", "training": {"epochs": 300},
+          "code": "vodrnn 0.1.0 (source 0123456789ab, commit abc1234)"}
 
 
 @pytest.fixture(scope="module")
@@ -85,6 +86,8 @@ def test_report_says_what_each_part_and_corrector_is(report):
     assert "affine map of the rotation increment" in md and " NN " not in md.replace("paper NN", "")
     assert corrector_label("good") in md  # unknown names get the fallback label
     assert "VO scale: camera height above the road" in md
+    assert "networks trained for at most 300 epochs" in md and "vodrnn 0.1.0 (source 0123456789ab" in md
+    assert "| **** |" not in md  # an empty cell of a mean row is not made bold
     assert "Not run: drnn_moments: needs feature moments." in md
     table_good = md.split("## Table I: good")[1].split("## ")[0]
     assert table_good.count("| **mean** |") == 1
@@ -129,6 +132,9 @@ def test_terminal_table_has_units_and_a_mean_row(report):
     header = next(line for line in lines if "rot corr [deg]" in line)
     assert "trans VO [m]" in header and "dist [m]" in header
     assert any(line.split()[0] == "mean" for line in lines)
+    # the summary line is the mean of the parts' reductions, the mean row the reduction of the mean RMSEs
+    assert "reduction of the rotation RMSE, mean over the parts" in lines[1]
+    assert "the mean row: the mean RMSEs and the reduction of those means" in text
     assert "drnn_moments: not run (needs feature moments)" in text
 
 

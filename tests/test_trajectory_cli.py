@@ -134,7 +134,9 @@ def test_correct_refuses_a_moment_model_and_bad_trajectories(run_inputs, capsys,
     assert "trajectory of sequence 03 not found" in _error_line(capsys)
     assert main(["experiment", "--dataset", str(tmp), "--gt", str(gt_dir), "--out", str(tmp / "r3")]) == 2
     assert "--gt goes with --trajectories" in _error_line(capsys)
-    assert not (tmp / "r2").exists() and not (tmp / "r3").exists()
+    assert main(["experiment", "--trajectories", str(bad), "--out", str(tmp / "r4")]) == 2
+    assert "--trajectories needs --gt GT_DIR" in _error_line(capsys)
+    assert not any((tmp / r).exists() for r in ("r2", "r3", "r4"))
 
 
 def test_tum_trajectories_dated_by_times_txt(run_inputs, capsys):

@@ -65,6 +65,7 @@ def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, prog
     """
     from vodrnn import __version__
     from vodrnn.drnn.correctors import make_corrector
+    from vodrnn.provenance import describe
     from vodrnn.parallel import cluster_session
     from vodrnn.run.evaluate import evaluate_parts, write_run_report
     from vodrnn.run.sources import require_sequences
@@ -92,7 +93,7 @@ def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, prog
             report("figures", 0, 1)
         results = write_run_report(
             folder, parts, records,
-            {**config.to_dict(), "version": __version__,
+            {**config.to_dict(), "version": __version__, "code": describe(),
              "scale_source": _scale_text(config) if source.runs_vo else "the other VO's own steps"},
             title=f"vodrnn experiment '{config.name}'",
             notes=(notes or []) + [f"Source: {source.description}.",

@@ -41,7 +41,9 @@ def run(args: argparse.Namespace) -> int:
 
     from vodrnn.errors import InputError
 
-    if (args.trajectories is None) != (args.gt is None):
+    if args.trajectories is not None and args.gt is None:
+        raise InputError("--trajectories needs --gt GT_DIR (the ground-truth poses NN.txt of its sequences)")
+    if args.gt is not None and args.trajectories is None:
         raise InputError("--gt goes with --trajectories (a dataset root has its own poses/)")
     if args.times is not None and args.trajectories is None:
         raise InputError("--times goes with --trajectories (it dates TUM trajectories)")

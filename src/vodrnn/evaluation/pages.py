@@ -80,7 +80,7 @@ def to_markdown(title: str, blocks: list[Block]) -> str:
             lines += [" ".join(t for t in (text, _md_links(b.links)) if t), ""]
         elif isinstance(b, Table):
             lines += ["| " + " | ".join(b.header) + " |", "|" + " --- |" * len(b.header)]
-            lines += ["| " + " | ".join(f"**{c.text}**" if c.kind == "mean" else c.text for c in row) + " |"
+            lines += ["| " + " | ".join(f"**{c.text}**" if c.kind == "mean" and c.text else c.text for c in row) + " |"
                       for row in b.rows]
             lines += ([""] + [f"*{b.caption}*"] if b.caption else []) + [""]
         else:

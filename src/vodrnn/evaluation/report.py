@@ -349,11 +349,13 @@ def _header(config: dict[str, Any], correctors: list[str], skipped: Mapping[str,
     split_name = split.get("name") if isinstance(split, dict) else split
     vo = config.get("vo") if isinstance(config.get("vo"), dict) else {}
     scale = config.get("scale_source") or vo.get("scale_source")
+    training = config.get("training") if isinstance(config.get("training"), dict) else {}
     facts = [f"configuration '{config['name']}'" if config.get("name") else "",
              f"split '{split_name}'" if split_name else "",
              f"VO detector {vo['detector']}" if vo.get("detector") else "",
              f"VO scale: {scale}" if scale else "",
-             f"vodrnn {config['version']}" if config.get("version") else ""]
+             f"networks trained for at most {training['epochs']} epochs" if training.get("epochs") else "",
+             config.get("code") or (f"vodrnn {config['version']}" if config.get("version") else "")]
     links = [("results.json", "results.json"), ("report.md", "report.md")]
     if with_index:
         links.append(("index.html", "index.html"))
@@ -407,7 +409,8 @@ def write_report(folder: PathLike, parts: list[PartResult], training: dict[str, 
     training : per corrector, its training record (stored in results.json).
     config : the experiment configuration as a dict; used: ``name``, ``split`` (its ``name``:
         "paper" puts the paper's Table I beside ours), ``vo.detector``, ``scale_source``
-        (or ``vo.scale_source``: where the VO's translation scale comes from), ``version``.
+        (or ``vo.scale_source``: where the VO's translation scale comes from), ``training.epochs``,
+        ``code`` (:func:`vodrnn.provenance.describe`) or else ``version``.
     notes : sentences for the header (absolute paths in them are made relative).
     skipped : corrector -> why it was not run, listed in the header.
     trajectory_correctors : the correctors drawn in the main figures beside the VO (default:
@@ -458,11 +461,12 @@ def format_table(results: Mapping[str, Any]) -> str:
         rows = [[cell.text for cell in r] for r in _table_i(test_parts, c, paper=False).rows]
         widths = [max(len(r[i]) for r in [heads, *rows]) for i in range(len(heads))]
         lines += ["", f"{c}: {corrector_label(c)}",
-                  f"  mean reduction of the rotation RMSE {s['mean_rot_reduction_percent']:+.1f} %, of the "
-                  f"translation RMSE {s['mean_trans_reduction_percent']:+.1f} % "
+                  f"  reduction of the rotation RMSE, mean over the parts {s['mean_rot_reduction_percent']:+.1f} %, "
+                  f"of the translation RMSE {s['mean_trans_reduction_percent']:+.1f} % "
                   f"({s['parts_rot_improved']}/{s['parts']} parts better in rotation, "
                   f"{s['parts_trans_improved']}/{s['parts']} in translation)",
-                  _columns(heads, widths), *(_columns(r, widths) for r in rows)]
+                  _columns(heads, widths), *(_columns(r, widths) for r in rows),
+                  "  (the mean row: the mean RMSEs and the reduction of those means)"]
         flagged = [f"{name} ({_gains(p, c)})" for name, p in test_parts.items() if cancelling(p, c)]
         if flagged:
             lines.append(f"  {'part' if len(flagged) == 1 else 'parts'} {', '.join(flagged)}: lower RMSE but a "

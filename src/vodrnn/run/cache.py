@@ -3,9 +3,10 @@
 A fingerprint is the SHA-256 of what an artefact depends on, written as canonical
 JSON (sorted keys) plus the bytes of any arrays: the source's identity (the
 sequence name, the frame range and a digest of the inputs' content, never an
-absolute path), the configuration and the vodrnn version.  So a run folder that is
-copied or moved, or a dataset that is moved, is reused as it is; a changed
-configuration, frame range or input file is rebuilt.
+absolute path), the configuration, the vodrnn version and a digest of vodrnn's source code
+(:func:`vodrnn.provenance.source_digest`: the version string does not change with the code).
+So a run folder that is copied or moved, or a dataset that is moved, is reused as it is; a
+changed configuration, frame range, input file or code is rebuilt.
 
 A VO log keeps its fingerprint in its header; a model keeps it in its record
 ``models/NAME.json`` together with the SHA-256 of the model file, so that a model
@@ -26,15 +27,16 @@ from typing import Any
 import numpy as np
 
 from vodrnn import __version__
+from vodrnn.provenance import source_digest
 
 #: ``notice(text)``: one line for people, e.g. "logs/07.npz: ...; running the VO again".
 Notice = Callable[[str], None]
 
 
 def fingerprint(description: dict[str, Any], *arrays: np.ndarray) -> str:
-    """SHA-256 (hex) of ``description`` (JSON, the vodrnn version added) and of ``arrays``."""
-    h = hashlib.sha256(json.dumps({**description, "vodrnn": __version__}, sort_keys=True,
-                                  default=float).encode("utf-8"))
+    """SHA-256 (hex) of ``description`` (JSON, the vodrnn version and source digest added) and of ``arrays``."""
+    h = hashlib.sha256(json.dumps({**description, "vodrnn": __version__, "source": source_digest()},
+                                  sort_keys=True, default=float).encode("utf-8"))
     for arr in arrays:
         a = np.ascontiguousarray(arr)
         h.update(f"{a.dtype.str}{a.shape}".encode())

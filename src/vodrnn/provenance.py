@@ -1,0 +1,51 @@
+"""What code produced a result: a digest of vodrnn's own source and, in a git checkout, its commit.
+
+The version string alone does not change between releases, so a run folder made by older
+code would be reused by newer code with the same version (a changed synthetic world, say,
+renders other frames under the same configuration).  The caches' fingerprints therefore
+include :func:`source_digest`, and the reports name the code with :func:`describe`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import subprocess
+from functools import lru_cache
+from pathlib import Path
+
+from vodrnn import __version__
+
+#: The package folder whose ``*.py`` files make the source digest.
+PACKAGE = Path(__file__).resolve().parent
+
+
+@lru_cache(maxsize=1)
+def source_digest() -> str:
+    """SHA-256 (hex) of the package's Python files: their paths (relative) and bytes, in sorted order."""
+    h = hashlib.sha256()
+    for path in sorted(PACKAGE.rglob("*.py")):
+        h.update(path.relative_to(PACKAGE).as_posix().encode() + b"\0")
+        h.update(path.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+@lru_cache(maxsize=1)
+def git_commit() -> str | None:
+    """Short commit of the git work tree the package is in, with ``+changes`` if its files differ
+    from it; None for an installed package (or where git is missing)."""
+    def git(*args: str) -> str:
+        return subprocess.run(["git", "-C", str(PACKAGE), *args], capture_output=True, text=True,
+                              check=True, timeout=10).stdout.strip()
+    try:
+        git("ls-files", "--error-unmatch", "__init__.py")  # not a copy in an ignored folder of a checkout
+        commit = git("rev-parse", "--short", "HEAD")
+        changed = git("status", "--porcelain", "--untracked-files=no", "--", ".")
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return commit + ("+changes" if changed else "")
+
+
+def describe() -> str:
+    """``vodrnn VERSION (source DIGEST[, commit COMMIT])``, DIGEST the first 12 hex digits."""
+    commit = git_commit()
+    return f"vodrnn {__version__} (source {source_digest()[:12]}" + (f", commit {commit})" if commit else ")")

@@ -1,0 +1,50 @@
+"""The code that produced a result: its source digest enters every cache fingerprint."""
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import vodrnn
+from vodrnn.provenance import describe, git_commit, source_digest
+
+_PRINT = ("from vodrnn.provenance import describe, source_digest; from vodrnn.run.cache import fingerprint; "
+          "print(source_digest(), fingerprint({'vo': 1}), describe(), sep='|')")
+
+
+def _in_copy(root: Path) -> list[str]:
+    out = subprocess.run([sys.executable, "-c", _PRINT], cwd=root, env={**os.environ, "PYTHONPATH": str(root)},
+                         capture_output=True, text=True, check=True)
+    return out.stdout.strip().split("|")
+
+
+def test_any_change_of_the_code_changes_the_fingerprints(tmp_path):
+    package = tmp_path / "vodrnn"
+    shutil.copytree(Path(vodrnn.__file__).parent, package, ignore=shutil.ignore_patterns("__pycache__"))
+    digest, key, text = _in_copy(tmp_path)
+    assert digest == source_digest()  # the same files give the same digest, wherever they are
+    assert text == f"vodrnn {vodrnn.__version__} (source {digest[:12]})"  # a copy outside git: no commit
+    world = package / "datasets" / "synthetic" / "world.py"
+    original = world.read_text()
+    world.write_text(original + "\n# a changed world\n")
+    changed_digest, changed_key, _ = _in_copy(tmp_path)
+    assert changed_digest != digest and changed_key != key
+    world.write_text(original)
+    assert _in_copy(tmp_path)[:2] == [digest, key]
+
+
+def test_a_checkout_names_its_commit():
+    root = Path(vodrnn.__file__).parent
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, check=True).stdout.strip()
+        subprocess.run(["git", "-C", str(root), "ls-files", "--error-unmatch", "__init__.py"],
+                       capture_output=True, check=True)
+    except (OSError, subprocess.CalledProcessError):
+        pytest.skip("vodrnn is not imported from a git checkout here")
+    commit = git_commit()
+    assert commit is not None and commit.removesuffix("+changes") == head
+    assert f"commit {commit})" in describe()
