@@ -110,6 +110,16 @@ def test_bad_nuisance_file(tmp_path, capsys):
     one_line_error(capsys, "n.toml: focal_scale must be > 0 and blur_taps >= 1")
 
 
+@pytest.mark.parametrize("options, message", [
+    (["--size", "100000x100000"], "--size 100000x100000: each side must be 16 to 4096 px"),
+    (["--intrinsics", "700,700,5000,180"], "principal point (5000, 180) px is outside the 1226x370 image"),
+])
+def test_bad_synth_camera(tmp_path, capsys, options, message):
+    assert main(["synth", "--kitti-trajectory", "04", "--seq", "04", "--out", str(tmp_path / "o"), *options]) == 2
+    one_line_error(capsys, message)
+    assert not (tmp_path / "o").exists()
+
+
 # ---------------------------------------------------------------- command-line arguments
 
 @pytest.mark.parametrize("frames, message", [
@@ -158,7 +168,7 @@ def test_run_folder_that_is_a_file(tmp_path, capsys):
     root = make_dataset(tmp_path / "kitti")
     (tmp_path / "o").write_text("")
     assert main(["vo", "--dataset", str(root), "--seq", "06", "--out", str(tmp_path / "o")]) == 2
-    one_line_error(capsys, "exists and is not a folder")
+    one_line_error(capsys, "o: is a file; give a folder")
 
 
 # ---------------------------------------------------------------- models
@@ -176,7 +186,7 @@ def test_bad_model_files(tmp_path, capsys):
     assert main(["correct", "--runs", str(tmp_path), "--model", str(tmp_path)]) == 2
     one_line_error(capsys, "is a folder, expected a model file")
     assert main(["train", "--runs", str(tmp_path), "--gt", str(tmp_path), "--model", str(tmp_path)]) == 2
-    one_line_error(capsys, "is a folder; give the model file name")
+    one_line_error(capsys, "is a folder; give a file name")
 
 
 def test_frame_index_is_shown_as_a_number(tmp_path, capsys):
@@ -316,3 +326,28 @@ def test_early_stop_is_said_in_words_and_noticed(tmp_path):
     assert notices == [f"drnn3: {records['drnn3']['stop']}"]
     again, records = train_correctors(RunFolder(tmp_path), ("drnn3",), {"epochs": 300}, data, workers=1)
     assert records["drnn3"]["reused"] and np.array_equal(again["drnn3"].predict(X), models["drnn3"].predict(X))
+
+
+def test_outputs_are_checked_before_any_work_and_bad_input_leaves_no_folder(tmp_path, capsys):
+    root = make_dataset(tmp_path / "kitti")
+    out = tmp_path / "o"
+    assert main(["vo", "--dataset", str(root), "--seq", "06", "--frames", "40:60", "--out", str(out)]) == 2
+    one_line_error(capsys, "ask for frames outside")
+    assert not out.exists()
+    (tmp_path / "poses.txt").write_text("")
+    assert main(["correct", "--est", str(tmp_path), "--model", str(tmp_path / "none.npz"),
+                 "--out", str(tmp_path / "poses.txt")]) == 2
+    one_line_error(capsys, "--out " + str(tmp_path / "poses.txt") + ": is a file; give a folder")
+    (root / "poses" / "06.txt").unlink()
+    assert main(["vo", "--dataset", str(root), "--seq", "06", "--out", str(out)]) == 2
+    one_line_error(capsys, "06.txt: ground truth not found (the step lengths come from it")
+    assert not out.exists()
+
+
+def test_dangling_image_link_is_one_line(tmp_path, capsys):
+    root = make_dataset(tmp_path / "kitti")
+    image = sorted((root / "sequences" / "06" / "image_0").glob("*.png"))[2]
+    image.unlink()
+    image.symlink_to(tmp_path / "gone.png")
+    assert main(["vo", "--dataset", str(root), "--seq", "06", "--out", str(tmp_path / "o")]) == 2
+    one_line_error(capsys, f"{image}: cannot read image (No such file or directory)")

@@ -98,6 +98,18 @@ def test_same_seed_same_model():
     assert not np.allclose(a, c)
 
 
+def test_progress_counts_the_validation_folds_then_the_fit():
+    rng = np.random.default_rng(5)
+    X = rng.uniform(-1e-2, 1e-2, (150, 3))
+    Y = 1.01 * X + rng.normal(0, 1e-4, X.shape)
+    seen = []
+    DRNN(hidden=4, epochs=6, validate=True, validation_epochs=3, min_grad=0.0, seed=0).fit(
+        X, Y, folds=np.repeat([0, 1, 2], 50), progress=lambda done, total: seen.append((done, total)))
+    assert {total for _, total in seen} == {3 * 3 + 6}  # three folds of 3 epochs, then 6
+    done = [d for d, _ in seen]
+    assert done == sorted(done) and done[0] <= 3 and done[-1] == 15
+
+
 def test_wrong_or_corrupted_model_file_is_an_input_error(tmp_path):
     rng = np.random.default_rng(5)
     model = DRNN(hidden=4, epochs=3).fit(rng.uniform(size=(30, 3)), rng.uniform(size=(30, 3)))

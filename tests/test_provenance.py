@@ -48,3 +48,10 @@ def test_a_checkout_names_its_commit():
     commit = git_commit()
     assert commit is not None and commit.removesuffix("+changes") == head
     assert f"commit {commit})" in describe()
+
+
+def test_the_code_stamp_does_not_hide_any_key_of_the_description():
+    from vodrnn.run.cache import fingerprint
+
+    keys = ("source", "vodrnn", "code", "description")
+    assert len({fingerprint({key: 1}) for key in keys} | {fingerprint({key: 2}) for key in keys}) == 2 * len(keys)

@@ -51,3 +51,24 @@ def test_split_files_toml_and_json(tmp_path):
         load_split(broken)
     with pytest.raises(InputError, match="none.toml"):
         load_split(tmp_path / "none.toml")
+
+
+@pytest.mark.parametrize("parts, message", [
+    ('[[train]]\nsequence = "00"\nstop = 0.7\n[[test]]\nsequence = "00"\nstart = 0.6\n',
+     r"train\[0\] \(00, 0-0.7\) and test\[0\] \(00, 0.6-1\) overlap: test frames would be trained on"),
+    ('[[train]]\nsequence = "04"\n[[train]]\nsequence = "04"\nstart = 0.5\n[[test]]\nsequence = "10"\n',
+     r"train\[0\] \(04, 0-1\) and train\[1\] \(04, 0.5-1\) overlap: their frames would count twice"),
+])
+def test_parts_that_share_frames_are_refused(tmp_path, parts, message):
+    path = tmp_path / "overlap.toml"
+    path.write_text(parts)
+    with pytest.raises(InputError, match="overlap.toml: " + message):
+        load_split(path)
+
+
+def test_adjacent_parts_share_no_frame(tmp_path):
+    path = tmp_path / "adjacent.toml"
+    path.write_text('[[train]]\nsequence = "00"\nstop = 0.6\n[[test]]\nsequence = "00"\nstart = 0.6\n')
+    split = load_split(path)
+    n = 4541
+    assert split.train[0].frame_range(n)[1] == split.test[0].frame_range(n)[0]

@@ -191,6 +191,17 @@ def test_written_sequence_reads_back_as_kitti(tmp_path: Path) -> None:
     write_sequence(tmp_path, "07", T, cal, size, NONE, seed=1, frames=range(0, 2))
     assert len(Sequence(tmp_path, "07")) == 2
 
+    # A rerun stopped part-way leaves no sequence that reads as complete (new images, old files).
+    def stop(done, total):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        write_sequence(tmp_path, "07", T, cal, size, NONE, seed=1, frames=range(50, 53), progress=stop,
+                       renderers=0)
+    assert not (tmp_path / "poses" / "07.txt").exists() and not (seq.path / "synth.json").exists()
+    with pytest.raises(InputError, match="calib.txt"):
+        Sequence(tmp_path, "07")
+
 
 def test_missing_egl_is_one_line_with_the_install_command(monkeypatch, capsys, tmp_path: Path) -> None:
     import moderngl

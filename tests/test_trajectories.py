@@ -10,7 +10,7 @@ from vodrnn.errors import InputError
 from vodrnn.geometry import make_pose, rotvec_to_matrix
 from vodrnn.splits import Part, Split
 from vodrnn.trajectories import (correct_trajectory, integrate_steps, motion, read_trajectory,
-                                 training_set)
+                                 sequence_names, training_set)
 
 
 def _drive(n, rng, held=()):
@@ -115,3 +115,18 @@ def test_training_set_rows_folds_and_missing_files(tmp_path):
     write_poses(tmp_path / "est" / "01.txt", _drive(20, rng))
     with pytest.raises(InputError, match=r"01\.txt: no pose for frame\(s\) 20, 21"):
         training_set(tmp_path / "est", tmp_path / "gt", split)
+    write_poses(tmp_path / "est" / "01.txt", _drive(43, rng))  # three poses more than 01 has images
+    with pytest.raises(InputError, match=r"01\.txt: frame 42 is beyond the 40 ground-truth poses of .*01\.txt"):
+        training_set(tmp_path / "est", tmp_path / "gt", split)
+    write_poses(tmp_path / "est" / "01.txt", _drive(40, rng))
+    (tmp_path / "est" / "01.tum").write_text("")
+    with pytest.raises(InputError, match=r"01\.txt: 01\.tum is there too"):
+        training_set(tmp_path / "est", tmp_path / "gt", split)
+
+
+def test_only_numbered_files_are_trajectories(tmp_path):
+    (tmp_path / "00.txt").write_text("")
+    (tmp_path / "07.tum").write_text("")
+    (tmp_path / "README.txt").write_text("a VO's output\n")
+    (tmp_path / "notes.md").write_text("")
+    assert sequence_names(tmp_path) == ["00", "07"]

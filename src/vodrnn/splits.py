@@ -96,7 +96,22 @@ def split_from_table(data: Any, where: str, default_name: str) -> Split:
     name = data.get("name", default_name)
     if not isinstance(name, str):
         raise InputError(f"{where}: name must be a string, got {name!r}")
-    return Split(name, _parts(where, data.get("train"), "train"), _parts(where, data.get("test"), "test"))
+    split = Split(name, _parts(where, data.get("train"), "train"), _parts(where, data.get("test"), "test"))
+    _check_disjoint(split, where)
+    return split
+
+
+def _check_disjoint(split: Split, where: str) -> None:
+    """No two parts of one sequence may share frames (a test frame trained on, a frame counted twice)."""
+    labelled = [(f"{key}[{i}]", part) for key, parts in (("train", split.train), ("test", split.test))
+                for i, part in enumerate(parts)]
+    for j, (label_b, b) in enumerate(labelled):
+        for label_a, a in labelled[:j]:
+            if a.sequence == b.sequence and a.start < b.stop and b.start < a.stop:
+                why = ("test frames would be trained on" if label_a[:5] != label_b[:5]
+                       else "their frames would count twice")
+                raise InputError(f"{where}: {label_a} ({a.sequence}, {a.start:g}-{a.stop:g}) and {label_b} "
+                                 f"({b.sequence}, {b.start:g}-{b.stop:g}) overlap: {why}")
 
 
 def load_split(path: str | os.PathLike[str]) -> Split:

@@ -76,6 +76,13 @@ class Trajectory:
                              f"frames {first}..{stop - 1}")
         return self.poses[lo:hi]
 
+    def check_within(self, n_frames: int, gt_path: PathLike) -> None:
+        """InputError if a pose is of a frame beyond the ``n_frames`` ground-truth poses of ``gt_path``
+        (another sequence's file, or a VO that wrote more poses than there are images)."""
+        if len(self.frames) and self.frames[-1] >= n_frames:
+            raise InputError(f"{self.path}: frame {int(self.frames[-1])} is beyond the {n_frames} ground-truth "
+                             f"poses of {gt_path}")
+
 
 def _frame_list(frames: list[int]) -> str:
     shown = ", ".join(str(f) for f in frames[:5])
@@ -203,11 +210,19 @@ def part_rows(est: Trajectory, gt: FloatArray, part: Part) -> TrainingSet:
 def read_sequence(directory: PathLike, sequence: str, times_dir: PathLike | None = None) -> Trajectory:
     """``directory/NN.txt`` (or ``NN.tum``), TUM timestamps from ``times_dir/NN/times.txt``."""
     directory = Path(directory)
-    for name in (f"{sequence}.txt", f"{sequence}.tum"):
-        if (directory / name).is_file():
-            times = None if times_dir is None else Path(times_dir) / sequence / "times.txt"
-            return read_trajectory(directory / name, times)
-    raise InputError(f"{directory / (sequence + '.txt')}: trajectory of sequence {sequence} not found")
+    found = [directory / name for name in (f"{sequence}.txt", f"{sequence}.tum") if (directory / name).is_file()]
+    if not found:
+        raise InputError(f"{directory / (sequence + '.txt')}: trajectory of sequence {sequence} not found")
+    if len(found) > 1:
+        raise InputError(f"{found[0]}: {found[1].name} is there too; keep one trajectory of sequence {sequence}")
+    times = None if times_dir is None else Path(times_dir) / sequence / "times.txt"
+    return read_trajectory(found[0], times)
+
+
+def sequence_names(directory: Path) -> list[str]:
+    """The sequences of a folder of trajectories: the stems of its ``NN.txt`` and ``NN.tum`` files
+    (digits only: a README.txt beside them is not a trajectory)."""
+    return sorted({p.stem for p in directory.iterdir() if p.suffix in (".txt", ".tum") and p.stem.isdigit()})
 
 
 def training_set(est_dir: PathLike, gt_dir: PathLike, split: Split,
@@ -218,6 +233,8 @@ def training_set(est_dir: PathLike, gt_dir: PathLike, split: Split,
     """
     parts = [(p, read_sequence(est_dir, p.sequence, times_dir),
               read_poses(Path(gt_dir) / f"{p.sequence}.txt")) for p in split.train]
+    for p, est, gt in parts:
+        est.check_within(len(gt), Path(gt_dir) / f"{p.sequence}.txt")
     data = stack([part_rows(est, gt, p) for p, est, gt in parts])
     if len(data) == 0:
         raise InputError(f"{est_dir}: no usable training frames for split {split.name!r}")
@@ -238,7 +255,7 @@ def correct_folder(est_dir: PathLike, corrector: Corrector, out_dir: PathLike, g
     est_dir = Path(est_dir)
     if not est_dir.is_dir():
         raise InputError(f"{est_dir}: --est folder not found")
-    names = sorted({p.stem for p in est_dir.iterdir() if p.suffix in (".txt", ".tum")})
+    names = sequence_names(est_dir)
     if not names:
         raise InputError(f"{est_dir}: no trajectories (NN.txt or NN.tum)")
     times = None if times_root is None else Path(times_root) / "sequences"

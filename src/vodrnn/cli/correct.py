@@ -29,12 +29,15 @@ def run(args: argparse.Namespace) -> int:
     from vodrnn.cli._progress import progress_bar
     from vodrnn.drnn.correctors import load_corrector
     from vodrnn.errors import InputError
+    from vodrnn.fileio import check_writable
     from vodrnn.run.correct import correct_logs, load_logs
     from vodrnn.run.layout import RunFolder
     from vodrnn.run.sources import PoseFolder
 
     if (args.est is None) != (args.out is None):
         raise InputError("--out goes with --est (a run folder's corrected poses go into the run folder)")
+    if args.out is not None:
+        check_writable(args.out, folder=True, label="--out")  # before any work
     corrector = load_corrector(args.model)
     if args.gt is not None and not Path(args.gt).is_dir():
         raise InputError(f"{args.gt}: ground-truth folder not found (--gt needs a folder of NN.txt)")

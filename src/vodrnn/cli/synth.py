@@ -8,6 +8,9 @@ from vodrnn.cli._args import non_negative_int, parse_frames
 from vodrnn.errors import InputError
 from vodrnn.frames import FrameRange
 
+#: Largest image side [px] the renderer is asked for (its scene image adds a margin on each side).
+MAX_IMAGE_SIDE = 4096
+
 
 def _numbers(text: str, count: int, option: str, example: str) -> list[float]:
     parts = text.replace("x", ",").split(",")
@@ -62,6 +65,11 @@ def run(args: argparse.Namespace) -> int:
         calibration = Calibration.from_intrinsics(fx, fy, cx, cy)
     if calibration is None or size is None:
         raise InputError(f"--seq {args.seq!r} is not a KITTI sequence 00-10: give both --size and --intrinsics")
+    if not all(16 <= side <= MAX_IMAGE_SIDE for side in size):
+        raise InputError(f"--size {size[0]}x{size[1]}: each side must be 16 to {MAX_IMAGE_SIDE} px")
+    cx, cy = calibration.K[0, 2], calibration.K[1, 2]
+    if not (0 < cx < size[0] and 0 < cy < size[1]):
+        raise InputError(f"principal point ({cx:g}, {cy:g}) px is outside the {size[0]}x{size[1]} image")
     require_renderer()
     with progress_bar(f"synth {args.seq}") as progress:
         out = write_sequence(args.out, args.seq, poses, calibration, size, nuisances, args.seed, frames,

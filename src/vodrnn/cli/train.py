@@ -27,20 +27,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def check_output_file(path: Path, what: str) -> None:
-    """Fail early (one line) when ``path`` cannot be written as a file."""
-    from vodrnn.errors import InputError
-
-    if path.is_dir():
-        raise InputError(f"{path}: is a folder; give the {what} file name, e.g. {path / 'drnn.npz'}")
-    if path.parent.exists() and not path.parent.is_dir():
-        raise InputError(f"{path.parent}: is not a folder")
-
-
 def run(args: argparse.Namespace) -> int:
     from vodrnn.cli._progress import progress_bar
     from vodrnn.drnn.correctors import CORRECTORS, make_corrector
     from vodrnn.errors import InputError
+    from vodrnn.fileio import check_writable
     from vodrnn.run.config import TrainingOptions
     from vodrnn.run.correct import load_logs
     from vodrnn.run.layout import RunFolder
@@ -52,8 +43,7 @@ def run(args: argparse.Namespace) -> int:
     if args.corrector not in CORRECTORS:
         raise InputError(f"--corrector: {unknown_key_message(args.corrector, CORRECTORS)}"
                          .replace("unknown key", "unknown corrector"))
-    model_path = Path(args.model)
-    check_output_file(model_path, "model")
+    model_path = check_writable(args.model, label="--model")  # before any work
     if args.times is not None and args.est is None:
         raise InputError("--times goes with --est (it dates TUM trajectories)")
     if not Path(args.gt).is_dir():

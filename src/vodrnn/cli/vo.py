@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
             config = config.replace(scale=args.scale)
         except ValueError as exc:
             raise InputError(f"--scale: {exc}") from None
-    source = KittiSource(args.dataset, args.seq, need_poses=False)
+    source = KittiSource(args.dataset, args.seq, need_poses=config.scale == "gt")  # camera-height needs none
     folder = RunFolder(args.out)
     folder.check_writable()
     frames_done: dict[str, tuple[int, int]] = {}

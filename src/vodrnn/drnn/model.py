@@ -377,7 +377,8 @@ class DRNN:
 
         ``groups`` (M,) labels consecutive rows that belong to one gap-free segment
         (windows never cross a change of label); None = one segment.  ``folds`` (M,)
-        numbers the training part of each row, for ``validate``.
+        numbers the training part of each row, for ``validate``.  ``progress(done, total)``
+        counts epochs over the whole fit: the validation folds' first, then the final training.
         """
         from vodrnn.drnn import drift  # drift builds on window_matrix of this module
 
@@ -387,15 +388,22 @@ class DRNN:
             raise ValueError("DRNN.fit needs finite X and Y with the same number of rows")
         labels = np.zeros(len(Y), dtype=np.int64) if groups is None else np.asarray(groups)
         self.shrink_, validation = 1.0, None
+        offset, total = 0, self.epochs  # progress runs over the validation folds' epochs, then the fit's
         if self.validate:
             f = np.asarray(folds) if folds is not None else block_folds(len(Y))
-            fold_model = DRNN(**{**self.get_params(), "validate": False,
-                                     "epochs": min(self.validation_epochs, self.epochs)})
+            fold_epochs = min(self.validation_epochs, self.epochs)
+            n_folds = len(np.unique(f)) if len(np.unique(f)) > 1 else 0
+            total += n_folds * fold_epochs
+            fold_model = DRNN(**{**self.get_params(), "validate": False, "epochs": fold_epochs})
+            started = [0]
 
             def fit_predict(train: NDArray[np.bool_], test: NDArray[np.bool_]) -> FloatArray:
-                return fold_model.fit(X[train], Y[train], labels[train]).predict(X[test])
+                o, started[0] = started[0] * fold_epochs, started[0] + 1
+                report = None if progress is None else (lambda d, t: progress(o + d, total))
+                return fold_model.fit(X[train], Y[train], labels[train], progress=report).predict(X[test])
             shrink, table = drift.validate_shrink(X[:, :3], Y, f, drift.loso_predictions(fit_predict, f))
             self.shrink_, validation = shrink, table
+            offset = n_folds * fold_epochs
         self.network_ = Network(Xs.shape[1], self.hidden, Y.shape[1], self.activation)
         self.x_scaler_ = Scaler.fit(Xs, self.normalisation)
         self.y_scaler_ = Scaler.fit(Y, "minmax")
@@ -408,7 +416,7 @@ class DRNN:
         for epochs in budget:
             objective = _Objective(net, Xn, Yn, drift.residual_operator(labels, self.windows,
                                                                       self.window_weight, weights))
-            report = None if progress is None else (lambda d, t, o=done: progress(o + d, self.epochs))
+            report = None if progress is None else (lambda d, t, o=offset + done: progress(o + d, total))
             result = lmbr(objective.residuals, objective.normal_equations, w,
                           epochs=epochs, regularise=self.regularise, min_grad=self.min_grad,
                           progress=report)

@@ -35,8 +35,8 @@ Notice = Callable[[str], None]
 
 def fingerprint(description: dict[str, Any], *arrays: np.ndarray) -> str:
     """SHA-256 (hex) of ``description`` (JSON, the vodrnn version and source digest added) and of ``arrays``."""
-    h = hashlib.sha256(json.dumps({**description, "vodrnn": __version__, "source": source_digest()},
-                                  sort_keys=True, default=float).encode("utf-8"))
+    stamped = {"description": description, "vodrnn": __version__, "code": source_digest()}
+    h = hashlib.sha256(json.dumps(stamped, sort_keys=True, default=float).encode("utf-8"))
     for arr in arrays:
         a = np.ascontiguousarray(arr)
         h.update(f"{a.dtype.str}{a.shape}".encode())

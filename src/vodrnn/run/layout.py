@@ -21,7 +21,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from vodrnn.errors import InputError
+from vodrnn.fileio import check_writable
 
 PathLike = str | os.PathLike[str]
 
@@ -36,15 +36,9 @@ class RunFolder:
         object.__setattr__(self, "root", Path(root))
 
     def check_writable(self) -> None:
-        """Fail early (one line) when the folder cannot be made or written."""
-        if self.root.exists() and not self.root.is_dir():
-            raise InputError(f"{self.root}: exists and is not a folder")
-        try:
-            self.root.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise InputError(f"{self.root}: cannot create the run folder ({exc.strerror})") from None
-        if not os.access(self.root, os.W_OK):
-            raise InputError(f"{self.root}: run folder not writable")
+        """Fail early (one line) when the folder could not be made or written; makes nothing
+        (it is made when its first file is written, so a run stopped by bad input leaves none)."""
+        check_writable(self.root, folder=True)
 
     def log(self, seq: str) -> Path:
         return self.root / "logs" / f"{seq}.npz"

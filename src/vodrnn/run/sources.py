@@ -103,9 +103,12 @@ class PoseFolder:
 
 
 def png_size(path: Path) -> tuple[int, int] | None:
-    """(width, height) [px] from a PNG file's header, or None if it is not a PNG."""
-    with open(path, "rb") as fh:
-        head = fh.read(24)
+    """(width, height) [px] from a PNG file's header, or None if it is not a PNG; InputError if unreadable."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(24)
+    except OSError as exc:  # e.g. a symbolic link to a file that is gone
+        raise InputError(f"{path}: cannot read image ({exc.strerror})") from None
     if len(head) < 24 or head[:8] != _PNG_SIGNATURE or head[12:16] != b"IHDR":
         return None
     return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
@@ -199,7 +202,8 @@ class KittiSource:
                 problems.append(str(exc))
                 continue
             if need_poses and seq.poses is None:
-                problems.append(f"{self.root / 'poses' / f'{name}.txt'}: ground truth not found")
+                problems.append(f"{self.root / 'poses' / f'{name}.txt'}: ground truth not found (the "
+                                "step lengths come from it; without it, use the camera-height scale)")
             self._seqs[name] = seq
         if problems:
             raise InputError(f"dataset {root}: " + "; ".join(problems))

@@ -94,14 +94,14 @@ class TrajectorySource:
     def __init__(self, est: PathLike, gt: PathLike, sequences: Iterable[str] | None = None,
                  times: PathLike | None = None) -> None:
         from vodrnn.datasets.kitti import read_poses
-        from vodrnn.trajectories import read_sequence
+        from vodrnn.trajectories import read_sequence, sequence_names
 
         self.est, self.gt = Path(est), Path(gt)
         for folder, what in ((self.est, "--trajectories"), (self.gt, "--gt")):
             if not folder.is_dir():
                 raise InputError(f"{folder}: {what} folder not found")
         if sequences is None:
-            sequences = sorted({p.stem for p in self.est.iterdir() if p.suffix in (".txt", ".tum")})
+            sequences = sequence_names(self.est)
             if not sequences:
                 raise InputError(f"{self.est}: no trajectories (NN.txt or NN.tum)")
         self.description = f"the trajectories of another VO in {self.est.name}/"
@@ -114,6 +114,7 @@ class TrajectorySource:
             try:
                 gt_poses = read_poses(self.gt / f"{seq}.txt")
                 trajectory = read_sequence(self.est, seq, times_dir)
+                trajectory.check_within(len(gt_poses), self.gt / f"{seq}.txt")
                 self._poses[seq] = trajectory.covering(0, len(gt_poses))
             except InputError as exc:
                 problems.append(str(exc))

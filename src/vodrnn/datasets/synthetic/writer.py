@@ -100,7 +100,10 @@ def write_sequence(root: str | os.PathLike[str], seq: str, poses: NDArray[np.flo
     for stale in image_dir.glob("*.png"):  # images of an earlier, longer run would break the counts
         if stale.name not in names:
             stale.unlink()
-    (seq_dir / "synth.json").unlink(missing_ok=True)
+    # a stopped run must not leave an earlier run's calibration, times and poses beside new images:
+    # without them the sequence reads as incomplete, not as a mix of two renderings
+    for done in (seq_dir / "synth.json", seq_dir / "calib.txt", seq_dir / "times.txt", root / "poses" / f"{seq}.txt"):
+        done.unlink(missing_ok=True)
     gt = np.empty((len(frames), 4, 4))
     pending: deque[Future[None]] = deque()
     renderers = (os.cpu_count() or 1) if renderers is None else renderers
