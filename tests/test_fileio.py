@@ -1,10 +1,11 @@
+import json
 import os
 import stat
 
 import numpy as np
 import pytest
 
-from vodrnn.fileio import atomic_path, write_text_atomic
+from vodrnn.fileio import atomic_path, write_json_atomic, write_text_atomic
 
 
 @pytest.fixture(params=[0o022, 0o027])
@@ -37,3 +38,14 @@ def test_failed_write_leaves_the_old_file_and_no_temporary(tmp_path):
         tmp.write_text("half")
         raise RuntimeError
     assert target.read_text() == "old\n" and list(tmp_path.iterdir()) == [target]
+
+
+def test_json_is_standard_with_null_for_figures_that_have_no_value(tmp_path):
+    path = tmp_path / "r.json"
+    write_json_atomic(path, {"t_rel": float("nan"), "r": [np.float32(1.5), np.inf, -np.inf], "n": np.int64(3),
+                             "name": "09", "nested": ({"x": np.nan},)})
+
+    def refuse(token):
+        raise ValueError(f"non-standard JSON constant {token}")
+    doc = json.loads(path.read_text(), parse_constant=refuse)
+    assert doc == {"t_rel": None, "r": [1.5, None, None], "n": 3, "name": "09", "nested": [{"x": None}]}

@@ -69,7 +69,9 @@ def test_experiment_on_trajectories_skips_moment_correctors_and_removes_a_plante
     assert "drnn" not in part
     assert part["affine"]["rmse_rot_deg"] < 0.1 * part["vo"]["rmse_rot_deg"]  # the bias is systematic
     assert (out / "index.html").is_file() and (out / "report.md").is_file()
-    assert "drnn" in (out / "report.md").read_text()  # the report lists it as skipped
+    report = (out / "report.md").read_text()
+    assert "drnn" in report  # the report lists it as skipped
+    assert "VO detector" not in report and "VO scale: the other VO's own steps" in report  # none of ours ran
     # a rerun reuses the logs made from the trajectories
     stamp = (out / "logs" / "03.npz").stat().st_mtime_ns
     assert main(["experiment", "--trajectories", str(est_dir), "--gt", str(gt_dir),
@@ -109,7 +111,8 @@ def test_correct_refuses_a_moment_model_and_bad_trajectories(run_inputs, capsys,
     drnn = make_corrector("drnn", epochs=1).fit(rng.normal(size=(40, 11)), rng.normal(size=(40, 3)))
     drnn.save(tmp / "drnn.npz")
     assert main(["correct", "--est", str(est_dir), "--model", str(tmp / "drnn.npz"), "--out", str(tmp / "o")]) == 2
-    assert "needs the VO's feature-motion moments" in _error_line(capsys)
+    line = _error_line(capsys)
+    assert "drnn.npz: corrector 'drnn' needs the VO's feature-motion moments" in line
     assert not (tmp / "o").exists()  # nothing half-written
 
     bad = tmp / "bad"
@@ -136,6 +139,10 @@ def test_correct_refuses_a_moment_model_and_bad_trajectories(run_inputs, capsys,
     assert "--gt goes with --trajectories" in _error_line(capsys)
     assert main(["experiment", "--trajectories", str(bad), "--out", str(tmp / "r4")]) == 2
     assert "--trajectories needs --gt GT_DIR" in _error_line(capsys)
+    (tmp / "moments.toml").write_text('name = "m"\nsplit = "two.toml"\ncorrectors = ["drnn", "drnn_robust"]\n')
+    assert main(["experiment", "--trajectories", str(est_dir), "--gt", str(gt_dir), "--config",
+                 str(tmp / "moments.toml"), "--out", str(tmp / "r4")]) == 2
+    assert "every corrector (drnn, drnn_robust) reads the feature moments" in _error_line(capsys)
     assert not any((tmp / r).exists() for r in ("r2", "r3", "r4"))
 
 

@@ -92,6 +92,19 @@ def test_existing_log_with_same_config_is_reused(small_root, tmp_path):
     assert len(run_vo(small_root, "06", VOConfig(n_features=400), out, frames=FrameRange(0, 3))) == 2
 
 
+def test_a_log_made_by_other_code_is_made_again_and_says_why(small_root, tmp_path):
+    out = tmp_path / "out"
+    run_vo(small_root, "06", VOConfig(), out, frames=FrameRange(0, 3))
+    log = VOLog.load(log_path(out, "06"))
+    log.header.update(fingerprint="of older code", code="0" * 64)
+    log.save(log_path(out, "06"))
+    notices = []
+    run_stage(KittiSource(small_root, ["06"]), {"06": FrameRange(0, 3)}, VOConfig(), RunFolder(out), 1,
+              notice=notices.append)
+    assert notices == [f"{log_path(out, '06')}: made by another version of vodrnn's code; running the VO on 06 again"]
+    assert VOLog.load(log_path(out, "06")).header["code"] != "0" * 64
+
+
 def test_parallel_runs_match_serial_ones(small_root, tmp_path):
     seen = set()
     done = run_stage(KittiSource(small_root, ["06", "16"]), {"06": FrameRange(0, 4), "16": FrameRange(0, 4)},

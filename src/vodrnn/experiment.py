@@ -64,7 +64,8 @@ def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, prog
     The results dict written to ``out/results.json``.
     """
     from vodrnn import __version__
-    from vodrnn.drnn.correctors import make_corrector
+    from vodrnn.drnn.correctors import increment_only, make_corrector
+    from vodrnn.errors import InputError
     from vodrnn.provenance import describe
     from vodrnn.parallel import cluster_session
     from vodrnn.run.evaluate import evaluate_parts, write_run_report
@@ -80,6 +81,10 @@ def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, prog
         names = tuple(n for n in config.correctors if source.has_moments or not make_corrector(n).needs_moments)
         skipped = {n: f"reads the feature moments, which are not in {source.description}"
                    for n in config.correctors if n not in names}
+        if not names:
+            raise InputError(f"configuration '{config.name}': every corrector ({', '.join(config.correctors)}) "
+                             f"reads the feature moments, which are not in {source.description}; list "
+                             f"increment-only ones ({', '.join(increment_only())})")
         for name, reason in skipped.items():
             tell(notice, f"corrector {name} {reason}: skipped")
         logs = run_vo(source, {seq: None for seq in sequences}, config.vo, folder, workers,
@@ -93,7 +98,8 @@ def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, prog
             report("figures", 0, 1)
         results = write_run_report(
             folder, parts, records,
-            {**config.to_dict(), "version": __version__, "code": describe(),
+            {**{k: v for k, v in config.to_dict().items() if source.runs_vo or k != "vo"},  # no VO of ours ran
+             "version": __version__, "code": describe(),
              "scale_source": _scale_text(config) if source.runs_vo else "the other VO's own steps"},
             title=f"vodrnn experiment '{config.name}'",
             notes=(notes or []) + [f"Source: {source.description}.",

@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import contextlib
+import json
+import math
 import os
 import secrets
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
+
+from typing import Any
 
 from vodrnn.errors import InputError
 
@@ -55,6 +59,28 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
+
+
+def _strict(value: Any) -> Any:
+    """``value`` with every non-finite float (and numpy scalar) as JSON can hold it: null for NaN and inf."""
+    if isinstance(value, dict):
+        return {k: _strict(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_strict(v) for v in value]
+    if hasattr(value, "item") and not isinstance(value, str | bytes):  # numpy scalars
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_json_atomic(path: str | os.PathLike[str], doc: Any) -> None:
+    """Write ``doc`` as indented, standard JSON, atomically; a figure with no value (NaN, inf) is null.
+
+    Python's ``json`` writes NaN as a bare ``NaN``, which JSON does not allow (``jq``, browsers and
+    most other readers reject the file).
+    """
+    write_text_atomic(path, json.dumps(_strict(doc), indent=2, allow_nan=False) + "\n")
 
 
 def check_writable(path: str | os.PathLike[str], folder: bool = False, label: str = "") -> Path:

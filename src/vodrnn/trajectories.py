@@ -130,7 +130,8 @@ def _associate(path: PathLike, linenos: list[int], stamps: FloatArray,
                times: PathLike | FloatArray | None, tolerance: float) -> NDArray[np.int64]:
     """KITTI frame of each TUM timestamp: the nearest of ``times`` within ``tolerance`` [s]."""
     if times is None:
-        raise InputError(f"{path}: a TUM trajectory needs the sequence's times.txt to find its frames")
+        raise InputError(f"{path}: a TUM trajectory needs the sequence's times.txt to find its frames "
+                         "(--times ROOT: the KITTI root with sequences/NN/times.txt)")
     t = read_times(times) if isinstance(times, (str, os.PathLike)) else np.asarray(times, dtype=np.float64)
     if t.size == 0 or np.any(np.diff(t) <= 0):
         raise InputError(f"{times if isinstance(times, (str, os.PathLike)) else 'times'}: "

@@ -17,6 +17,9 @@ import time
 from collections.abc import Iterator
 from typing import Protocol, TextIO
 
+#: Items shorter than this [s] get no rate in their end line (it would measure the clock, not the work).
+MIN_RATE_S = 0.05
+
 
 class ProgressCallback(Protocol):
     """``progress(done, total, message=None)``: ``message`` ends the item with that reason."""
@@ -90,7 +93,8 @@ class ItemProgress:
             return
         elapsed = time.monotonic() - self.started
         state = "done" if self.total > 0 and self.done >= self.total else "stopped at"
-        rate = f" ({self.done / elapsed:.1f} {self.unit}/s)" if self.done and elapsed > 0 else ""  # as tqdm
+        # as tqdm, but not for an item done at once (a trajectory read in: "101604387 frame/s")
+        rate = f" ({self.done / elapsed:.1f} {self.unit}/s)" if self.done and elapsed >= MIN_RATE_S else ""
         reason = f": {message}" if message else ""
         self._line(f"{state} {self.done}/{_count(self.total, self.unit)} in {elapsed:.1f} s{rate}{reason}")
 

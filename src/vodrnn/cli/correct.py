@@ -43,8 +43,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"{args.gt}: ground-truth folder not found (--gt needs a folder of NN.txt)")
     gt = None if args.gt is None else PoseFolder(Path(args.gt))
     if args.est is not None:
-        from vodrnn.trajectories import correct_folder
+        from vodrnn.trajectories import check_corrector, correct_folder
 
+        check_corrector(corrector, str(args.model))
         written = correct_folder(args.est, corrector, args.out, args.gt, args.times)
         print(f"wrote {len(written)} corrected trajectories to {Path(args.out)}")
         return 0

@@ -29,7 +29,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from vodrnn.cli._progress import progress_bar
-    from vodrnn.drnn.correctors import CORRECTORS, make_corrector
+    from vodrnn.drnn.correctors import CORRECTORS, increment_only, make_corrector
     from vodrnn.errors import InputError
     from vodrnn.fileio import check_writable
     from vodrnn.run.config import TrainingOptions
@@ -54,14 +54,16 @@ def run(args: argparse.Namespace) -> int:
     if args.est is not None:
         from vodrnn.run.trajectory_source import TrajectorySource, trajectory_logs
 
+        if not Path(args.est).is_dir():
+            raise InputError(f"{args.est}: --est folder not found (it needs a folder of NN.txt or NN.tum)")
+
         source = TrajectorySource(args.est, args.gt, sorted({p.sequence for p in split.train}), args.times)
         logs, gt = trajectory_logs(source), source
     else:
         logs, gt = load_logs(RunFolder(args.runs)), PoseFolder(Path(args.gt))
     if corrector.needs_moments and not all(log.header.get("moments", True) for log in logs.values()):
         raise InputError(f"corrector {args.corrector!r} reads the VO's feature moments, which trajectories "
-                         "lack; choose an increment-only corrector (affine, affine_robust, affine_drift, drnn3, "
-                         "drnn3_drift)")
+                         f"lack; choose an increment-only corrector ({', '.join(increment_only())})")
     data = training_set(logs, gt, split)
     with progress_bar(f"train {args.corrector}", unit="epoch") as progress:
         corrector, record = fit_worker((args.corrector, options.to_dict(), data.X, data.Y, data.groups, data.folds),

@@ -232,6 +232,11 @@ def make_corrector(name: str, **options: Any) -> Corrector:
     return factory(name=name, **options)
 
 
+def increment_only() -> list[str]:
+    """Names of the correctors that read the rotation increment alone (they run on any VO's trajectory)."""
+    return [name for name in CORRECTORS if not make_corrector(name).needs_moments]
+
+
 def describe_fit(fit_info: dict[str, Any]) -> str:
     """Why a fit stopped, in words for people: ``converged: mu above 1e10 at epoch 1094``."""
     status, epochs = fit_info.get("status"), fit_info.get("epochs")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -10,7 +9,7 @@ from pathlib import Path
 from vodrnn.datasets.kitti import read_pose_file, read_poses
 from vodrnn.errors import InputError
 from vodrnn.evaluation.metrics import Alignment, Evaluation, evaluate, mean_metrics
-from vodrnn.fileio import write_text_atomic
+from vodrnn.fileio import write_json_atomic
 
 PathLike = str | os.PathLike[str]
 
@@ -93,7 +92,7 @@ def format_table(result: FileEvaluation) -> str:
 
 def write_json(path: PathLike, result: FileEvaluation) -> None:
     """Write :meth:`FileEvaluation.to_dict` as indented JSON, atomically."""
-    write_text_atomic(path, json.dumps(result.to_dict(), indent=2) + "\n")
+    write_json_atomic(path, result.to_dict())
 
 
 def write_plots(folder: PathLike, result: FileEvaluation) -> list[Path]:

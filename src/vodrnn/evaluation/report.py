@@ -10,7 +10,6 @@ spread of several runs (e.g. world seeds).
 
 from __future__ import annotations
 
-import json
 import os
 import re
 from collections.abc import Mapping, Sequence
@@ -26,7 +25,7 @@ from vodrnn.errors import InputError
 from vodrnn.evaluation import pages
 from vodrnn.evaluation.metrics import evaluate
 from vodrnn.evaluation.pages import Block, Cell, Figures, Heading, Paragraph, Table
-from vodrnn.fileio import write_text_atomic
+from vodrnn.fileio import write_json_atomic, write_text_atomic
 from vodrnn.geometry import matrix_to_rotvec, relative_poses
 
 PathLike = str | os.PathLike[str]
@@ -437,7 +436,7 @@ def write_report(folder: PathLike, parts: list[PartResult], training: dict[str, 
     figures = {p.name: _figures(folder, p, shown, colours) for p in parts}
     results = {"test_parts": test_parts, "summary": summ, "training": training, "config": config,
                "skipped": skipped}
-    write_text_atomic(folder / "results.json", json.dumps(results, indent=2, default=float) + "\n")
+    write_json_atomic(folder / "results.json", results)
     for name, markdown in (("report.md", True), ("index.html", False)):
         blocks = _content(test_parts, summ, figures, correctors, shown, config, skipped, notes, markdown)
         render = pages.to_markdown if markdown else pages.to_html

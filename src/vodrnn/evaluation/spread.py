@@ -6,7 +6,6 @@ writes as ``results.json``), one per run, all of the same test parts and correct
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -18,7 +17,7 @@ from vodrnn.errors import InputError
 from vodrnn.evaluation import pages
 from vodrnn.evaluation.pages import Block, Cell, Heading, Paragraph, Table
 from vodrnn.evaluation.report import BASELINE, INCREMENT_KEY, PART_KEYS, corrector_label, verdict
-from vodrnn.fileio import write_text_atomic
+from vodrnn.fileio import write_json_atomic, write_text_atomic
 
 PathLike = str | os.PathLike[str]
 
@@ -134,7 +133,7 @@ def write_aggregate_report(folder: PathLike, runs: Mapping[str, Mapping[str, Any
                           "Translation VO [m]", "Distance [m]"), part_rows,
                          caption="RMSE over the test part: mean (sd) over the runs; Distance: the length of the "
                                  "test part [m].")]
-    write_text_atomic(folder / "summary.json", json.dumps(agg, indent=2) + "\n")
+    write_json_atomic(folder / "summary.json", agg)
     write_text_atomic(folder / "report.md", pages.to_markdown(title, blocks))
     write_text_atomic(folder / "index.html", pages.to_html(title, blocks))
     return agg

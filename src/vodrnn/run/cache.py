@@ -44,6 +44,12 @@ def fingerprint(description: dict[str, Any], *arrays: np.ndarray) -> str:
     return h.hexdigest()
 
 
+def stale_reason(saved_code: object, otherwise: str) -> str:
+    """Why an artefact's fingerprint differs: made by other code (its stored source digest, or none
+    for artefacts from before digests were stored) or ``otherwise``."""
+    return "made by another version of vodrnn's code" if saved_code != source_digest() else otherwise
+
+
 def file_digest(path: str | os.PathLike[str]) -> str:
     """SHA-256 (hex) of a file's bytes."""
     h = hashlib.sha256()

@@ -23,7 +23,8 @@ from vodrnn.drnn.inputs import TrainingSet, stack, training_rows
 from vodrnn.errors import InputError
 from vodrnn.fileio import write_text_atomic
 from vodrnn.parallel import run_jobs
-from vodrnn.run.cache import Notice, file_digest, fingerprint, tell
+from vodrnn.provenance import source_digest
+from vodrnn.run.cache import Notice, file_digest, fingerprint, stale_reason, tell
 from vodrnn.run.layout import RunFolder
 from vodrnn.run.sources import GroundTruth
 from vodrnn.splits import Split
@@ -94,7 +95,8 @@ def _cached(folder: RunFolder, name: str, key: str, params: dict[str, Any],
         tell(notice, f"{record_path}: not a training record{redo}")
         return None
     if saved.get("fingerprint") != key:
-        tell(notice, f"{model_path}: trained on other data or with other options{redo}")
+        tell(notice, f"{model_path}: {stale_reason(saved.get('code'), 'trained on other data or with other options')}"
+                     f"{redo}")
         return None
     if not model_path.is_file() or file_digest(model_path) != saved.get("sha256"):
         tell(notice, f"{model_path}: missing or changed since it was trained (another model copied over "
@@ -129,7 +131,8 @@ def train_correctors(folder: RunFolder, names: tuple[str, ...], options: dict[st
         model, record = result
         model.save(folder.model(name))
         write_text_atomic(folder.model_record(name), json.dumps(
-            {"fingerprint": keys[name], "sha256": file_digest(folder.model(name)), "record": record},
+            {"fingerprint": keys[name], "code": source_digest(), "sha256": file_digest(folder.model(name)),
+             "record": record},
             default=float) + "\n")
         done[name] = (model, record)
         if record.get("status") in (1, 2):  # stopped before its epochs: say why, not just "1094/1500"

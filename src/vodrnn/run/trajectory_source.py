@@ -122,8 +122,9 @@ class TrajectorySource:
             self._gt[seq] = gt_poses
             self._files[seq] = next(self.est / f"{seq}{ext}" for ext in (".txt", ".tum")
                                     if (self.est / f"{seq}{ext}").is_file())
-        if problems:
-            raise InputError("; ".join(problems))
+        if problems:  # every file's problem, but one line: the first two and how many more
+            more = f"; and {len(problems) - 2} more trajectories" if len(problems) > 3 else ""
+            raise InputError("; ".join(problems if not more else problems[:2]) + more)
 
     def sequences(self) -> tuple[str, ...]:
         return tuple(self._poses)

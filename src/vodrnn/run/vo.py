@@ -16,7 +16,8 @@ from vodrnn.datasets.kitti import write_poses
 from vodrnn.errors import InputError
 from vodrnn.frames import FrameRange
 from vodrnn.parallel import run_jobs
-from vodrnn.run.cache import Notice, fingerprint, tell
+from vodrnn.provenance import source_digest
+from vodrnn.run.cache import Notice, fingerprint, stale_reason, tell
 from vodrnn.run.layout import RunFolder
 from vodrnn.run.sources import Source, VOJob
 from vodrnn.vo.config import VOConfig
@@ -43,7 +44,8 @@ def _cached(folder: RunFolder, seq: str, key: str, notice: Notice | None) -> VOL
         tell(notice, f"{exc}; running the VO on {seq} again")
         return None
     if log.header.get("fingerprint") != key:
-        tell(notice, f"{path}: made from other images, frames or VO options; running the VO on {seq} again")
+        why = stale_reason(log.header.get("code"), "made from other images, frames or VO options")
+        tell(notice, f"{path}: {why}; running the VO on {seq} again")
         return None
     return log
 
@@ -86,6 +88,7 @@ def run_vo(source: Source, requests: Mapping[str, FrameRange | None], config: VO
     jobs = {seq: source.vo_job(seq, spans[seq], settings) for seq in todo}  # longest first: load balance
     def keep(seq: str, log: VOLog) -> None:  # on disk as soon as it is done: a stopped run resumes
         log.header["fingerprint"] = keys[seq]
+        log.header["code"] = source_digest()
         log.save(folder.log(seq))
         write_poses(folder.vo_poses(seq), log.trajectory())
         logs[seq] = log
