@@ -45,9 +45,15 @@ def test_kitti_12_and_13_columns_and_tum_give_the_same_poses(tmp_path):
     np.testing.assert_array_equal(c.frames, np.arange(2, 30))
     np.testing.assert_allclose(c.covering(2, 30), poses[2:], atol=1e-8)
     np.testing.assert_allclose(b.covering(8, 30), poses[8:], atol=1e-8)
-    with pytest.raises(InputError, match=r"b\.txt: no pose for frame\(s\) 7, needed by frames 0\.\.29"):
-        b.covering(0, 30)
-    with pytest.raises(InputError, match=r"c\.tum: no pose for frame\(s\) 0, 1"):
+    # frame 7 has no pose: interpolated between 6 and 8 (the drive turns smoothly: within 1e-3 rad, 1 cm)
+    filled = b.covering(0, 30)
+    np.testing.assert_allclose(np.delete(filled, 7, axis=0), np.delete(poses, 7, axis=0), atol=1e-8)
+    np.testing.assert_allclose(filled[7, :3, 3], (poses[6, :3, 3] + poses[8, :3, 3]) / 2, atol=1e-12)
+    np.testing.assert_allclose(filled[7, :3, :3], poses[7, :3, :3], atol=1e-3)
+    np.testing.assert_allclose(filled[7, :3, 3], poses[7, :3, 3], atol=1e-2)
+    assert b.interpolated(0, 30) == 1 and b.interpolated(8, 30) == 0
+    with pytest.raises(InputError, match=r"c\.tum: no pose for frame\(s\) 0, 1, needed by frames 0\.\.29 "
+                                         r"\(its poses are of frames 2\.\.29"):
         c.covering(0, 30)
     with pytest.raises(InputError, match="needs the sequence's times.txt"):
         read_trajectory(tmp_path / "c.tum")

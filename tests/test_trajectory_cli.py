@@ -102,6 +102,25 @@ def test_train_and_correct_one_step_each(run_inputs, capsys):
     np.testing.assert_allclose(np.diff(written.poses[:, :3, 3], axis=0), np.diff(gt[100:400, :3, 3], axis=0),
                                atol=0.05)  # the bias removed, the trajectory follows the ground truth
 
+    # keyframes (every third frame, as a TUM file dated by times.txt): corrected at their own frames
+    keys = tmp / "keys"
+    keys.mkdir()
+    frames = np.arange(100, 400, 3)
+    times_dir = tmp / "root" / "sequences" / "03"
+    times_dir.mkdir(parents=True)
+    (times_dir / "times.txt").write_text("".join(f"{0.1 * k:.6e}\n" for k in range(len(gt))))
+    q = Rotation.from_matrix(est[frames, :3, :3]).as_quat()
+    (keys / "03.tum").write_text("".join(f"{0.1 * k:.6f} " + " ".join(f"{v:.9f}" for v in (*est[k, :3, 3], *qk)) + "\n"
+                                         for k, qk in zip(frames, q)))
+    assert main(["correct", "--est", str(keys), "--model", str(model), "--out", str(tmp / "fixed_keys"),
+                 "--gt", str(gt_dir), "--times", str(tmp / "root")]) == 0
+    written = read_pose_file(tmp / "fixed_keys" / "03.txt")
+    np.testing.assert_array_equal(written.frames, frames)
+    vo = gt[100] @ np.linalg.inv(est[100]) @ est[frames]  # the VO's keyframes from the same start
+    drift_vo = np.linalg.norm(vo[:, :3, 3] - gt[frames, :3, 3], axis=1)
+    drift = np.linalg.norm(written.poses[:, :3, 3] - gt[frames, :3, 3], axis=1)
+    assert drift[-1] < 0.1 * drift_vo[-1]  # the planted bias is removed on the keyframes too
+
 
 def test_correct_refuses_a_moment_model_and_bad_trajectories(run_inputs, capsys, tmp_path):
     tmp, gt_dir, est_dir = run_inputs

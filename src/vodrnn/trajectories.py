@@ -14,6 +14,14 @@ Every pose is checked: finite numbers, a rotation block with ``|R^T R - I| <``
 :data:`~vodrnn.datasets.kitti.ROTATION_TOLERANCE` and ``det R > 0`` (KITTI files are read by
 :func:`~vodrnn.datasets.kitti.read_pose_file`), a unit quaternion (TUM).
 
+A trajectory may skip frames (13 columns or TUM: a keyframe trajectory such as ORB-SLAM's
+``KeyFrameTrajectory.txt``, a VO that dropped frames): the correctors work on per-frame
+increments, so the frames between two poses are interpolated at a constant rate
+(:meth:`Trajectory.covering`: rotation by spherical interpolation, position linearly), and
+a corrected trajectory is written at the input's frames only.  On such frames the VO's
+increment is the mean over the gap, so its per-frame noise is lower than a per-frame VO's
+and a corrector trained on them learns the gain and bias, not the noise.
+
 From a trajectory T_k (frames k) the per-frame motion is ``T_rel,k = T_{k-1}^-1 T_k``
 (DESIGN.md): the rotation increment ``xi_k = log(R_rel,k)`` [rad] and the translation
 step ``d_k = R_rel,k^T t_rel,k`` [m], the displacement expressed in camera k (what
@@ -32,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial.transform import Rotation
+from scipy.spatial.transform import Rotation, Slerp
 
 from vodrnn.datasets.kitti import (ROTATION_TOLERANCE, _data_lines, _parse_floats, _pose_lines, read_poses,
                                    read_times, write_poses)
@@ -68,13 +76,35 @@ class Trajectory:
     path: Path
 
     def covering(self, first: int, stop: int) -> FloatArray:
-        """Poses (stop - first, 4, 4) of frames ``first .. stop-1``; InputError if any is missing."""
-        lo, hi = np.searchsorted(self.frames, [first, stop])
-        if hi - lo != stop - first:
-            missing = sorted(set(range(first, stop)) - set(self.frames[lo:hi].tolist()))
+        """Poses (stop - first, 4, 4) of frames ``first .. stop-1``.
+
+        A frame without a pose between two frames with poses (a keyframe trajectory, a VO that
+        skipped frames) gets one interpolated at a constant rate over the gap: the rotation by
+        spherical interpolation, the position linearly.  InputError for frames before the first
+        pose or after the last (nothing to interpolate between).
+        """
+        outside = [k for k in (first, stop - 1) if k < self.frames[0] or k > self.frames[-1]]
+        if outside:
+            missing = [k for k in range(first, stop) if k < self.frames[0] or k > self.frames[-1]]
             raise InputError(f"{self.path}: no pose for frame(s) {_frame_list(missing)}, needed by "
-                             f"frames {first}..{stop - 1}")
-        return self.poses[lo:hi]
+                             f"frames {first}..{stop - 1} (its poses are of frames {self.frames[0]}.."
+                             f"{self.frames[-1]}; frames between two poses are interpolated, not beyond)")
+        lo, hi = np.searchsorted(self.frames, [first, stop])
+        lo = max(lo - 1, 0) if self.frames[lo] != first else lo  # the pose before ``first`` if it has none
+        frames, poses = self.frames[lo:hi + 1], self.poses[lo:hi + 1]
+        if np.array_equal(frames[:stop - first], np.arange(first, stop)):
+            return poses[:stop - first]
+        wanted = np.arange(first, stop)
+        out = np.tile(np.eye(4), (len(wanted), 1, 1))
+        out[:, :3, :3] = Slerp(frames, Rotation.from_matrix(poses[:, :3, :3]))(wanted).as_matrix()
+        for axis in range(3):
+            out[:, axis, 3] = np.interp(wanted, frames, poses[:, axis, 3])
+        return out
+
+    def interpolated(self, first: int, stop: int) -> int:
+        """How many of frames ``first .. stop-1`` :meth:`covering` interpolates (they have no pose)."""
+        lo, hi = np.searchsorted(self.frames, [first, stop])
+        return (stop - first) - int(hi - lo)
 
     def check_within(self, n_frames: int, gt_path: PathLike) -> None:
         """InputError if a pose is of a frame beyond the ``n_frames`` ground-truth poses of ``gt_path``
@@ -246,9 +276,11 @@ def correct_folder(est_dir: PathLike, corrector: Corrector, out_dir: PathLike, g
                    times_root: PathLike | None = None) -> list[Path]:
     """Correct every trajectory ``est_dir/NN.txt`` (or ``NN.tum``) into ``out_dir/NN.txt``; returns the paths.
 
-    Every trajectory is read and checked before anything is written.  Its frames must be
-    consecutive; the output has one pose per input frame, in the 12-column KITTI format
-    when the frames start at 0 and in the 13-column format (frame index first) otherwise.
+    Every trajectory is read and checked before anything is written.  Frames missing between
+    two of its poses (keyframes) are interpolated for the correction
+    (:meth:`Trajectory.covering`); the output has one pose per input frame, in the 12-column
+    KITTI format when the frames are 0, 1, ... and in the 13-column format (frame index
+    first) otherwise.
     Each corrected trajectory starts at the VO's first pose or, with ``gt_dir``, at the
     ground-truth pose of its first frame (``gt_dir/NN.txt``).
     """
@@ -271,10 +303,11 @@ def correct_folder(est_dir: PathLike, corrector: Corrector, out_dir: PathLike, g
                 raise InputError(f"ground truth of {name}: does not cover frames {trajectory.frames[0]}.."
                                  f"{trajectory.frames[-1]} of {trajectory.path}")
             start = gt_poses[trajectory.frames[0]]
-        work.append((name, trajectory.frames, correct_trajectory(poses, corrector, start)))
+        corrected = correct_trajectory(poses, corrector, start)[trajectory.frames - trajectory.frames[0]]
+        work.append((name, trajectory.frames, corrected))
     written = []
     for name, frames, poses in work:
         path = Path(out_dir) / f"{name}.txt"
-        write_poses(path, poses, None if frames[0] == 0 else frames)
+        write_poses(path, poses, None if np.array_equal(frames, np.arange(len(frames))) else frames)
         written.append(path)
     return written

@@ -109,13 +109,15 @@ class TrajectorySource:
         self._poses: dict[str, FloatArray] = {}
         self._gt: dict[str, FloatArray] = {}
         self._files: dict[str, Path] = {}
-        problems = []
+        problems, filled = [], {}
         for seq in sequences:
             try:
                 gt_poses = read_poses(self.gt / f"{seq}.txt")
                 trajectory = read_sequence(self.est, seq, times_dir)
                 trajectory.check_within(len(gt_poses), self.gt / f"{seq}.txt")
                 self._poses[seq] = trajectory.covering(0, len(gt_poses))
+                if trajectory.interpolated(0, len(gt_poses)):
+                    filled[seq] = f"{seq}: {trajectory.interpolated(0, len(gt_poses))} of {len(gt_poses)}"
             except InputError as exc:
                 problems.append(str(exc))
                 continue
@@ -125,6 +127,8 @@ class TrajectorySource:
         if problems:  # every file's problem, but one line: the first two and how many more
             more = f"; and {len(problems) - 2} more trajectories" if len(problems) > 3 else ""
             raise InputError("; ".join(problems if not more else problems[:2]) + more)
+        if filled:
+            self.description += f" (frames between their poses interpolated: {', '.join(filled.values())})"
 
     def sequences(self) -> tuple[str, ...]:
         return tuple(self._poses)
