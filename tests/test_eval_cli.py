@@ -71,3 +71,14 @@ def test_bad_estimates_are_one_line_errors(pair, tmp_path, capsys):
     _one_line_error(capsys, "04.txt:1: 3 columns")
     assert main(pair[:-1] + [str(tmp_path / "missing")]) == 2
     _one_line_error(capsys, "missing: not found")
+
+
+def test_long_names_keep_the_columns_and_a_short_estimate_is_noted(tmp_path, shipped_poses_dir, capsys):
+    gt = read_poses(shipped_poses_dir / "04.txt")
+    write_poses(tmp_path / "gt.txt", gt)
+    write_poses(tmp_path / "orb_slam2_04.txt", gt[:100])  # the first 100 of 271 frames
+    assert main(["eval", "--gt", str(tmp_path / "gt.txt"), "--est", str(tmp_path / "orb_slam2_04.txt")]) == 0
+    out = capsys.readouterr().out.splitlines()
+    header, row, mean = out[1], out[2], out[3]
+    assert row.startswith("orb_slam2_04 ") and len(row) == len(header) == len(mean)
+    assert out[4] == "note: orb_slam2_04: the estimate has 100 of the 271 frames; its figures are of those"

@@ -116,6 +116,12 @@ def test_train_and_correct_one_step_each(run_inputs, capsys):
                  "--gt", str(gt_dir), "--times", str(tmp / "root")]) == 0
     written = read_pose_file(tmp / "fixed_keys" / "03.txt")
     np.testing.assert_array_equal(written.frames, frames)
+    assert main(["correct", "--est", str(keys), "--model", str(model), "--out", str(tmp / "fixed"),
+                 "--gt", str(gt_dir), "--times", str(tmp / "root")]) == 0  # the same sequences again: fine
+    (tmp / "fixed" / "07.txt").write_text("")  # an earlier run's sequence this one does not write
+    assert main(["correct", "--est", str(keys), "--model", str(model), "--out", str(tmp / "fixed"),
+                 "--gt", str(gt_dir), "--times", str(tmp / "root")]) == 2
+    assert "fixed: holds 07.txt of an earlier run" in _error_line(capsys)
     vo = gt[100] @ np.linalg.inv(est[100]) @ est[frames]  # the VO's keyframes from the same start
     drift_vo = np.linalg.norm(vo[:, :3, 3] - gt[frames, :3, 3], axis=1)
     drift = np.linalg.norm(written.poses[:, :3, 3] - gt[frames, :3, 3], axis=1)

@@ -291,6 +291,11 @@ def correct_folder(est_dir: PathLike, corrector: Corrector, out_dir: PathLike, g
     names = sequence_names(est_dir)
     if not names:
         raise InputError(f"{est_dir}: no trajectories (NN.txt or NN.tum)")
+    out_dir = Path(out_dir)
+    stale = [n for n in sequence_names(out_dir) if n not in names] if out_dir.is_dir() else []
+    if stale:  # they would sit beside this run's output as if this model had made them
+        raise InputError(f"{out_dir}: holds {', '.join(f'{n}.txt' for n in stale)} of an earlier run, which "
+                         f"this one does not write; give a new or empty --out folder")
     times = None if times_root is None else Path(times_root) / "sequences"
     work = []
     for name in names:
@@ -307,7 +312,7 @@ def correct_folder(est_dir: PathLike, corrector: Corrector, out_dir: PathLike, g
         work.append((name, trajectory.frames, corrected))
     written = []
     for name, frames, poses in work:
-        path = Path(out_dir) / f"{name}.txt"
+        path = out_dir / f"{name}.txt"
         write_poses(path, poses, None if np.array_equal(frames, np.arange(len(frames))) else frames)
         written.append(path)
     return written

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from vodrnn.datasets.kitti import read_pose_file, read_poses
@@ -20,6 +20,8 @@ class FileEvaluation:
 
     alignment: Alignment
     sequences: dict[str, Evaluation]
+    #: frames of each sequence's ground truth (an estimate may cover fewer: its figures are of those)
+    gt_frames: dict[str, int] = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         """``{"alignment": ..., "sequences": {"09": {metrics}}, "mean": {metrics}}``."""
@@ -40,7 +42,7 @@ def pair_files(gt: PathLike, est: PathLike, seqs: list[str] | None = None) -> di
         raise InputError(f"{gt} and {est}: give two pose files or two folders of NN.txt files")
     if est.is_file():
         return {seqs[0] if seqs else est.stem: (gt, est)}
-    names = seqs or sorted(p.stem for p in est.glob("*.txt"))
+    names = seqs or sorted(p.stem for p in est.glob("*.txt") if p.stem.isdigit())  # not a README.txt
     if not names:
         raise InputError(f"{est}: no NN.txt pose files")
     pairs = {}
@@ -57,7 +59,7 @@ def evaluate_files(gt: PathLike, est: PathLike, seqs: list[str] | None = None,
                    alignment: Alignment | str = Alignment.NONE) -> FileEvaluation:
     """Evaluate pose files (see :func:`pair_files`) against ground truth."""
     alignment = Alignment(alignment)
-    results = {}
+    results, gt_frames = {}, {}
     for name, (g, e) in pair_files(gt, est, seqs).items():
         gt_poses = read_poses(g)
         est_file = read_pose_file(e)
@@ -67,7 +69,8 @@ def evaluate_files(gt: PathLike, est: PathLike, seqs: list[str] | None = None,
         if len(est_file.frames) < 2:
             raise InputError(f"{e}: at least two poses are needed")
         results[name] = evaluate(gt_poses, est_file.poses, est_file.frames, alignment)
-    return FileEvaluation(alignment=alignment, sequences=results)
+        gt_frames[name] = len(gt_poses)
+    return FileEvaluation(alignment=alignment, sequences=results, gt_frames=gt_frames)
 
 
 #: Columns of the terminal table: metric key, heading with its unit.
@@ -81,12 +84,18 @@ def format_table(result: FileEvaluation) -> str:
     """The figures per sequence and their mean as a plain-text table, units in the headings."""
     table = result.to_dict()
     width = max(len(label) for _, label in TABLE_COLUMNS) + 1
+    first = max([6, *(len(name) + 1 for name in table["sequences"])])
     lines = [f"alignment: {result.alignment.value}",
-             "seq   " + "".join(f"{label:>{width}}" for _, label in TABLE_COLUMNS)]
+             f"{'seq':<{first}}" + "".join(f"{label:>{width}}" for _, label in TABLE_COLUMNS)]
     for name, metrics in [*table["sequences"].items(), ("mean", table["mean"])]:
         cells = [f"{metrics[key]:>{width}.0f}" if key == "frames" else f"{metrics[key]:>{width}.4f}"
                  for key, _ in TABLE_COLUMNS]
-        lines.append(f"{name:<6}" + "".join(cells))
+        lines.append(f"{name:<{first}}" + "".join(cells))
+    for name, ev in result.sequences.items():
+        n_gt = result.gt_frames.get(name)
+        if n_gt is not None and ev.metrics["frames"] < n_gt:
+            lines.append(f"note: {name}: the estimate has {ev.metrics['frames']:.0f} of the {n_gt} frames; "
+                         "its figures are of those")
     return "\n".join(lines)
 
 
