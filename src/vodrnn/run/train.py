@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from vodrnn.drnn.correctors import Corrector, describe_fit, load_corrector, make_corrector
 from vodrnn.drnn.inputs import TrainingSet, stack, training_rows
 from vodrnn.errors import InputError
-from vodrnn.fileio import write_text_atomic
+from vodrnn.fileio import write_json_atomic
 from vodrnn.parallel import run_jobs
 from vodrnn.provenance import source_digest
 from vodrnn.run.cache import Notice, file_digest, fingerprint, stale_reason, tell
@@ -130,10 +130,8 @@ def train_correctors(folder: RunFolder, names: tuple[str, ...], options: dict[st
     def keep(name: str, result: tuple[Corrector, dict[str, Any]]) -> None:  # on disk as soon as it is done
         model, record = result
         model.save(folder.model(name))
-        write_text_atomic(folder.model_record(name), json.dumps(
-            {"fingerprint": keys[name], "code": source_digest(), "sha256": file_digest(folder.model(name)),
-             "record": record},
-            default=float) + "\n")
+        write_json_atomic(folder.model_record(name), {"fingerprint": keys[name], "code": source_digest(),
+                                                      "sha256": file_digest(folder.model(name)), "record": record})
         done[name] = (model, record)
         if record.get("status") in (1, 2):  # stopped before its epochs: say why, not just "1094/1500"
             tell(notice, f"{name}: {record['stop']}")
