@@ -182,3 +182,32 @@ def test_a_jump_of_the_translation_direction_is_refitted_or_falls_back(seq):
     assert all(r.status == FrameStatus.OK for r in [unchecked.step(seq.image(i)) for i in range(5)][1:])
     relaxed = MonocularVO(seq.calibration, VOConfig())
     assert all(r.status == FrameStatus.OK for r in [relaxed.step(seq.image(i)) for i in range(4)][1:])
+
+
+def test_a_wrong_image_is_refused_before_any_state_changes(seq):
+    images = [seq.image(k) for k in range(4)]
+    clean = MonocularVO(seq.calibration)
+    expected = [clean.step(im) for im in images]
+    vo = MonocularVO(seq.calibration)
+    vo.step(images[0])
+    vo.step(images[1])
+    for bad, message in [(images[2][::2, ::2], r"image of \d+x\d+ px, but this sequence's frames are"),
+                         (images[2].astype(np.float32), "uint8 .* got a float32 array of shape"),
+                         (images[2][:, :, None], r"got a uint8 array of shape \(\d+, \d+, 1\)"),
+                         (images[2].tolist(), "got a list")]:
+        with pytest.raises(ValueError, match=message):
+            vo.step(bad)
+    assert vo.n_frames == 2
+    for image, want in zip(images[2:], expected[2:]):  # the right frames go on as if nothing happened
+        got = vo.step(image)
+        np.testing.assert_array_equal(got.rotvec, want.rotvec)
+        assert got.status == want.status
+
+
+def test_running_twice_gives_the_same_log(seq):
+    vo = MonocularVO(seq.calibration, VOConfig(scale="camera-height"))
+    first = vo.run(seq, frames=range(0, 5))
+    second = vo.run(seq, frames=range(0, 5))  # no state carried over from the first run
+    np.testing.assert_array_equal(first.rotvec, second.rotvec)
+    np.testing.assert_array_equal(first.status, second.status)
+    np.testing.assert_array_equal(first.scale, second.scale)  # the road-scale filter starts afresh

@@ -153,10 +153,17 @@ class MonocularVO:
         self.calibration = calibration
         self.config = config or VOConfig()
         self.threads = threads
-        self.tracker = make_tracker(self.config)
         self.params = usac_params(self.config)
         self.restart_params = [usac_params(dataclasses.replace(self.config, seed=self.config.seed + i))
                                for i in range(1, self.config.prior_free_restarts + 1)]
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every frame seen: the next :meth:`step` is the first frame of a new sequence
+        (features, motion priors, the three-view structure, the scale filter).  :meth:`run` and
+        :meth:`run_stream` call it first."""
+        self.tracker = make_tracker(self.config)
+        self._shape: tuple[int, ...] | None = None
         self._last_rotvec = np.zeros(3)
         self._last_direction = np.zeros(3)
         self._prior_confirmed = False
@@ -166,17 +173,41 @@ class MonocularVO:
                                NDArray[np.float64]] | None = None
         self._three_view_ran = False
         self.n_frames = 0
-        self.scale_filter = (CameraHeightScale(calibration.K, self.config.camera_height)
+        self.scale_filter = (CameraHeightScale(self.calibration.K, self.config.camera_height)
                              if self.config.scale == "camera-height" else None)
 
     def step(self, image: NDArray[np.uint8]) -> FrameResult | None:
-        """Process the next frame (8-bit grayscale, or BGR converted here); None for the very first frame."""
+        """Process the next frame of the sequence.
+
+        Parameters
+        ----------
+        image : (H, W) uint8 grayscale, or (H, W, 3) uint8 BGR (converted here); every frame of
+            a sequence has the first frame's size.  A wrong image raises ValueError before any
+            state changes, so the VO goes on with the next right one.
+
+        Returns
+        -------
+        None for the very first frame; then the motion from the previous frame to this one.
+        """
+        image = self._checked(image)
         with opencv_threads(self.threads):
             return self._step(image)
 
+    def _checked(self, image: NDArray[np.uint8]) -> NDArray[np.uint8]:
+        """The image as (H, W) uint8, or ValueError naming what is wrong with it."""
+        if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or not (
+                image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 3)):
+            what = (f"{image.dtype} array of shape {image.shape}" if isinstance(image, np.ndarray)
+                    else type(image).__name__)
+            raise ValueError(f"the VO takes (H, W) uint8 grayscale or (H, W, 3) uint8 BGR images, got a {what}")
+        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
+        if self._shape is not None and gray.shape != self._shape:
+            raise ValueError(f"image of {gray.shape[1]}x{gray.shape[0]} px, but this sequence's frames are "
+                             f"{self._shape[1]}x{self._shape[0]} px (reset() starts a new sequence)")
+        self._shape = gray.shape
+        return gray
+
     def _step(self, image: NDArray[np.uint8]) -> FrameResult | None:
-        if image.ndim == 3:
-            image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
         corr = self.tracker.process(image)
         self.n_frames += 1
         if self.n_frames == 1:
@@ -329,8 +360,9 @@ class MonocularVO:
         poses : ground-truth T_wc indexed by dataset frame, or None.
         progress, scale : as in :meth:`run`.
         """
-        if self.scale_filter is not None and scale is not None:
+        if self.config.scale == "camera-height" and scale is not None:
             raise ValueError("a scale provider cannot be given when the VO measures the scale (camera-height)")
+        self.reset()
         if scale is None and self.scale_filter is None:
             scale = GroundTruthScale(poses) if poses is not None else ConstantScale()
         m = len(frames) - 1
