@@ -44,6 +44,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vodrnn.drnn import _store, drift
+from vodrnn.drnn.checks import input_array, require_fitted, training_arrays
 from vodrnn.drnn.lmbr import Progress
 from vodrnn.drnn.model import DRNN, IRLS_PASSES, KIND as MLP_KIND, block_folds
 from vodrnn.errors import InputError
@@ -123,6 +124,10 @@ class AffineCorrector:
                 "windows": list(self.windows), "window_weight": self.window_weight,
                 "context": list(self.context), "validate": self.validate}
 
+    def _columns(self) -> int:
+        """Columns X needs: the chosen ones and the rotation increment (context, shrink)."""
+        return max(max(self.input_columns) + 1, len(ROTATION_COLUMNS))
+
     def _design(self, X: ArrayLike, context: tuple[float, ...], groups: ArrayLike | None = None) -> FloatArray:
         X = np.asarray(X, dtype=np.float64)
         cols = [X[:, list(self.input_columns)]]
@@ -143,7 +148,7 @@ class AffineCorrector:
     def fit(self, X: ArrayLike, Y: ArrayLike, groups: ArrayLike | None = None,
             progress: Progress | None = None, folds: ArrayLike | None = None) -> "AffineCorrector":
         """Fit on X (M, D), targets Y (M, O); ``groups`` gap-free segments, ``folds`` training parts."""
-        X, Y = np.asarray(X, dtype=np.float64), np.asarray(Y, dtype=np.float64)
+        X, Y = training_arrays(X, Y, f"{self.name}.fit", self._columns())
         g = np.zeros(len(X), dtype=np.int64) if groups is None else np.asarray(groups)
         configs = [(self.window_weight if self.windows else 0.0, self.context)]
         self.shrink_ = 1.0
@@ -160,7 +165,7 @@ class AffineCorrector:
                     return self._design(X[test], ctx, g[test]) @ coef
                 preds = drift.loso_predictions(fit_predict, f)
                 shrink, table = drift.validate_shrink(X[:, :3], Y, f, preds)
-                score = table["score"][drift.SHRINKS.index(shrink)]
+                score = table["score"][drift.SHRINKS.index(shrink)] if table else 0.0  # one fold: none
                 self.fit_info_.setdefault("validation", []).append(
                     {"window_weight": ww, "context": list(ctx), "shrink": shrink, "score": score,
                      "fold_reductions": table})
@@ -178,11 +183,14 @@ class AffineCorrector:
 
     def predict(self, X: ArrayLike) -> FloatArray:
         """Corrected increments (M, O) [rad]; rows are one stream in time order (for the context)."""
-        X = np.asarray(X, dtype=np.float64)
+        require_fitted(self, "coef_")
+        X = input_array(X, f"{self.name}.predict", self._columns())
         y = self._design(X, self.context_) @ self.coef_
         return X[:, :3] + self.shrink_ * (y - X[:, :3]) if self.shrink_ != 1.0 else y
 
     def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the fitted map to one ``.npz`` file (JSON header, no pickle), atomically."""
+        require_fitted(self, "coef_")
         header = {"kind": AFFINE_KIND, "params": self.get_params(), "n_out": int(self.coef_.shape[1]),
                   "fit_info": self.fit_info_}
         _store.save_model(path, header, {"coef": self.coef_})
@@ -216,11 +224,21 @@ CORRECTORS: dict[str, Callable[..., Corrector]] = {
     "drnn3_drift": lambda **kw: DRNN(input_columns=ROTATION_COLUMNS, robust=True, validate=True,
                                      windows=DRIFT_WINDOWS, **kw),
     "drnn_drift": lambda **kw: DRNN(normalisation="robust", windows=(10, 50), **kw),
-    "affine": lambda name, **kw: AffineCorrector(name=name),
-    "affine_robust": lambda name, **kw: AffineCorrector(name=name, loss="cauchy"),
-    "affine_drift": lambda name, **kw: AffineCorrector(name=name, loss="cauchy", windows=DRIFT_WINDOWS,
-                                                       context=CONTEXT_TAUS, validate=True),
+    "affine": lambda name, **kw: _affine(kw, name=name),
+    "affine_robust": lambda name, **kw: _affine(kw, name=name, loss="cauchy"),
+    "affine_drift": lambda name, **kw: _affine(kw, name=name, loss="cauchy", windows=DRIFT_WINDOWS,
+                                               context=CONTEXT_TAUS, validate=True),
 }
+
+
+def _affine(training: dict[str, Any], **params: Any) -> "AffineCorrector":
+    """An affine corrector; the networks' training options (:data:`TRAINING_PARAMS`) do not apply to
+    it and are accepted for a uniform call, any other option is a mistake."""
+    unknown = sorted(set(training) - set(TRAINING_PARAMS))
+    if unknown:
+        raise TypeError(f"{params['name']}: unknown option(s) {', '.join(unknown)}; it takes "
+                        f"{', '.join(TRAINING_PARAMS)} (and ignores them: no network)")
+    return AffineCorrector(**params)
 
 
 def make_corrector(name: str, **options: Any) -> Corrector:

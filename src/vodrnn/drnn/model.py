@@ -33,6 +33,7 @@ import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
 from vodrnn.drnn import _store
+from vodrnn.drnn.checks import input_array, require_fitted, training_arrays
 from vodrnn.drnn.gram import kron_gram
 from vodrnn.drnn.lmbr import HISTORY_KEYS, LMBRResult, Progress, lmbr
 from vodrnn.errors import InputError
@@ -367,6 +368,12 @@ class DRNN:
         """Whether the network reads any column beyond the rotation increment (X[:, :3])."""
         return self.input_columns is None or any(c > 2 for c in self.input_columns)
 
+    def _columns(self, n_in: int | None) -> int:
+        """Columns X needs: the network's ``n_in`` inputs (all of X, or up to the last chosen
+        column) and the rotation increment where the validated shrink reads it."""
+        chosen = (n_in or 1) if self.input_columns is None else max(self.input_columns) + 1
+        return max(chosen, 3 if self.validate else 1)
+
     def _select(self, X: ArrayLike) -> FloatArray:
         X = np.asarray(X, dtype=np.float64)
         return X if self.input_columns is None else X[:, list(self.input_columns)]
@@ -382,10 +389,8 @@ class DRNN:
         """
         from vodrnn.drnn import drift  # drift builds on window_matrix of this module
 
-        X, Y = np.asarray(X, dtype=np.float64), np.asarray(Y, dtype=np.float64)
+        X, Y = training_arrays(X, Y, f"{self.name}.fit", self._columns(None))
         Xs = self._select(X)
-        if len(Xs) != len(Y) or not (np.all(np.isfinite(Xs)) and np.all(np.isfinite(Y))):
-            raise ValueError("DRNN.fit needs finite X and Y with the same number of rows")
         labels = np.zeros(len(Y), dtype=np.int64) if groups is None else np.asarray(groups)
         self.shrink_, validation = 1.0, None
         offset, total = 0, self.epochs  # progress runs over the validation folds' epochs, then the fit's
@@ -439,8 +444,10 @@ class DRNN:
                           "samples": n_samples, "windows": n_windows}
 
     def predict(self, X: ArrayLike) -> FloatArray:
-        """Corrected increments (M, O) [rad] for inputs X (M, D)."""
-        X = np.asarray(X, dtype=np.float64)
+        """Corrected increments (M, O) [rad] for inputs X (M, D) (D as in training)."""
+        require_fitted(self, "weights_")
+        X = input_array(X, f"{self.name}.predict", self._columns(self.network_.n_in),
+                        exact=self.input_columns is None)
         Xn = self.x_scaler_.forward(self._select(X))
         y = self.y_scaler_.inverse(self.network_.forward(self.weights_, Xn))
         return y if self.shrink_ == 1.0 else X[:, :3] + self.shrink_ * (y - X[:, :3])
@@ -486,6 +493,7 @@ class DRNN:
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write the trained model to one ``.npz`` file (JSON header, no pickle), atomically."""
+        require_fitted(self, "weights_")
         header, arrays = self.to_arrays()
         _store.save_model(path, {"kind": KIND, **header}, arrays)
 

@@ -1,0 +1,60 @@
+"""Every corrector checks the arrays given to fit and predict, with one message for each mistake."""
+
+import numpy as np
+import pytest
+
+from vodrnn.drnn.checks import NotFittedError
+from vodrnn.drnn.correctors import CORRECTORS, make_corrector
+
+
+@pytest.fixture(scope="module")
+def rows():
+    rng = np.random.default_rng(0)
+    X = np.hstack([rng.normal(0, 1e-2, (120, 3)), rng.normal(0, 1, (120, 8))])  # increments, moments
+    return X, 1.01 * X[:, :3] + rng.normal(0, 1e-4, (120, 3))
+
+
+@pytest.mark.parametrize("name", ["drnn", "drnn3", "affine", "affine_drift"])
+def test_bad_training_arrays_are_one_clear_error(name, rows):
+    X, Y = rows
+    model = make_corrector(name, epochs=2)
+    cases = [((X[:, 0], Y), "X must be 2-D"),
+             ((X, Y[:-1]), "X has 120 rows but Y 119"),
+             ((X[:1], Y[:1]), "needs at least 2 training rows")]
+    if name != "drnn":  # the paper's network reads every column it is given; these need the increment
+        cases.append(((X[:, :2], Y), "X needs at least 3 columns"))
+    bad = X.copy()
+    bad[7, 4 if name == "drnn" else 1] = np.nan
+    cases.append(((bad, Y), "X has a non-finite value in row 7"))
+    for (x, y), message in cases:
+        with pytest.raises(ValueError, match=f"{name}.fit: {message}"):
+            model.fit(x, y)
+
+
+@pytest.mark.parametrize("name", sorted(CORRECTORS))
+def test_predict_before_fit_and_one_frame_as_1d(name, rows):
+    X, Y = rows
+    model = make_corrector(name, epochs=2)
+    with pytest.raises(NotFittedError, match=f"{name} is not fitted"):
+        model.predict(X)
+    with pytest.raises(NotFittedError):
+        model.save("never.npz")
+    model.fit(X, Y)
+    with pytest.raises(ValueError, match=r"X must be 2-D .* one frame is X\[None, :\]"):
+        model.predict(X[0])  # was: a (11, 3) answer from broadcasting, without a word
+    assert model.predict(X[:1]).shape == (1, 3)
+
+
+def test_a_network_on_all_columns_takes_exactly_its_columns(rows):
+    X, Y = rows
+    model = make_corrector("drnn", epochs=2).fit(X, Y)
+    with pytest.raises(ValueError, match=r"drnn.predict: X needs 11 columns \(as in training\), got 3"):
+        model.predict(X[:, :3])
+    with pytest.raises(ValueError, match="got 12"):
+        model.predict(np.hstack([X, X[:, :1]]))
+
+
+def test_a_misspelt_option_of_an_affine_corrector_is_an_error():
+    with pytest.raises(TypeError, match="affine: unknown option"):
+        make_corrector("affine", epoch=5)
+    make_corrector("affine", epochs=5, seed=1)  # the networks' training options are accepted (and unused)
