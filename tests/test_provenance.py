@@ -36,15 +36,16 @@ def test_any_change_of_the_code_changes_the_fingerprints(tmp_path):
     assert _in_copy(tmp_path)[:2] == [digest, key]
 
 
-def test_a_checkout_names_its_commit():
+def test_a_checkout_names_its_commit_and_an_installed_copy_none():
     root = Path(vodrnn.__file__).parent
     try:
-        head = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True,
-                              text=True, check=True).stdout.strip()
         subprocess.run(["git", "-C", str(root), "ls-files", "--error-unmatch", "__init__.py"],
                        capture_output=True, check=True)
-    except (OSError, subprocess.CalledProcessError):
-        pytest.skip("vodrnn is not imported from a git checkout here")
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):  # installed (pip install .), not a checkout
+        assert git_commit() is None and "commit" not in describe()
+        return
     commit = git_commit()
     assert commit is not None and commit.removesuffix("+changes") == head
     assert f"commit {commit})" in describe()
