@@ -81,8 +81,9 @@ def test_demo_end_to_end_and_resume(tmp_path, capsys):
     assert set(results["test_parts"]) == {"07", "10"}
     part = results["test_parts"]["10"]
     assert part["frames"] == 30 and set(part) >= {"vo", "drnn", "affine"}
-    for name in ("vo", "drnn", "affine"):
-        assert part[name]["rmse_rot_deg"] >= 0
+    assert 0 < part["vo"]["rmse_rot_deg"] < 1 and 0 < part["vo"]["rmse_trans_m"] < 2  # 30 good frames
+    for name in ("drnn", "affine"):  # trained on a handful of frames: any figure, but a real one
+        assert 0 < part[name]["rmse_rot_deg"] < 180 and np.isfinite(part[name]["rmse_trans_m"])
     assert results["training"]["drnn"]["samples"] > 15
     assert (out / "figures" / "07_trajectory.png").is_file()
     assert "synthetic, along KITTI 10 frames 500-529" in (out / "report.md").read_text()  # what each part is

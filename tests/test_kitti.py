@@ -52,10 +52,14 @@ def test_garbage_lines_give_input_error_naming_the_line(tmp_path, line):
     good = " ".join(["1", "0", "0", "0", "0", "1", "0", "0", "0", "0", "1", "0"])
     path.write_text(good + "\n" + line + "\n")
     try:
-        kitti.read_pose_file(path)
+        read = kitti.read_pose_file(path)
     except InputError as exc:
         assert f"{path}:2:" in str(exc)
-    # some garbage is a valid line (or blank); then reading succeeds, which is fine
+        return
+    # some garbage is a valid line (or blank, or a comment): then it must read as one
+    fields = line.split()
+    assert len(read.poses) == 1 + (len(fields) in (12, 13))
+    assert np.all(np.isfinite(read.poses))
 
 
 @pytest.mark.parametrize("line, message", [

@@ -21,8 +21,6 @@ from vodrnn.datasets.synthetic.world import (BUILDING_CLEARANCE, CELL_REACH, CEN
                                              World, mesh_from_quads)
 from vodrnn.errors import InputError
 
-SHARED = Path(__file__).parents[2] / "shared"
-
 #: A small camera for fast rendering tests (not a KITTI size: the projection holds for any K).
 SMALL_CAL = Calibration.from_intrinsics(310.0, 308.0, 201.3, 62.7)
 SMALL_SIZE = (400, 128)
@@ -40,14 +38,14 @@ def test_shipped_trajectories_match_kitti() -> None:
         assert T.shape[1:] == (4, 4) and len(T) > 200
         np.testing.assert_allclose(np.linalg.det(T[:, :3, :3]), 1.0, atol=1e-9)
         np.testing.assert_allclose(T[0], np.eye(4), atol=1e-5)
-    gt = SHARED / "kitti" / "poses" / "07.txt"
-    if not gt.exists():
-        pytest.skip(f"{gt} absent")
-    ref = np.loadtxt(gt)
-    T = load_kitti_trajectory("07")
-    np.testing.assert_allclose(T[:, :3, :].reshape(-1, 12), ref, atol=1e-4)
     with pytest.raises(InputError, match="known: 00-10"):
         load_kitti_trajectory("11")
+
+
+def test_shipped_trajectory_is_the_kitti_text_file(kitti_poses_dir: Path) -> None:
+    ref = np.loadtxt(kitti_poses_dir / "07.txt")
+    T = load_kitti_trajectory("07")
+    np.testing.assert_allclose(T[:, :3, :].reshape(-1, 12), ref, atol=1e-4)
 
 
 def test_road_lies_camera_height_below_the_camera() -> None:

@@ -1,6 +1,5 @@
 """Monocular scale from the camera height: the road fit, the speed filter, the option, the log."""
 
-import json
 import shutil
 
 import numpy as np
@@ -8,6 +7,7 @@ import pytest
 
 from vodrnn.cli import main
 from vodrnn.datasets.kitti import Sequence
+from vodrnn.errors import InputError
 from vodrnn.geometry import relative_poses, rotvec_to_matrix
 from vodrnn.run.layout import RunFolder
 from vodrnn.vo.config import VOConfig
@@ -115,13 +115,19 @@ def test_toml_scale_and_bad_value_names_the_file(tmp_path):
     path.write_text('[vo]\nscale = "camera-height"\ncamera_height = 1.5\n')
     assert VOConfig.from_toml(path) == VOConfig(scale="camera-height", camera_height=1.5)
     path.write_text('[vo]\nscale = "sonar"\n')
-    with pytest.raises(Exception, match=str(path)):
+    with pytest.raises(InputError, match=str(path)):
         VOConfig.from_toml(path)
 
 
 @pytest.fixture(scope="module")
 def seq(real_snippet):
     return Sequence(real_snippet, "06")
+
+
+@pytest.fixture(scope="module")
+def any_seq(kitti_snippet):
+    """06 from the real snippet, or its synthetic stand-in where ../shared is absent."""
+    return Sequence(kitti_snippet, "06")
 
 
 def test_real_snippet_without_ground_truth(seq):
@@ -153,7 +159,8 @@ def test_frames_without_road_keep_the_speed_and_say_so(seq):
     assert source[-1] == ScaleSource.ROAD
 
 
-def test_gt_scale_logs_source_and_old_logs_still_load(seq, tmp_path):
+def test_gt_scale_logs_source_and_old_logs_still_load(any_seq, tmp_path):
+    seq = any_seq
     log = MonocularVO(seq.calibration).run(seq, frames=range(0, 4))
     assert np.all(log.scale_source == ScaleSource.GROUND_TRUTH) and np.all(log.scale_confidence == 1)
     log.save(tmp_path / "new.npz")
@@ -168,11 +175,11 @@ def test_gt_scale_logs_source_and_old_logs_still_load(seq, tmp_path):
                                                                           scale=ConstantScale())
 
 
-def test_cli_scale_option(real_snippet, tmp_path, capsys):
+def test_cli_scale_option(kitti_snippet, tmp_path, capsys):
     root = tmp_path / "kitti"
     dst = root / "sequences" / "06"
     (dst / "image_0").mkdir(parents=True)
-    src = real_snippet / "sequences" / "06"
+    src = kitti_snippet / "sequences" / "06"
     shutil.copy(src / "calib.txt", dst / "calib.txt")
     for i in range(8):
         shutil.copy(src / "image_0" / f"{i:06d}.png", dst / "image_0" / f"{i:06d}.png")
@@ -182,8 +189,8 @@ def test_cli_scale_option(real_snippet, tmp_path, capsys):
                  "--out", str(out), "--workers", "1"]) == 0
     log = VOLog.load(RunFolder(out).log("06"))
     assert log.header["scale"] == "camera_height" and log.header["camera_height_m"] == 1.7
-    assert json.dumps(log.header["config"])  # the option is part of the cache key
-    assert log.header["config"]["scale"] == "camera-height"
+    assert log.header["config"]["scale"] == "camera-height"  # the options are part of the cache key
+    assert log.header["config"]["camera_height"] == 1.7
     assert main(["vo", "--dataset", str(root), "--seq", "06", "--scale", "sonar", "--out", str(out)]) == 2
     assert "--scale" in capsys.readouterr().err
 

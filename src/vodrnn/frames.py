@@ -62,7 +62,3 @@ class FrameRange:
             raise InputError(f"{where}: frames {self} ask for frames outside the {n_frames} there are "
                              f"(frames 0:{n_frames}); at least {minimum} needed")
         return range(self.start, stop)
-
-    def to_list(self) -> list[int | None]:
-        """``[A, B]`` (B may be None) for JSON headers."""
-        return [self.start, self.stop]

@@ -304,9 +304,7 @@ def correct_folder(est_dir: PathLike, corrector: Corrector, out_dir: PathLike, g
         start = None
         if gt_dir is not None:
             gt_poses = read_poses(Path(gt_dir) / f"{name}.txt")
-            if len(gt_poses) <= trajectory.frames[-1]:
-                raise InputError(f"ground truth of {name}: does not cover frames {trajectory.frames[0]}.."
-                                 f"{trajectory.frames[-1]} of {trajectory.path}")
+            trajectory.check_within(len(gt_poses), Path(gt_dir) / f"{name}.txt")
             start = gt_poses[trajectory.frames[0]]
         corrected = correct_trajectory(poses, corrector, start)[trajectory.frames - trajectory.frames[0]]
         work.append((name, trajectory.frames, corrected))

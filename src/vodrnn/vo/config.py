@@ -8,6 +8,7 @@ import tomllib
 from dataclasses import dataclass
 from typing import Any
 
+from vodrnn.datasets import CAMERA_HEIGHT_M
 from vodrnn.errors import InputError
 from vodrnn.tables import from_table, to_table
 
@@ -15,8 +16,8 @@ from vodrnn.tables import from_table, to_table
 DETECTORS = ("klt", "orb", "sift", "akaze")
 #: Scale sources: ground truth (the paper protocol) or the camera height over the road.
 SCALES = ("gt", "camera-height")
-#: KITTI camera 0's height above the road [m].
-KITTI_CAMERA_HEIGHT = 1.65
+#: KITTI camera 0's height above the road [m]: the default of the camera-height scale.
+KITTI_CAMERA_HEIGHT = CAMERA_HEIGHT_M
 
 
 @dataclass(frozen=True)

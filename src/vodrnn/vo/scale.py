@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from vodrnn.datasets import CAMERA_HEIGHT_M
 from vodrnn.geometry import relative_poses, rotvec_to_matrix
 from vodrnn.vo.ground import DOWN, MAX_TILT_DEG, fit_road, road_homography
 from vodrnn.vo.road import RoadTracker
@@ -159,7 +160,7 @@ class CameraHeightScale:
 
     name = "camera_height"
 
-    def __init__(self, K: NDArray[np.float64], height: float = 1.65, accel_sd: float = 0.02) -> None:
+    def __init__(self, K: NDArray[np.float64], height: float = CAMERA_HEIGHT_M, accel_sd: float = 0.02) -> None:
         if not height > 0:
             raise ValueError(f"camera height {height} must be > 0 m")
         self.K = np.asarray(K, dtype=np.float64)

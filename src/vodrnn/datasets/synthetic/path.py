@@ -15,8 +15,10 @@ from numpy.typing import NDArray
 from scipy.ndimage import gaussian_filter1d
 from scipy.spatial import cKDTree
 
-#: Height of KITTI's camera 0 above the road [m].
-CAMERA_HEIGHT = 1.65
+from vodrnn.datasets import CAMERA_HEIGHT_M
+
+#: Height of the synthetic camera above the road [m]: KITTI's camera 0.
+CAMERA_HEIGHT = CAMERA_HEIGHT_M
 #: Station spacing along the path [m].
 STATION_SPACING = 1.0
 #: Straight extension of the path before the first and after the last frame [m].
