@@ -114,4 +114,7 @@ def test_demo_end_to_end_and_resume(tmp_path, capsys):
     for name, part in results["test_parts"].items():
         for method in ("vo", "affine"):
             for key, value in part[method].items():
-                assert kept_parts[name][method][key] == pytest.approx(value, rel=1e-5, abs=1e-9, nan_ok=True), key
+                if value is None:  # no value (NaN, e.g. t_rel of a part under 100 m): null in JSON
+                    assert kept_parts[name][method][key] is None, key
+                else:
+                    assert kept_parts[name][method][key] == pytest.approx(value, rel=1e-5, abs=1e-9), key

@@ -130,10 +130,12 @@ class AffineCorrector:
 
     def _design(self, X: ArrayLike, context: tuple[float, ...], groups: ArrayLike | None = None) -> FloatArray:
         X = np.asarray(X, dtype=np.float64)
-        cols = [X[:, list(self.input_columns)]]
-        if context:
-            cols.append(drift.ewma_context(X[:, list(ROTATION_COLUMNS)], context, groups))
-        return np.hstack(cols + [np.ones((len(X), 1))])
+        return self._rows(X, drift.ewma_context(X[:, list(ROTATION_COLUMNS)], context, groups))
+
+    def _rows(self, X: FloatArray, C: ArrayLike) -> FloatArray:
+        """Design rows ``[x_sel, c, 1]`` of inputs X (M, D) and their context C (M, 3 len(context))."""
+        return np.hstack([X[:, list(self.input_columns)], np.asarray(C, dtype=np.float64).reshape(len(X), -1),
+                          np.ones((len(X), 1))])
 
     def _solve(self, F: FloatArray, Y: FloatArray, groups: NDArray[np.int64], window_weight: float) -> FloatArray:
         """Coefficients of the (reweighted) drift objective."""
@@ -185,7 +187,17 @@ class AffineCorrector:
         """Corrected increments (M, O) [rad]; rows are one stream in time order (for the context)."""
         require_fitted(self, "coef_")
         X = input_array(X, f"{self.name}.predict", self._columns())
-        y = self._design(X, self.context_) @ self.coef_
+        return self._predict(X, drift.ewma_context(X[:, list(ROTATION_COLUMNS)], self.context_))
+
+    def predict_with_context(self, X: ArrayLike, C: ArrayLike) -> FloatArray:
+        """:meth:`predict` of rows X (M, D) whose causal context C (M, 3 len(``context_``)) is given,
+        e.g. by an online corrector that carries it from frame to frame
+        (:class:`~vodrnn.drnn.online.OnlineCorrector`)."""
+        require_fitted(self, "coef_")
+        return self._predict(input_array(X, f"{self.name}.predict", self._columns()), C)
+
+    def _predict(self, X: FloatArray, C: ArrayLike) -> FloatArray:
+        y = self._rows(X, C) @ self.coef_
         return X[:, :3] + self.shrink_ * (y - X[:, :3]) if self.shrink_ != 1.0 else y
 
     def save(self, path: str | os.PathLike[str]) -> None:

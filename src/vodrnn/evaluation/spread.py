@@ -23,8 +23,8 @@ PathLike = str | os.PathLike[str]
 
 
 def _mean_sd(values: list[float]) -> dict[str, float]:
-    """Mean and sample standard deviation (n - 1; 0 for a single value)."""
-    arr = np.asarray(values, dtype=np.float64)
+    """Mean and sample standard deviation (n - 1; 0 for a single value); None (JSON null) is NaN."""
+    arr = np.asarray([np.nan if v is None else v for v in values], dtype=np.float64)
     return {"mean": float(arr.mean()), "sd": float(arr.std(ddof=1)) if arr.size > 1 else 0.0, "n": int(arr.size)}
 
 
