@@ -77,3 +77,27 @@ def test_umeyama_recovers_similarity(seed, with_scale):
 def test_rebase_starts_at_identity():
     T = random_trajectory(4, seed=3)
     assert np.allclose(g.rebase(T)[0], np.eye(4), atol=1e-12)
+
+
+def test_check_poses_names_the_first_bad_pose():
+    from vodrnn.evaluation.metrics import evaluate
+    from vodrnn.geometry import check_poses
+
+    T = np.tile(np.eye(4), (5, 1, 1))
+    T[:, 2, 3] = np.arange(5)
+    np.testing.assert_array_equal(check_poses(T), T)
+    for k, change, message in [(3, lambda P: P.__setitem__((3, 0, 3), np.nan), "pose 3 has a non-finite value"),
+                               (2, lambda P: P.__setitem__((2, slice(0, 3), slice(0, 3)), 1.1 * np.eye(3)),
+                                "pose 2 has a rotation block that is not a rotation"),
+                               (1, lambda P: P.__setitem__((1, 3, 0), 1.0), "pose 1 has a last row other than"),
+                               (4, lambda P: P.__setitem__((4, 0, 0), -1.0), r"det = -1")]:
+        bad = T.copy()
+        change(bad)
+        with pytest.raises(ValueError, match=message):
+            check_poses(bad, "est")
+    with pytest.raises(ValueError, match=r"expected \(N, 4, 4\) poses, got shape \(5, 3, 4\)"):
+        check_poses(T[:, :3])
+    nan = T.copy()
+    nan[3, 1, 3] = np.nan
+    with pytest.raises(ValueError, match="est_poses: pose 3 has a non-finite value"):
+        evaluate(T, nan)  # was: NaN ATE beside a finite t_rel

@@ -45,6 +45,32 @@ def rotation_angle(R: ArrayLike) -> FloatArray:
     return np.arccos(np.clip(c, -1.0, 1.0))
 
 
+#: Tolerance on the entries of R^T R - I of a pose's rotation block (KITTI files hold about 1e-6).
+ROTATION_TOLERANCE = 1e-3
+
+
+def check_poses(T: ArrayLike, what: str = "poses") -> FloatArray:
+    """``T`` as (N, 4, 4) float64 poses, or ValueError naming ``what`` and the first bad pose.
+
+    Checked: the shape, finite entries, rotation blocks with ``|R^T R - I| <``
+    :data:`ROTATION_TOLERANCE` and ``det R > 0``, and the last row (0, 0, 0, 1).
+    """
+    T = np.asarray(T, dtype=np.float64)
+    if T.ndim != 3 or T.shape[1:] != (4, 4):
+        raise ValueError(f"{what}: expected (N, 4, 4) poses, got shape {T.shape}")
+    finite = np.all(np.isfinite(T), axis=(1, 2))
+    R = np.where(finite[:, None, None], T[:, :3, :3], np.eye(3))
+    err = np.max(np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)), axis=(1, 2))
+    bad = ~finite | (err > ROTATION_TOLERANCE) | (np.linalg.det(R) <= 0) | np.any(T[:, 3] != [0, 0, 0, 1], axis=1)
+    if np.any(bad):
+        k = int(np.flatnonzero(bad)[0])
+        why = ("a non-finite value" if not finite[k] else "a last row other than (0, 0, 0, 1)"
+               if np.any(T[k, 3] != [0, 0, 0, 1]) else f"a rotation block that is not a rotation "
+               f"(|R^T R - I| = {err[k]:.2g}, det = {np.linalg.det(R[k]):.3f})")
+        raise ValueError(f"{what}: pose {k} has {why}")
+    return T
+
+
 def make_pose(R: ArrayLike, t: ArrayLike) -> FloatArray:
     """Stack rotations (..., 3, 3) and translations (..., 3) into poses (..., 4, 4)."""
     R = np.asarray(R, dtype=np.float64)

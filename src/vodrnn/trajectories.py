@@ -5,13 +5,14 @@ Formats read by :func:`read_trajectory` (one pose a line, blank lines and ``#`` 
 * KITTI, 12 numbers: the row-major 3x4 ``T_wc``; line i (counting poses) is frame i;
 * KITTI, 13 numbers: a leading frame index (increasing integers), then the 3x4;
 * TUM, 8 numbers: ``timestamp tx ty tz qx qy qz qw`` (as ORB-SLAM and evo write it,
-  quaternion scalar last).  Each pose is given the KITTI frame whose ``times.txt``
+  quaternion scalar last; a file written scalar first reads as unit quaternions too, but as
+  other rotations: nothing in the file tells them apart).  Each pose is given the KITTI frame whose ``times.txt``
   timestamp is nearest, if it is within ``tolerance`` seconds (default
   :data:`TUM_TOLERANCE_S`, a fifth of KITTI's 0.1 s frame spacing); a pose with no
   frame that close, or two poses on one frame, is an :class:`InputError`.
 
 Every pose is checked: finite numbers, a rotation block with ``|R^T R - I| <``
-:data:`~vodrnn.datasets.kitti.ROTATION_TOLERANCE` and ``det R > 0`` (KITTI files are read by
+:data:`~vodrnn.geometry.ROTATION_TOLERANCE` and ``det R > 0`` (KITTI files are read by
 :func:`~vodrnn.datasets.kitti.read_pose_file`), a unit quaternion (TUM).
 
 A trajectory may skip frames (13 columns or TUM: a keyframe trajectory such as ORB-SLAM's
@@ -42,13 +43,13 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation, Slerp
 
-from vodrnn.datasets.kitti import (ROTATION_TOLERANCE, _data_lines, _parse_floats, _pose_lines, read_poses,
+from vodrnn.datasets.kitti import (_data_lines, _parse_floats, _pose_lines, read_poses,
                                    read_times, write_poses)
 from vodrnn.drnn.correct import predict_runs
 from vodrnn.drnn.correctors import Corrector
 from vodrnn.drnn.inputs import TrainingSet, gt_increments, segment_labels, stack
 from vodrnn.errors import InputError, located
-from vodrnn.geometry import integrate, matrix_to_rotvec, relative_poses
+from vodrnn.geometry import ROTATION_TOLERANCE, check_poses, integrate, matrix_to_rotvec, relative_poses
 from vodrnn.splits import Part, Split
 
 PathLike = str | os.PathLike[str]
@@ -217,10 +218,11 @@ def correct_trajectory(poses: FloatArray, corrector: Corrector,
     (camera k); the rotation increments of frames where the VO updated are replaced by
     ``corrector.predict`` (one call per run of such frames, in time order, so a causal
     corrector sees each run as one stream), the others are kept.  ``start`` (4, 4) is
-    the first pose (default: the VO's).
+    the first pose (default: the VO's).  ``poses`` (N, 4, 4) are T_wc [m] of consecutive
+    frames (:meth:`Trajectory.covering` gives them for a trajectory that skips frames).
     """
     check_corrector(corrector, "correct_trajectory")
-    poses = np.asarray(poses, dtype=np.float64)
+    poses = check_poses(poses, "correct_trajectory: poses")
     rotvec, steps, ok = motion(poses)
     xi = predict_runs(corrector, rotvec, rotvec, ok)
     return integrate_steps(xi, steps, poses[0] if start is None else start)

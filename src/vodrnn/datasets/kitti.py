@@ -9,7 +9,7 @@ Layout (as in the KITTI odometry benchmark)::
 
 Pose files have 12 numbers a line, or 13 with a leading frame index (then
 frames may be missing); blank lines and ``#`` comments are skipped.  Every rotation
-block is checked (``|R^T R - I| <`` :data:`ROTATION_TOLERANCE`, ``det R > 0``:
+block is checked (``|R^T R - I| <`` :data:`~vodrnn.geometry.ROTATION_TOLERANCE`, ``det R > 0``:
 published files round to 7-9 digits), and every parse error names the file and line.
 """
 
@@ -25,11 +25,10 @@ from numpy.typing import NDArray
 
 from vodrnn.errors import InputError, located
 from vodrnn.fileio import write_text_atomic
+from vodrnn.geometry import ROTATION_TOLERANCE
 
 PathLike = str | os.PathLike[str]
 
-#: Tolerance on the entries of R^T R - I for the 3x3 block of a pose line.
-ROTATION_TOLERANCE = 1e-3
 
 
 @dataclass(frozen=True)
@@ -49,18 +48,22 @@ class Calibration:
 
     @property
     def fx(self) -> float:
+        """Focal length along x [px]."""
         return float(self.K[0, 0])
 
     @property
     def fy(self) -> float:
+        """Focal length along y [px]."""
         return float(self.K[1, 1])
 
     @property
     def cx(self) -> float:
+        """Principal point x [px]."""
         return float(self.K[0, 2])
 
     @property
     def cy(self) -> float:
+        """Principal point y [px]."""
         return float(self.K[1, 2])
 
     @classmethod

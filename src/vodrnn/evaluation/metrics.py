@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vodrnn.evaluation.alignment import Alignment
-from vodrnn.geometry import matrix_to_rotvec, rotation_angle, umeyama
+from vodrnn.geometry import check_poses, matrix_to_rotvec, rotation_angle, umeyama
 
 FloatArray = NDArray[np.float64]
 
@@ -163,8 +163,9 @@ def evaluate(gt_poses: ArrayLike, est_poses: ArrayLike, est_frames: ArrayLike | 
         rpe_trans_m [m], rpe_rot_deg [deg], rmse_rot_deg [deg], rmse_trans_m [m],
         distance_m (GT path over the evaluated frames) and frames (count).
     """
-    gt_all = np.asarray(gt_poses, dtype=np.float64)
-    est = np.asarray(est_poses, dtype=np.float64)
+    gt_all, est = check_poses(gt_poses, "gt_poses"), check_poses(est_poses, "est_poses")
+    if est_frames is not None and not np.all(np.asarray(est_frames) == np.round(np.asarray(est_frames))):
+        raise ValueError("est_frames: frame indices must be whole numbers")
     frames = np.arange(len(est)) if est_frames is None else np.asarray(est_frames, dtype=np.int64)
     if len(frames) != len(est) or len(est) < 2:
         raise ValueError(f"need >= 2 estimated poses with one frame index each, got "
