@@ -92,6 +92,27 @@ def test_agrees_with_plain_devkit_statement(published_results, kitti_poses_dir):
     assert not mismatches, "\n".join(mismatches)
 
 
+def test_agrees_with_plain_devkit_statement_without_shared(shipped_poses_dir):
+    """The same check on the shipped ground truth and a drifting estimate that starts late and
+    skips frames (so that a clean clone checks the evaluator too)."""
+    from vodrnn.geometry import integrate, matrix_to_rotvec, relative_poses
+
+    gt = read_poses(shipped_poses_dir / "07.txt")
+    rel = relative_poses(gt)
+    steps = np.einsum("kji,kj->ki", rel[:, :3, :3], rel[:, :3, 3])
+    xi = matrix_to_rotvec(rel[:, :3, :3]) * 1.01 + [2e-4, -3e-4, 1e-4]
+    drifting = integrate(xi, steps, 1.02 * np.linalg.norm(steps, axis=1), gt[0])
+    frames = np.setdiff1d(np.arange(3, len(gt)), np.arange(200, 260))  # late start, a gap of 60 frames
+    mismatches = []
+    for alignment in [a.value for a in Alignment]:
+        ours = evaluate(gt, drifting[frames], frames, alignment).metrics
+        ref = oracle(gt, drifting[frames], frames, alignment)
+        mismatches += [f"alignment {alignment}: {key} = {float(ours[key])!r}, devkit {float(value)!r}"
+                       for key, value in ref.items() if ours[key] != pytest.approx(value, rel=1e-9)]
+    assert not mismatches, "\n".join(mismatches)
+    assert 1 < evaluate(gt, drifting[frames], frames).metrics["t_rel_percent"] < 50  # it does drift
+
+
 @pytest.mark.parametrize("folder", ["dfvo_example_0", "dfvo_example_1"])
 def test_published_dfvo_results_are_plausible(published_results, kitti_poses_dir, folder):
     """A learned mono VO with Sim(3) alignment: a few percent drift, a fraction of a degree per 100 m."""
