@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from vodrnn.drnn.correct import predict_runs
-from vodrnn.drnn.correctors import AffineCorrector, make_corrector
+from vodrnn.drnn.correctors import CORRECTORS, AffineCorrector, make_corrector
 from vodrnn.drnn.online import OnlineCorrector
 
 
@@ -22,15 +22,12 @@ def stream():
     return X, truth, ok
 
 
-@pytest.mark.parametrize("corrector", [
-    AffineCorrector(name="affine_context", context=(30.0,)),  # a causal context carried across frames
-    make_corrector("affine"),
-    make_corrector("drnn3", epochs=5),
-    make_corrector("drnn", epochs=5),
-], ids=["affine_context", "affine", "drnn3", "drnn"])
-def test_step_by_step_is_the_batch_correction(stream, corrector):
+@pytest.mark.parametrize("name", ["affine_context", *sorted(CORRECTORS)])
+def test_step_by_step_is_the_batch_correction(stream, name):
     X, truth, ok = stream
-    corrector.fit(X[ok], truth[ok])
+    corrector = (AffineCorrector(name=name, context=(30.0,)) if name == "affine_context"  # a causal context
+                 else make_corrector(name, epochs=5))
+    corrector.fit(X[ok], truth[ok], folds=np.repeat([0, 1], [200, len(X[ok]) - 200]))
     batch = predict_runs(corrector, X, X[:, :3], ok)
     online = OnlineCorrector(corrector)
     steps = np.array([online.step(x, bool(good)) for x, good in zip(X, ok)])
