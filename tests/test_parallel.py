@@ -33,18 +33,25 @@ def test_run_jobs_in_process():
 
 
 def square_or_fail_late(job, report):
-    if job < 0:
-        time.sleep(1.0)  # the other job is long done
+    value, handed_over = job
+    if value < 0:  # fail only once the other job's result has reached the caller (however busy the machine)
+        deadline = time.monotonic() + 60
+        while not Path(handed_over).exists() and time.monotonic() < deadline:
+            time.sleep(0.01)
         raise ValueError("job failed")
-    return job * job
+    return value * value
 
 
 @pytest.mark.parametrize("workers", [1, 2])
-def test_each_result_is_handed_over_as_it_arrives_even_when_a_later_job_fails(workers):
+def test_each_result_is_handed_over_as_it_arrives_even_when_a_later_job_fails(workers, tmp_path):
     kept = []
+    flag = tmp_path / "a_handed_over"
+
+    def keep(name, result):
+        kept.append((name, result))
+        flag.touch()
     with pytest.raises(ValueError, match="job failed"):
-        run_jobs(square_or_fail_late, {"a": 3, "b": -1}, workers=workers,
-                 finished=lambda name, result: kept.append((name, result)))
+        run_jobs(square_or_fail_late, {"a": (3, str(flag)), "b": (-1, str(flag))}, workers=workers, finished=keep)
     assert kept == [("a", 9)]  # the stages write it to disk here, so a stopped run resumes
 
 
