@@ -58,3 +58,21 @@ def test_a_misspelt_option_of_an_affine_corrector_is_an_error():
     with pytest.raises(TypeError, match="affine: unknown option"):
         make_corrector("affine", epoch=5)
     make_corrector("affine", epochs=5, seed=1)  # the networks' training options are accepted (and unused)
+
+
+@pytest.mark.parametrize("name", sorted(CORRECTORS))
+def test_parameters_follow_the_scikit_learn_protocol(name):
+    model = make_corrector(name)
+    params = model.get_params(deep=True)
+    clone = type(model)(**params)  # what sklearn.base.clone does
+    assert clone.get_params() == params
+    assert model.set_params(name="renamed") is model and model.get_params()["name"] == "renamed"
+    with pytest.raises(ValueError, match="has no parameter"):
+        model.set_params(no_such_option=1)
+
+
+def test_set_params_checks_values_as_init_does():
+    with pytest.raises(ValueError, match="activation must be one of"):
+        make_corrector("drnn").set_params(activation="relu")
+    with pytest.raises(ValueError, match="loss must be"):
+        make_corrector("affine").set_params(loss="huber")

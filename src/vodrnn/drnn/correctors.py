@@ -45,6 +45,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from vodrnn.drnn import _store, drift
 from vodrnn.drnn.checks import input_array, require_fitted, training_arrays
+from vodrnn.drnn.estimator import HyperParameters
 from vodrnn.drnn.lmbr import Progress
 from vodrnn.drnn.model import DRNN, IRLS_PASSES, KIND as MLP_KIND, block_folds
 from vodrnn.errors import InputError
@@ -72,7 +73,9 @@ class Corrector(Protocol):
     def needs_moments(self) -> bool:
         """True when the corrector reads the feature-motion moments (X[:, 3:]), not only xi_vo."""
 
-    def get_params(self) -> dict[str, Any]: ...
+    def get_params(self, deep: bool = True) -> dict[str, Any]: ...
+
+    def set_params(self, **params: Any) -> "Corrector": ...
 
     def fit(self, X: ArrayLike, Y: ArrayLike, groups: ArrayLike | None = None,
             progress: Progress | None = None, folds: ArrayLike | None = None) -> "Corrector": ...
@@ -82,7 +85,7 @@ class Corrector(Protocol):
     def save(self, path: str | os.PathLike[str]) -> None: ...
 
 
-class AffineCorrector:
+class AffineCorrector(HyperParameters):
     """Affine correction ``y = [x_sel, context(x), 1] C`` of chosen input columns.
 
     ``loss="linear"`` is least squares; ``"cauchy"`` reweights the frames by the
@@ -118,8 +121,8 @@ class AffineCorrector:
     def needs_moments(self) -> bool:
         return any(c not in ROTATION_COLUMNS for c in self.input_columns)
 
-    def get_params(self) -> dict[str, Any]:
-        """Hyper-parameters as given to ``__init__`` (JSON-serialisable)."""
+    def get_params(self, deep: bool = True) -> dict[str, Any]:
+        """Hyper-parameters as given to ``__init__`` (JSON-serialisable; ``deep``: no nested estimators)."""
         return {"input_columns": list(self.input_columns), "name": self.name, "loss": self.loss,
                 "windows": list(self.windows), "window_weight": self.window_weight,
                 "context": list(self.context), "validate": self.validate}

@@ -34,6 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from vodrnn.drnn import _store
 from vodrnn.drnn.checks import input_array, require_fitted, training_arrays
+from vodrnn.drnn.estimator import HyperParameters
 from vodrnn.drnn.gram import kron_gram
 from vodrnn.drnn.lmbr import HISTORY_KEYS, LMBRResult, Progress, lmbr
 from vodrnn.errors import InputError
@@ -298,7 +299,7 @@ class _Objective:
         return self.net.normal_equations(w, self.Xn, self.Yn, self.S, layers)
 
 
-class DRNN:
+class DRNN(HyperParameters):
     """The drift-reducing network (scikit-learn style estimator).
 
     Parameters
@@ -354,8 +355,8 @@ class DRNN:
         self.validate = bool(validate)
         self.validation_epochs = int(validation_epochs)
 
-    def get_params(self) -> dict[str, Any]:
-        """Hyper-parameters as given to ``__init__`` (JSON-serialisable)."""
+    def get_params(self, deep: bool = True) -> dict[str, Any]:
+        """Hyper-parameters as given to ``__init__`` (JSON-serialisable; ``deep``: no nested estimators)."""
         return {"hidden": self.hidden, "activation": self.activation, "epochs": self.epochs,
                 "normalisation": self.normalisation, "windows": list(self.windows),
                 "window_weight": self.window_weight, "regularise": self.regularise,
