@@ -62,7 +62,8 @@ def test_cli_writes_logs_and_kitti_poses(small_root, tmp_path, capsys):
         assert np.allclose(poses[0], gt[1], atol=1e-8)
         assert np.allclose(poses, log.trajectory(), atol=1e-8)
         assert np.linalg.norm(poses[-1, :3, 3] - gt[4, :3, 3]) < 0.1
-    assert "vo: done 8/8 frames in" in capsys.readouterr().err  # (the rate only for items of 0.05 s or more)
+    err = capsys.readouterr().err  # one line over both sequences, its total known from the start
+    assert "vo: started, 8 frames" in err and "vo: done 8/8 frames in" in err
 
 
 def test_cli_detector_and_config_file(small_root, tmp_path):

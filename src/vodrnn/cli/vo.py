@@ -36,6 +36,7 @@ def run(args: argparse.Namespace) -> int:
     from vodrnn.errors import InputError
     from vodrnn.run.layout import RunFolder
     from vodrnn.run.sources import KittiSource
+    from vodrnn.frames import FrameRange
     from vodrnn.run.vo import run_vo
     from vodrnn.vo.config import VOConfig, detector_preset
 
@@ -52,14 +53,20 @@ def run(args: argparse.Namespace) -> int:
     source = KittiSource(args.dataset, args.seq, need_poses=config.scale == "gt")  # camera-height needs none
     folder = RunFolder(args.out)
     folder.check_writable()
-    frames_done: dict[str, tuple[int, int]] = {}
+    # one bar over every sequence: its total known from the start, not growing as sequences start
+    lengths = {seq: len((args.frames or FrameRange()).resolve(source.n_frames(seq),
+                                                                f"{source.description}, sequence {seq}"))
+               for seq in args.seq}
+    frames_done: dict[str, int] = {}
     with progress_bar("vo") as bar:
         def report(seq: str, done: int, total: int) -> None:
-            frames_done[seq] = (done, total)
-            bar(sum(d for d, _ in frames_done.values()), sum(t for _, t in frames_done.values()))
+            frames_done[seq] = done
+            bar(sum(frames_done.values()), sum(lengths.values()))
 
         run_vo(source, {seq: args.frames for seq in args.seq}, config, folder, args.workers, report,
                notice_printer("vo"), args.cluster)
+        if frames_done:  # the sequences whose logs were reused are done too
+            bar(sum(lengths.values()), sum(lengths.values()))
     for seq in args.seq:
         print(f"{seq}: {folder.log(seq)}  {folder.vo_poses(seq)}")
     return 0
