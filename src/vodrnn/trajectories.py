@@ -6,8 +6,8 @@ Formats read by :func:`read_trajectory` (one pose a line, blank lines and ``#`` 
 * KITTI, 13 numbers: a leading frame index (increasing integers), then the 3x4;
 * TUM, 8 numbers: ``timestamp tx ty tz qx qy qz qw`` (as ORB-SLAM and evo write it,
   quaternion scalar last; a file written scalar first reads as unit quaternions too, but as
-  other rotations: nothing in the file tells them apart).  Each pose is given the KITTI frame whose ``times.txt``
-  timestamp is nearest, if it is within ``tolerance`` seconds (default
+  other rotations: nothing in the file tells them apart).  Each pose is given the KITTI frame
+  whose ``times.txt`` timestamp is nearest, if it is within ``tolerance`` seconds (default
   :data:`TUM_TOLERANCE_S`, a fifth of KITTI's 0.1 s frame spacing); a pose with no
   frame that close, or two poses on one frame, is an :class:`InputError`.
 
