@@ -2,8 +2,9 @@
 
 Rows are frames, columns the inputs: X (M, D) with the VO's rotation increment [rad] in its
 first three columns (and the feature-motion moments after them), Y (M, 3) the ground-truth
-increments [rad] (a network of other outputs takes other columns).  A mistake here would otherwise surface as an IndexError deep inside, a
-LAPACK message printed on stdout, or, worst, a silently broadcast answer of the wrong shape.
+increments [rad] (a network of other outputs takes other columns).  A mistake here would
+otherwise surface as an IndexError deep inside, a LAPACK message printed on stdout, or, worst, a
+silently broadcast answer of the wrong shape.
 """
 
 from __future__ import annotations

@@ -398,7 +398,8 @@ class DRNN(HyperParameters):
         if self.validate:
             f = np.asarray(folds) if folds is not None else block_folds(len(Y))
             fold_epochs = min(self.validation_epochs, self.epochs)
-            n_folds = len(np.unique(f)) if len(np.unique(f)) > 1 else 0
+            n_folds = len(np.unique(f))
+            n_folds = n_folds if n_folds > 1 else 0  # one part: nothing held out (loso_predictions)
             total += n_folds * fold_epochs
             fold_model = DRNN(**{**self.get_params(), "validate": False, "epochs": fold_epochs})
             started = [0]

@@ -39,8 +39,12 @@ class OnlineCorrector:
         self.corrector = corrector
         # the only correctors with a causal context: affine maps fitted with one
         self._affine = corrector if isinstance(corrector, AffineCorrector) and corrector.context_ else None
-        self._taus: tuple[float, ...] = () if self._affine is None else tuple(self._affine.context_)
         self.reset()
+
+    @property
+    def _taus(self) -> tuple[float, ...]:
+        """Time constants [frames] of the carried context (none without one)."""
+        return () if self._affine is None else tuple(self._affine.context_)
 
     def reset(self) -> None:
         """Start a new sequence: the causal context forgets every frame seen."""

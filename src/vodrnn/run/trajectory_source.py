@@ -116,8 +116,9 @@ class TrajectorySource:
                 trajectory = read_sequence(self.est, seq, times_dir)
                 trajectory.check_within(len(gt_poses), self.gt / f"{seq}.txt")
                 self._poses[seq] = trajectory.covering(0, len(gt_poses))
-                if trajectory.interpolated(0, len(gt_poses)):
-                    filled[seq] = f"{seq}: {trajectory.interpolated(0, len(gt_poses))} of {len(gt_poses)}"
+                n_filled = trajectory.interpolated(0, len(gt_poses))
+                if n_filled:
+                    filled[seq] = f"{seq}: {n_filled} of {len(gt_poses)}"
             except InputError as exc:
                 problems.append(str(exc))
                 continue
