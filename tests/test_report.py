@@ -44,7 +44,8 @@ def report(tmp_path_factory, parts):
     tmp_path = tmp_path_factory.mktemp("report")
     notes = [f"Dataset {tmp_path / 'data'}."]
     results = write_report(tmp_path, parts, training={"good": {"epochs": 3}}, config=CONFIG, title="t",
-                           notes=notes, skipped={"drnn_moments": "needs feature moments"})
+                           notes=notes, skipped={"drnn_moments": "needs feature moments",
+                                                 "drnn_other": "needs feature moments"})
     return tmp_path, results
 
 
@@ -53,6 +54,16 @@ def test_increment_errors_measure_the_gain(parts):
     err = increment_errors_deg(p.gt, p.trajectories["vo"])
     true = np.degrees(np.linalg.norm(matrix_to_rotvec(relative_poses(p.gt)[:, :3, :3]), axis=1))
     assert np.allclose(err, 0.03 * true, atol=1e-6)
+
+
+def test_orientation_errors_are_those_of_the_rotation_rmse(parts):
+    from vodrnn.evaluation.metrics import evaluate, orientation_errors
+
+    p = parts[0]
+    err = np.degrees(orientation_errors(p.gt, p.trajectories["bad"]))
+    assert err[0] == pytest.approx(0.0, abs=1e-9) and err[-1] > 1.0  # starts at the ground truth, drifts
+    rmse = evaluate(p.gt, p.trajectories["bad"]).metrics["rmse_rot_deg"]
+    assert np.sqrt(np.mean(err ** 2)) == pytest.approx(rmse, rel=1e-12)
 
 
 def test_report_files_and_verdicts(report):
@@ -66,7 +77,7 @@ def test_report_files_and_verdicts(report):
     assert p07["good"]["rmse_rot_deg"] < p07["vo"]["rmse_rot_deg"] < p07["bad"]["rmse_rot_deg"]
     assert data["summary"]["good"]["parts_rot_improved"] == 2
     assert data["summary"]["bad"]["mean_rot_reduction_percent"] < 0
-    assert data["skipped"] == {"drnn_moments": "needs feature moments"}
+    assert data["skipped"] == {"drnn_moments": "needs feature moments", "drnn_other": "needs feature moments"}
     md, html = (folder / "report.md").read_text(), (folder / "index.html").read_text()
     for name in ("07_trajectory.png", "10_errors.png", "07_trajectory_all.png"):
         assert (folder / "figures" / name).stat().st_size > 1000
@@ -88,7 +99,7 @@ def test_report_says_what_each_part_and_corrector_is(report):
     assert "VO scale: camera height above the road" in md
     assert "networks trained for at most 300 epochs" in md and "vodrnn 0.1.0 (source 0123456789ab" in md
     assert "| **** |" not in md  # an empty cell of a mean row is not made bold
-    assert "Not run: drnn_moments: needs feature moments." in md
+    assert "Not run: drnn_moments, drnn_other (needs feature moments)." in md  # one reason said once
     table_good = md.split("## Table I: good")[1].split("## ")[0]
     assert table_good.count("| **mean** |") == 1
     assert "| 1.83 | 3.77 |" in table_good and "| 7.02 | 29.06 |" in table_good  # the paper's, 07 and 10

@@ -145,6 +145,16 @@ def segment_errors(gt_full: FloatArray, est_full: FloatArray, present: NDArray[n
                          r_err=rotation_angle(E[:, :3, :3]) / L)
 
 
+def orientation_errors(gt: FloatArray, est: FloatArray) -> FloatArray:
+    """Per-frame orientation error [rad] (N,) of poses est against gt (N, 4, 4): the angle of
+    ``R_gt^T R_est``, whose RMSE is the paper's rotation RMSE.
+
+    A well-conditioned angle (from the rotation vector): the trace formula loses ~0.02 deg to
+    the 7-digit rounding of KITTI rotations near zero error.
+    """
+    return np.linalg.norm(matrix_to_rotvec(np.swapaxes(gt[:, :3, :3], 1, 2) @ est[:, :3, :3]), axis=1)
+
+
 def evaluate(gt_poses: ArrayLike, est_poses: ArrayLike, est_frames: ArrayLike | None = None,
              alignment: Alignment | str = Alignment.NONE) -> Evaluation:
     """Evaluate an estimated trajectory against the ground truth of its sequence.
@@ -188,9 +198,7 @@ def evaluate(gt_poses: ArrayLike, est_poses: ArrayLike, est_frames: ArrayLike | 
     rel_est = np.linalg.inv(est_aligned[pair]) @ est_aligned[pair + 1]
     rel_err = np.linalg.inv(rel_gt) @ rel_est
 
-    # the paper's orientation error: well-conditioned angle (the trace formula loses
-    # ~0.02 deg to the 7-digit rounding of KITTI rotations near zero error)
-    rot_err = np.linalg.norm(matrix_to_rotvec(np.swapaxes(gt[:, :3, :3], 1, 2) @ est[:, :3, :3]), axis=1)
+    rot_err = orientation_errors(gt, est)
     metrics = {
         "t_rel_percent": 100.0 * float(np.mean(seg.t_err)) if len(seg.t_err) else float("nan"),
         "r_rel_deg_per_100m": float(np.degrees(np.mean(seg.r_err)) * 100.0) if len(seg.r_err) else float("nan"),

@@ -23,7 +23,7 @@ from scipy.ndimage import uniform_filter1d
 
 from vodrnn.errors import InputError
 from vodrnn.evaluation import pages
-from vodrnn.evaluation.metrics import evaluate
+from vodrnn.evaluation.metrics import evaluate, orientation_errors
 from vodrnn.evaluation.pages import Block, Cell, Figures, Heading, Paragraph, Table
 from vodrnn.fileio import write_json_atomic, write_text_atomic
 from vodrnn.geometry import matrix_to_rotvec, relative_poses
@@ -197,17 +197,20 @@ def _figures(folder: Path, part: PartResult, shown: list[str], colours: dict[str
     rel = {"trajectory": f"figures/{part.name}_trajectory.png", "errors": f"figures/{part.name}_errors.png"}
     plots.plot_trajectories(folder / rel["trajectory"], part.gt, selected, title=where, colours=colours)
     trans = {n: translation_errors_m(part.gt, T) for n, T in selected.items()}
+    rot = {n: np.degrees(orientation_errors(part.gt, T)) for n, T in selected.items()}
     inc = {n: increment_errors_deg(part.gt, T) for n, T in selected.items()}
     # 25-frame running means of the increments' errors: raw per-frame curves are unreadable
     panels = [plots.ErrorPanel(part.frames, {f"{n} (RMSE {np.sqrt(np.mean(e ** 2)):.2f} m)": e
                                              for n, e in trans.items()}, "position error [m]"),
+              plots.ErrorPanel(part.frames, {f"{n} (RMSE {np.sqrt(np.mean(e ** 2)):.2f} deg)": e
+                                             for n, e in rot.items()}, "orientation error [deg]"),
               plots.ErrorPanel(part.frames[1:], {f"{n} (mean {e.mean():.4f} deg)":
                                                  uniform_filter1d(e, 25, mode="nearest") for n, e in inc.items()},
                                "incremental orientation\nerror [deg], 25-frame mean", log=True)]
     plots.plot_errors_over_frames(folder / rel["errors"], panels, title=where,
                                   colours=[colours[n] for n in selected])
     images = [("trajectory (top view)", rel["trajectory"]),
-              ("position error and incremental orientation error", rel["errors"])]
+              ("position, orientation and incremental orientation errors", rel["errors"])]
     linked = []
     if len(part.trajectories) > len(selected):
         rel_all = f"figures/{part.name}_trajectory_all.png"
@@ -365,8 +368,11 @@ def _header(config: dict[str, Any], correctors: list[str], skipped: Mapping[str,
                                 + ". Every corrector changes the VO's rotation increments only; the "
                                   "translations are the VO's."))
     if skipped:
-        blocks.append(Paragraph("Not run: " + "; ".join(f"{c}: {reason}" for c, reason in skipped.items())
-                                + "."))
+        by_reason: dict[str, list[str]] = {}
+        for c, reason in skipped.items():
+            by_reason.setdefault(reason, []).append(c)
+        blocks.append(Paragraph("Not run: " + "; ".join(f"{', '.join(cs)} ({reason})"
+                                                        for reason, cs in by_reason.items()) + "."))
     return blocks
 
 
