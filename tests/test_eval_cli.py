@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from vodrnn.cli import main
@@ -81,4 +82,44 @@ def test_long_names_keep_the_columns_and_a_short_estimate_is_noted(tmp_path, shi
     out = capsys.readouterr().out.splitlines()
     header, row, mean = out[1], out[2], out[3]
     assert row.startswith("orb_slam2_04 ") and len(row) == len(header) == len(mean)
-    assert out[4] == "note: orb_slam2_04: the estimate has 100 of the 271 frames; its figures are of those"
+    assert out[4].startswith("warning: orb_slam2_04: the estimate stops at frame 99 of the 271 ground-truth frames")
+
+
+def test_json_and_plots_at_one_path_is_an_error_before_the_table(pair, tmp_path, capsys):
+    same = str(tmp_path / "out.json")
+    assert main(pair + ["--json", same, "--plots", same]) == 2
+    _one_line_error(capsys, "--plots", "is the --json file")
+
+
+def test_ground_truth_that_skips_frames_is_refused(tmp_path, shipped_poses_dir, capsys):
+    gt = read_poses(shipped_poses_dir / "04.txt")
+    write_poses(tmp_path / "gt.txt", gt[::5], frames=np.arange(0, len(gt), 5))  # frames 0, 5, 10, ...
+    write_poses(tmp_path / "est.txt", gt[:50])
+    assert main(["eval", "--gt", str(tmp_path / "gt.txt"), "--est", str(tmp_path / "est.txt")]) == 2
+    _one_line_error(capsys, "gt.txt: needs a pose for every frame from 0", "jump to 5 where frame 1")
+
+
+@pytest.mark.parametrize("align", ["scale", "scale_7dof", "7dof"])
+def test_an_estimate_that_does_not_move_cannot_be_scaled(tmp_path, shipped_poses_dir, capsys, align):
+    gt = read_poses(shipped_poses_dir / "04.txt")
+    write_poses(tmp_path / "gt.txt", gt)
+    write_poses(tmp_path / "est.txt", np.tile(np.eye(4), (100, 1, 1)))
+    args = ["eval", "--gt", str(tmp_path / "gt.txt"), "--est", str(tmp_path / "est.txt")]
+    assert main(args + ["--align", align]) == 2
+    _one_line_error(capsys, f"alignment {align}: the estimate does not move")
+    assert main(args + ["--align", "6dof"]) == 0  # a rotation and translation can still be fitted
+
+
+def test_pooled_row_and_notes_for_figures_a_sequence_lacks(tmp_path, shipped_poses_dir, capsys):
+    gt = read_poses(shipped_poses_dir / "04.txt")
+    for name, rows in (("04", slice(None)), ("05", slice(0, 40))):  # 05: 40 frames, under 100 m of path
+        write_poses(tmp_path / "gt" / f"{name}.txt", gt)
+        write_poses(tmp_path / "est" / f"{name}.txt", gt[rows])
+    assert main(["eval", "--gt", str(tmp_path / "gt"), "--est", str(tmp_path / "est")]) == 0
+    out = capsys.readouterr().out
+    lines = out.splitlines()
+    assert lines[4].startswith("mean") and lines[5].startswith("all segs")
+    assert lines[6].startswith("(mean: of the sequences' figures")
+    assert "warning: 05: the estimate stops at frame 39 of the 271 ground-truth frames" in out
+    assert "note: 05: no devkit segment" in out and "t_rel, r_rel undefined" in out
+    assert "note: the mean of t_rel, r_rel is over 1 of the 2 sequences (without 05)" in out

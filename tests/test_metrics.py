@@ -56,7 +56,8 @@ def oracle(gt_all, est_poses, est_frames, alignment):
             rpe_t.append(np.linalg.norm(E[:3, 3]))
             rpe_r.append(np.arccos(max(min(0.5 * (np.trace(E[:3, :3]) - 1), 1.0), -1.0)))
     return {"t_rel_percent": 100 * np.mean(t_errs), "r_rel_deg_per_100m": np.degrees(np.mean(r_errs)) * 100,
-            "ate_m": ate, "rpe_trans_m": np.mean(rpe_t), "rpe_rot_deg": np.degrees(np.mean(rpe_r))}
+            "ate_m": ate, "rpe_trans_m": np.mean(rpe_t), "rpe_rot_deg": np.degrees(np.mean(rpe_r)),
+            "segments": len(t_errs)}
 
 
 @pytest.mark.parametrize("folder, t_rel, r_rel, ate", [
@@ -88,7 +89,7 @@ def test_agrees_with_plain_devkit_statement(published_results, kitti_poses_dir):
         ref = oracle(gt, est.poses, est.frames, alignment)
         mismatches += [f"{folder}/{seq}.txt, alignment {alignment}: {key} = {float(ours[key])!r}, "
                        f"devkit {float(value)!r}" for key, value in ref.items()
-                       if ours[key] != pytest.approx(value, rel=1e-9)]
+                       if key in ours and ours[key] != pytest.approx(value, rel=1e-9)]
     assert not mismatches, "\n".join(mismatches)
 
 
@@ -108,7 +109,7 @@ def test_agrees_with_plain_devkit_statement_without_shared(shipped_poses_dir):
         ours = evaluate(gt, drifting[frames], frames, alignment).metrics
         ref = oracle(gt, drifting[frames], frames, alignment)
         mismatches += [f"alignment {alignment}: {key} = {float(ours[key])!r}, devkit {float(value)!r}"
-                       for key, value in ref.items() if ours[key] != pytest.approx(value, rel=1e-9)]
+                       for key, value in ref.items() if key in ours and ours[key] != pytest.approx(value, rel=1e-9)]
     assert not mismatches, "\n".join(mismatches)
     assert 1 < evaluate(gt, drifting[frames], frames).metrics["t_rel_percent"] < 50  # it does drift
 
@@ -149,3 +150,32 @@ def test_scale_alignment_removes_a_global_scale(shipped_poses_dir):
     assert evaluate(gt, est).metrics["ate_m"] > 10
     for alignment in ("scale", "scale_7dof", "7dof"):
         assert evaluate(gt, est, alignment=alignment).metrics["ate_m"] < 1e-6
+
+
+def test_all_segments_pool_the_sequences_as_the_devkit_does(tmp_path, shipped_poses_dir):
+    """The devkit's overall t_rel and r_rel weigh every segment alike: a long sequence counts more
+    than a short one, unlike the mean of the sequences' figures."""
+    from vodrnn.datasets.kitti import write_poses
+    from vodrnn.evaluation.files import evaluate_files
+    from vodrnn.geometry import integrate, matrix_to_rotvec, relative_poses
+
+    refs = {}
+    for seq, bias in (("04", 1e-3), ("07", 1e-5)):  # the short 04 drifts much more than the long 07
+        gt = read_poses(shipped_poses_dir / f"{seq}.txt")
+        rel = relative_poses(gt)
+        steps = np.einsum("kji,kj->ki", rel[:, :3, :3], rel[:, :3, 3])
+        est = integrate(matrix_to_rotvec(rel[:, :3, :3]) + [bias, 0, 0], steps,
+                        np.linalg.norm(steps, axis=1), gt[0])
+        write_poses(tmp_path / "gt" / f"{seq}.txt", gt)
+        write_poses(tmp_path / "est" / f"{seq}.txt", est)
+        refs[seq] = oracle(read_poses(tmp_path / "gt" / f"{seq}.txt"), read_poses(tmp_path / "est" / f"{seq}.txt"),
+                           np.arange(len(est)), "none")  # as written: 10 significant digits
+    table = evaluate_files(tmp_path / "gt", tmp_path / "est").to_dict()
+    n = np.array([r["segments"] for r in refs.values()])
+    for key in ("t_rel_percent", "r_rel_deg_per_100m"):
+        per_seq = np.array([r[key] for r in refs.values()])
+        pooled = float(np.sum(per_seq * n) / n.sum())
+        assert table["all_segments"][key] == pytest.approx(pooled, rel=1e-9)
+        assert table["mean"][key] == pytest.approx(per_seq.mean(), rel=1e-9)
+        assert abs(pooled - per_seq.mean()) > 0.05 * pooled  # the two differ here: the test can tell them apart
+    assert table["all_segments"]["segments"] == n.sum() == sum(s["segments"] for s in table["sequences"].values())

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from vodrnn.evaluation.alignment import Alignment
 
@@ -17,7 +18,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--est", required=True, help="estimated pose file or folder")
     p.add_argument("--seqs", nargs="+", metavar="NN", help="sequences to evaluate (folders)")
     p.add_argument("--align", default="none", choices=[a.value for a in Alignment],
-                   help="alignment of the estimate before the metrics (default: none)")
+                   help="alignment of the estimate before t_rel, r_rel, ATE and RPE (default: none): "
+                   "scale = one least-squares scale of the positions; scale_7dof = the scale of a Sim(3) "
+                   "fit alone; 6dof = SE(3) (Umeyama); 7dof = Sim(3). RMSE_rot and RMSE_t (the "
+                   "paper's) are never aligned")
     p.add_argument("--json", metavar="FILE", help="write the figures as JSON")
     p.add_argument("--plots", metavar="DIR", help="write trajectory and segment-error PNGs")
     p.set_defaults(func=run)
@@ -25,12 +29,15 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from vodrnn.evaluation.files import evaluate_files, format_table, write_json, write_plots
+    from vodrnn.errors import InputError
     from vodrnn.fileio import check_writable
 
     if args.json:  # before the work: a bad output path must not cost the table
         check_writable(args.json, label="--json")
     if args.plots:
         check_writable(args.plots, folder=True, label="--plots")
+        if args.json and Path(args.json).resolve() == Path(args.plots).resolve():
+            raise InputError(f"--plots {args.plots}: is the --json file; give the figures a folder of their own")
     result = evaluate_files(args.gt, args.est, args.seqs, args.align)
     print(format_table(result))
     if args.json:

@@ -223,8 +223,20 @@ def _pose_lines(path: PathLike, lines: list[tuple[int, str]]) -> PoseFile:
 
 
 def read_poses(path: PathLike) -> NDArray[np.float64]:
-    """Read a KITTI pose file and return its poses (N, 4, 4) T_wc."""
-    return read_pose_file(path).poses
+    """The poses (N, 4, 4) T_wc of frames 0..N-1 from a KITTI pose file (a ground truth, a pose
+    list to render along): pose k is frame k.
+
+    A 13-column file whose indices are not 0, 1, ..., N-1 (frames missing, or not starting at 0)
+    is an :class:`InputError`: its poses cannot stand for consecutive frames (an estimate that
+    skips frames is read by :func:`read_pose_file`).
+    """
+    pose_file = read_pose_file(path)
+    frames = pose_file.frames
+    if not np.array_equal(frames, np.arange(len(frames))):
+        gap = int(np.flatnonzero(frames != np.arange(len(frames)))[0])
+        raise InputError(f"{path}: needs a pose for every frame from 0, but its frame indices jump to "
+                         f"{int(frames[gap])} where frame {gap} was expected")
+    return pose_file.poses
 
 
 def format_poses(poses: NDArray[np.float64], frames: NDArray[np.int64] | None = None) -> str:

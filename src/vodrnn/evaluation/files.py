@@ -6,9 +6,11 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from vodrnn.datasets.kitti import read_pose_file, read_poses
 from vodrnn.errors import InputError
-from vodrnn.evaluation.metrics import Alignment, Evaluation, evaluate, mean_metrics
+from vodrnn.evaluation.metrics import Alignment, Evaluation, evaluate, mean_metrics, pooled_segments
 from vodrnn.fileio import write_json_atomic
 
 PathLike = str | os.PathLike[str]
@@ -24,9 +26,16 @@ class FileEvaluation:
     gt_frames: dict[str, int] = field(default_factory=dict)
 
     def to_dict(self) -> dict:
-        """``{"alignment": ..., "sequences": {"09": {metrics}}, "mean": {metrics}}``."""
-        per_seq = {name: ev.metrics for name, ev in self.sequences.items()}
-        return {"alignment": self.alignment.value, "sequences": per_seq, "mean": mean_metrics(per_seq)}
+        """``{"alignment": ..., "sequences": {"09": {metrics, "segments": n}}, "mean": {metrics},
+        "all_segments": {t_rel_percent, r_rel_deg_per_100m, segments}}``.
+
+        ``mean`` is the unweighted mean over the sequences of each figure (a sequence whose figure
+        is NaN left out; distance and frames summed); ``all_segments`` holds t_rel and r_rel over
+        the devkit segments of every sequence pooled, the KITTI devkit's overall figures.
+        """
+        per_seq = {name: {**ev.metrics, "segments": len(ev.segments.t_err)} for name, ev in self.sequences.items()}
+        return {"alignment": self.alignment.value, "sequences": per_seq, "mean": mean_metrics(per_seq),
+                "all_segments": pooled_segments([ev.segments for ev in self.sequences.values()])}
 
 
 def pair_files(gt: PathLike, est: PathLike, seqs: list[str] | None = None) -> dict[str, tuple[Path, Path]]:
@@ -61,7 +70,7 @@ def evaluate_files(gt: PathLike, est: PathLike, seqs: list[str] | None = None,
     alignment = Alignment(alignment)
     results, gt_frames = {}, {}
     for name, (g, e) in pair_files(gt, est, seqs).items():
-        gt_poses = read_poses(g)
+        gt_poses = read_poses(g)  # every frame: a ground truth that skips frames is refused
         est_file = read_pose_file(e)
         if est_file.frames[-1] >= len(gt_poses):
             raise InputError(f"{e}: frame {est_file.frames[-1]} is beyond the {len(gt_poses)} "
@@ -80,23 +89,59 @@ TABLE_COLUMNS = (("t_rel_percent", "t_rel [%]"), ("r_rel_deg_per_100m", "r_rel [
                  ("distance_m", "distance [m]"), ("frames", "frames"))
 
 
+#: Figures that the devkit segments give, and the relative-pose figures (NaN for want of pairs).
+SEGMENT_KEYS, RPE_KEYS = ("t_rel_percent", "r_rel_deg_per_100m"), ("rpe_trans_m", "rpe_rot_deg")
+
+
 def format_table(result: FileEvaluation) -> str:
-    """The figures per sequence and their mean as a plain-text table, units in the headings."""
+    """The figures per sequence, their mean and the devkit's pooled figures as a plain-text table
+    (units in the headings), then a note for every figure that is missing or partial."""
     table = result.to_dict()
     width = max(len(label) for _, label in TABLE_COLUMNS) + 1
-    first = max([6, *(len(name) + 1 for name in table["sequences"])])
+    several = len(table["sequences"]) > 1
+    rows = [*table["sequences"].items(), ("mean", table["mean"])]
+    if several:
+        rows.append(("all segs", table["all_segments"]))
+    first = max(len(name) + 1 for name, _ in rows)
     lines = [f"alignment: {result.alignment.value}",
              f"{'seq':<{first}}" + "".join(f"{label:>{width}}" for _, label in TABLE_COLUMNS)]
-    for name, metrics in [*table["sequences"].items(), ("mean", table["mean"])]:
-        cells = [f"{metrics[key]:>{width}.0f}" if key == "frames" else f"{metrics[key]:>{width}.4f}"
+    for name, metrics in rows:
+        cells = ["" if key not in metrics else f"{metrics[key]:.0f}" if key == "frames" else f"{metrics[key]:.4f}"
                  for key, _ in TABLE_COLUMNS]
-        lines.append(f"{name:<{first}}" + "".join(cells))
+        lines.append(f"{name:<{first}}" + "".join(f"{c:>{width}}" for c in cells))
+    if several:
+        lines.append("(mean: of the sequences' figures, distance and frames summed; all segs: t_rel and r_rel "
+                     f"over the {table['all_segments']['segments']} devkit segments of every sequence pooled, "
+                     "the KITTI devkit's overall figures)")
+    return "\n".join(lines + _notes(result, table))
+
+
+def _notes(result: FileEvaluation, table: dict) -> list[str]:
+    """Why a figure is NaN, what a mean leaves out, and estimates that cover part of their sequence."""
+    notes = []
     for name, ev in result.sequences.items():
+        m = ev.metrics
         n_gt = result.gt_frames.get(name)
-        if n_gt is not None and ev.metrics["frames"] < n_gt:
-            lines.append(f"note: {name}: the estimate has {ev.metrics['frames']:.0f} of the {n_gt} frames; "
-                         "its figures are of those")
-    return "\n".join(lines)
+        if n_gt is not None and m["frames"] < n_gt:
+            if np.array_equal(ev.frames, np.arange(len(ev.frames))):
+                notes.append(f"warning: {name}: the estimate stops at frame {len(ev.frames) - 1} of the {n_gt} "
+                             "ground-truth frames (a truncated file, or another sequence's ground truth?); its "
+                             "figures are of those frames")
+            else:
+                notes.append(f"note: {name}: the estimate has {m['frames']:.0f} of the {n_gt} frames; its figures "
+                             "are of those")
+        if not np.isfinite(m["t_rel_percent"]):
+            notes.append(f"note: {name}: no devkit segment (100-800 m of path from a frame 0, 10, 20, ... "
+                         f"to a frame, both with an estimate; path {m['distance_m']:.0f} m): t_rel, r_rel undefined")
+        if not np.isfinite(m["rpe_trans_m"]):
+            notes.append(f"note: {name}: no two consecutive frames with an estimate: RPE undefined")
+    if len(result.sequences) > 1:
+        for keys, what in ((SEGMENT_KEYS, "t_rel, r_rel"), (RPE_KEYS, "RPE_t, RPE_r")):
+            left_out = [n for n, m in table["sequences"].items() if not np.isfinite(m[keys[0]])]
+            if left_out and len(left_out) < len(table["sequences"]):
+                notes.append(f"note: the mean of {what} is over {len(table['sequences']) - len(left_out)} of the "
+                             f"{len(table['sequences'])} sequences (without {', '.join(left_out)})")
+    return notes
 
 
 def write_json(path: PathLike, result: FileEvaluation) -> None:

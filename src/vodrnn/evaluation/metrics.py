@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vodrnn.errors import InputError
 from vodrnn.evaluation.alignment import Alignment
 from vodrnn.geometry import check_poses, matrix_to_rotvec, rotation_angle, umeyama
 
@@ -100,6 +101,9 @@ def align(gt: FloatArray, est: FloatArray, alignment: Alignment | str) -> FloatA
     if alignment is Alignment.NONE:
         return est
     p_est, p_gt = est[:, :3, 3], gt[:, :3, 3]
+    if alignment is not Alignment.SE3 and not np.any(np.ptp(p_est, axis=0) > 0):
+        raise InputError(f"alignment {alignment.value}: the estimate does not move (all its positions are "
+                         "equal), so no scale can be fitted; use --align none or 6dof")
     if alignment is Alignment.SCALE:
         est[:, :3, 3] *= np.sum(p_est * p_gt) / np.sum(p_est**2)
         return est
@@ -211,6 +215,16 @@ def evaluate(gt_poses: ArrayLike, est_poses: ArrayLike, est_frames: ArrayLike | 
         "frames": float(len(frames)),
     }
     return Evaluation(metrics=metrics, frames=frames, gt=gt, est=est_aligned, segments=seg)
+
+
+def pooled_segments(segments: list[SegmentErrors]) -> dict[str, float]:
+    """The devkit's overall figures: t_rel [%] and r_rel [deg/100 m] over the segments of every
+    sequence pooled (``evaluate_odometry.cpp``'s total), and their count."""
+    t = np.concatenate([s.t_err for s in segments]) if segments else np.zeros(0)
+    r = np.concatenate([s.r_err for s in segments]) if segments else np.zeros(0)
+    return {"t_rel_percent": 100.0 * float(np.mean(t)) if len(t) else float("nan"),
+            "r_rel_deg_per_100m": 100.0 * float(np.degrees(np.mean(r))) if len(r) else float("nan"),
+            "segments": int(len(t))}
 
 
 def mean_metrics(per_sequence: dict[str, dict[str, float]]) -> dict[str, float]:
