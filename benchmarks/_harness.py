@@ -4,17 +4,23 @@ Usage in a script::
 
     from _harness import Bench
 
-    bench = Bench("eval_speed", __doc__)
-    bench.parser.add_argument("--frames", type=int, default=300)
-    args = bench.parse()
-    ...
-    bench.record("read", {"align": "none", "ms": 12.3})   # one row: printed and kept
-    bench.finish()                                         # writes --json FILE if given
+    def main() -> None:
+        bench = Bench("eval_speed", __doc__)
+        bench.parser.add_argument("--frames", type=positive_int, default=300)
+        args = bench.parse()
+        ...
+        bench.record("read", {"align": "none", "ms": 12.3})   # one row: printed and kept
+        bench.finish()                                         # writes --json FILE if given
+
+    if __name__ == "__main__":
+        run(main)   # bad input (an InputError): one line on stderr, exit status 2
 
 The JSON file holds ``{"benchmark", "args", "machine", "rows"}``; ``machine`` has the load
-average at the start and at the end of the run, the thread settings (BLAS pools as
-threadpoolctl sees them, OpenCV's thread count), versions and the git commit, so that two
-runs can be compared side by side and a figure measured on a busy machine is recognised.
+average at the start and at the end of the run, the thread settings (the library's defaults,
+:func:`vodrnn.threads.defaults`, which its kernels use; and the process-wide BLAS pools as
+threadpoolctl sees them and OpenCV's thread count at the end), versions and the git commit
+(with ``dirty`` when the tree has uncommitted changes), so that two runs can be compared side by
+side and a figure measured on a busy machine is recognised.
 It also has a probe of the host's speed at the start and at the end (:func:`host_probe`:
 one-core matrix products and memory copies, a fraction of a second each): on a shared
 virtual machine the host's speed can change with no load of our own, and two runs are
@@ -34,23 +40,63 @@ import time
 from pathlib import Path
 from typing import Any
 
+from collections.abc import Callable
+
+from vodrnn import threads
 from vodrnn.cli import interrupt_on_sigterm
+from vodrnn.errors import InputError
+from vodrnn.fileio import check_writable, write_json_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
+#: The project's shared data: ``repo/../shared`` (a worktree at work/wt/NAME finds it one level further up).
+SHARED = next((p / "shared" for p in (ROOT, *ROOT.parents[:2]) if (p / "shared").is_dir()), ROOT.parent / "shared")
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} is not >= 1")
+    return value
+
+
+def existing(path: Path, what: str) -> Path:
+    """``path`` if it exists, else an :class:`InputError` naming it and ``what`` it should hold."""
+    if not path.exists():
+        raise InputError(f"{path}: not found ({what})")
+    return path
+
+
+def run(main: Callable[[], None]) -> None:
+    """Run a benchmark's ``main``; bad input (an :class:`InputError`) ends it with one line, status 2."""
+    try:
+        main()
+    except InputError as exc:
+        print(f"{Path(sys.argv[0]).name}: error: {exc}", file=sys.stderr)
+        sys.exit(2)
 
 
 def _git_commit() -> str | None:
+    """The short commit of the checkout, with ``-dirty`` when it has uncommitted changes."""
     try:
         out = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
                              capture_output=True, text=True, timeout=5, check=True)
+        status = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"],
+                                capture_output=True, text=True, timeout=5, check=True)
     except (OSError, subprocess.SubprocessError):
         return None
-    return out.stdout.strip() or None
+    commit = out.stdout.strip()
+    return (commit + ("-dirty" if status.stdout.strip() else "")) or None
 
 
 def _threads() -> dict[str, Any]:
-    """BLAS/OpenMP pools (threadpoolctl) and OpenCV's thread count, where they are loaded."""
-    info: dict[str, Any] = {"env": {k: v for k, v in os.environ.items()
+    """The library's default thread counts, and the process-wide BLAS/OpenMP pools (threadpoolctl)
+    and OpenCV's thread count as they are at the end of the run (outside the library's kernels)."""
+    info: dict[str, Any] = {"vodrnn_defaults": threads.defaults(),
+                            "env": {k: v for k, v in os.environ.items()
                                     if k.endswith("_NUM_THREADS") or k.startswith("OPENBLAS_")}}
     try:
         from threadpoolctl import threadpool_info
@@ -73,7 +119,9 @@ def host_probe() -> dict[str, float]:
     out = np.empty_like(big)
     gemm = copy = np.inf
     with threadpool_limits(1):
-        a @ a
+        warm = time.perf_counter() + 0.2  # the first products of a process run slower (clock, caches)
+        while time.perf_counter() < warm:
+            a @ a
         for _ in range(5):
             t = time.perf_counter()
             a @ a
@@ -102,14 +150,20 @@ class Bench:
                                  help="also write the figures, load average and thread settings here")
         self.rows: list[dict[str, Any]] = []
         self.args: argparse.Namespace | None = None
-        self._load_start = os.getloadavg()
-        self._probe_start = host_probe()
-        self._t0 = time.time()
         interrupt_on_sigterm()
 
     def parse(self, argv: list[str] | None = None) -> argparse.Namespace:
-        """Parse the command line (the script's own options plus ``--json``)."""
+        """Parse the command line (the script's own options plus ``--json``, checked writable now),
+        then take the machine's state at the start (so that ``--help`` costs no probe)."""
         self.args = self.parser.parse_args(argv)
+        if self.args.json is not None:
+            try:
+                check_writable(self.args.json, label="--json")
+            except InputError as exc:
+                self.parser.error(str(exc))
+        self._load_start = os.getloadavg()
+        self._probe_start = host_probe()
+        self._t0 = time.time()
         return self.args
 
     def record(self, section: str, figures: dict[str, Any]) -> None:
@@ -141,6 +195,5 @@ class Bench:
               f"(start / end); commit {m['commit']}", flush=True)
         path = getattr(self.args, "json", None)
         if path is not None:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(json.dumps(doc, indent=2, default=str) + "\n", encoding="utf-8")
+            write_json_atomic(path, json.loads(json.dumps(doc, default=str)))  # NaN -> null
         return doc

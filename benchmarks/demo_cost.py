@@ -21,7 +21,7 @@ import resource
 import time
 
 import numpy as np
-from _harness import Bench
+from _harness import Bench, positive_int, run
 from threadpoolctl import threadpool_limits
 
 from vodrnn.datasets.kitti import kitti_camera
@@ -39,10 +39,13 @@ def _clock() -> tuple[float, float, float]:
 
 def main() -> None:
     bench = Bench("demo_cost", __doc__)
-    bench.parser.add_argument("--frames", type=int, default=60, help="frames to render and run the VO on")
-    bench.parser.add_argument("--epochs", type=int, default=None, help="training epochs (default: the demo's)")
-    bench.parser.add_argument("--samples", type=int, default=805, help="training rows")
+    bench.parser.add_argument("--frames", type=positive_int, default=60,
+                              help="frames to render and run the VO on (at least 2)")
+    bench.parser.add_argument("--epochs", type=positive_int, default=None, help="training epochs (default: the demo's)")
+    bench.parser.add_argument("--samples", type=positive_int, default=805, help="training rows")
     args = bench.parse()
+    if args.frames < 2:
+        bench.parser.error("--frames: at least 2 (the VO's first frame has no motion)")
     import cv2
 
     cv2.setNumThreads(1)  # one OpenCV and one BLAS thread, as in the demo's worker processes (vodrnn.parallel)
@@ -90,4 +93,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run(main)

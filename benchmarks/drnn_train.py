@@ -31,13 +31,14 @@ ground-truth pose of the test part's first frame), against the plain VO.
 
 from __future__ import annotations
 
+import argparse
 import resource
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from _harness import Bench
+from _harness import SHARED, Bench, positive_int, run
 
 from vodrnn import threads
 from vodrnn.datasets.kitti import read_poses
@@ -46,6 +47,7 @@ from vodrnn.drnn.correctors import make_corrector
 from vodrnn.drnn.gram import kron_gram, pair_products
 from vodrnn.drnn.inputs import gt_increments, stack, training_rows
 from vodrnn.drnn.model import DRNN, Network
+from vodrnn.errors import InputError
 from vodrnn.geometry import matrix_to_rotvec, relative_poses, rotation_angle
 from vodrnn.splits import PAPER_SPLIT
 from vodrnn.vo.log import FrameStatus, VOLog
@@ -200,30 +202,38 @@ def accuracy(poses_dir: Path, epochs: int, seed: int) -> dict[str, dict[str, flo
         results[name] = {"increment_rmse_deg": float(np.sqrt(np.mean(np.concatenate(inc_err) ** 2))),
                          "rotation_rmse_deg": float(np.mean(rot)),
                          **{f"rot_{p.sequence}": r for p, r in zip(PAPER_SPLIT.test, rot)},
-                         "train_s": time.perf_counter() - t0}
+                         "fit_and_test_s": time.perf_counter() - t0}
     return results
 
 
 def main() -> None:
     bench = Bench("drnn_train", __doc__)
     p = bench.parser
-    p.add_argument("--epochs", type=int, default=1500)
+    p.add_argument("--epochs", type=positive_int, default=1500)
     p.add_argument("--threads", default="default",
                    help="BLAS thread counts to time, e.g. default,1,2 (default: the library's choice)")
-    p.add_argument("--repeats", type=int, default=10, help="repetitions of each floor product (their mean is kept)")
-    p.add_argument("--accuracy-epochs", type=int, default=300)
+    p.add_argument("--repeats", type=positive_int, default=10, help="repetitions of each floor product (their mean is kept)")
+    p.add_argument("--accuracy-epochs", type=positive_int, default=300)
     p.add_argument("--seeds", default="0", help="noise realisations for the accuracy part")
     p.add_argument("--poses", type=Path,
-                   default=Path(__file__).resolve().parents[2] / "shared" / "kitti" / "poses",
-                   help="KITTI ground-truth folder (default: repo/../shared/kitti/poses)")
+                   default=SHARED / "kitti" / "poses",
+                   help="KITTI ground-truth folder of the accuracy part (default: repo/../shared/kitti/poses)")
     p.add_argument("--skip-speed", action="store_true")
     p.add_argument("--skip-accuracy", action="store_true")
     args = bench.parse()
+    try:
+        counts = [None if n == "default" else positive_int(n) for n in args.threads.split(",")]
+        seeds = [int(s) for s in args.seeds.split(",")]
+    except (ValueError, argparse.ArgumentTypeError) as exc:
+        p.error(f"--threads {args.threads} / --seeds {args.seeds}: {exc}")
+    if not args.skip_accuracy and not args.poses.is_dir():
+        raise InputError(f"{args.poses}: no KITTI ground-truth folder for the accuracy part "
+                         "(give --poses DIR or --skip-accuracy)")
     if not args.skip_speed:
         X, Y = training_data()
         library_default = threads.defaults()["blas"]
-        for n in args.threads.split(","):
-            threads.configure(blas=library_default if n == "default" else int(n))
+        for n in counts:
+            threads.configure(blas=library_default if n is None else n)
             model, fig = train(X, Y, args.epochs)
             with threads.blas_threads():
                 base = floor(model, X, args.repeats)
@@ -233,18 +243,15 @@ def main() -> None:
             bench.record(f"train 11-{HIDDEN}-3 {N_SAMPLES} samples blas={threads.defaults()['blas']}", fig)
         bench.record("inference 11-30-3", {"M_frames_s": inference_rate() / 1e6})
     if not args.skip_accuracy:
-        if not args.poses.is_dir():
-            print(f"accuracy: skipped, no KITTI ground truth at {args.poses}")
-        else:
-            for seed in (int(s) for s in args.seeds.split(",")):
-                res = accuracy(args.poses, args.accuracy_epochs, seed)
-                vo = res["vo"]
-                for name, r in res.items():
-                    bench.record(f"accuracy seed={seed} epochs={args.accuracy_epochs} {name}", {
-                        **r, "inc_vs_vo_percent": 100 * (r["increment_rmse_deg"] / vo["increment_rmse_deg"] - 1),
-                        "rot_vs_vo_percent": 100 * (r["rotation_rmse_deg"] / vo["rotation_rmse_deg"] - 1)})
+        for seed in seeds:
+            res = accuracy(args.poses, args.accuracy_epochs, seed)
+            vo = res["vo"]
+            for name, r in res.items():
+                bench.record(f"accuracy seed={seed} epochs={args.accuracy_epochs} {name}", {
+                    **r, "inc_vs_vo_percent": 100 * (r["increment_rmse_deg"] / vo["increment_rmse_deg"] - 1),
+                    "rot_vs_vo_percent": 100 * (r["rotation_rmse_deg"] / vo["rotation_rmse_deg"] - 1)})
     bench.finish()
 
 
 if __name__ == "__main__":
-    main()
+    run(main)

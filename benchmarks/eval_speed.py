@@ -10,13 +10,11 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from _harness import Bench
+from _harness import SHARED, Bench, run
 
 from vodrnn.datasets.kitti import read_pose_file, read_poses
 from vodrnn.evaluation.metrics import Alignment, evaluate
 
-SHARED = next((p / "shared" for p in Path(__file__).resolve().parents[1:4] if (p / "shared").is_dir()),
-              Path("../shared"))
 
 
 def main() -> None:
@@ -42,4 +40,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run(main)

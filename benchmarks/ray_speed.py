@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from _harness import Bench
+from _harness import Bench, positive_int, run
 
 from vodrnn.datasets.kitti import kitti_camera
 from vodrnn.datasets.synthetic import DEFAULT, load_kitti_trajectory, render_sequence, require_renderer
@@ -76,10 +76,10 @@ def same_files(a: Path, b: Path) -> bool:
 def main() -> None:
     bench = Bench("ray_speed", __doc__)
     bench.parser.add_argument("--seqs", nargs="+", default=["07", "05", "06", "04"])
-    bench.parser.add_argument("--frames", type=int, default=40)
-    bench.parser.add_argument("--epochs", type=int, default=100)
-    bench.parser.add_argument("--samples", type=int, default=3000)
-    bench.parser.add_argument("--workers", type=int, default=2)
+    bench.parser.add_argument("--frames", type=positive_int, default=40)
+    bench.parser.add_argument("--epochs", type=positive_int, default=100)
+    bench.parser.add_argument("--samples", type=positive_int, default=3000)
+    bench.parser.add_argument("--workers", type=positive_int, default=2)
     args = bench.parse()
     require_renderer()
     X, Y = samples(args.samples)
@@ -120,4 +120,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run(main)

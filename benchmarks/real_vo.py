@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _harness import ROOT, Bench
+from _harness import SHARED, Bench, positive_int, run
 
 from vodrnn.datasets.kitti import read_poses
 from vodrnn.drnn.correctors import CORRECTORS, make_corrector
@@ -34,7 +34,6 @@ from vodrnn.geometry import rebase
 from vodrnn.splits import PAPER_SPLIT
 from vodrnn.trajectories import correct_trajectory, integrate_steps, motion, read_sequence, training_set
 
-SHARED = ROOT.parent / "shared" if (ROOT.parent / "shared").is_dir() else ROOT.parents[1] / "shared"
 
 
 def part_metrics(gt: np.ndarray, poses: np.ndarray) -> tuple[float, float]:
@@ -46,9 +45,13 @@ def main() -> None:
     bench = Bench("real_vo", __doc__)
     bench.parser.add_argument("--est", type=Path, default=SHARED / "reference" / "real_vo" / "mono_klt_junqiwu02")
     bench.parser.add_argument("--gt", type=Path, default=SHARED / "kitti" / "poses")
-    bench.parser.add_argument("--correctors", default=",".join(CORRECTORS))
-    bench.parser.add_argument("--epochs", type=int, default=1500, help="LM-BR epochs of the networks")
+    bench.parser.add_argument("--correctors", default=",".join(CORRECTORS),
+                              help="comma-separated registry names (default: all)")
+    bench.parser.add_argument("--epochs", type=positive_int, default=1500, help="LM-BR epochs of the networks")
     args = bench.parse()
+    unknown = [n for n in args.correctors.split(",") if n not in CORRECTORS]
+    if unknown:
+        bench.parser.error(f"--correctors: unknown {', '.join(map(repr, unknown))}; choose from {', '.join(CORRECTORS)}")
     data = training_set(args.est, args.gt, PAPER_SPLIT)
     tests = []
     for part in PAPER_SPLIT.test:
@@ -96,4 +99,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run(main)

@@ -54,19 +54,18 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from _harness import Bench
+from _harness import SHARED, Bench, positive_int, run
 from numpy.typing import NDArray
 
 from vodrnn.datasets.kitti import Calibration, Sequence, kitti_camera
 from vodrnn.datasets.synthetic import load_kitti_trajectory, load_nuisances, render_sequence
+from vodrnn.errors import InputError
 from vodrnn.geometry import integrate, matrix_to_rotvec, relative_poses, rotation_angle, rotvec_to_matrix
 from vodrnn.run.sources import SyntheticSource
 from vodrnn.vo.log import VOLog
 from vodrnn.vo.pipeline import MonocularVO
 
-# repo/../shared (a worktree at work/wt/NAME finds it one level further up)
-SNIPPET = next((p / "shared" / "kitti" / "real_snippet" for p in Path(__file__).resolve().parents[1:4]
-                if (p / "shared" / "kitti" / "real_snippet").is_dir()), Path("../shared/kitti/real_snippet"))
+SNIPPET = SHARED / "kitti" / "real_snippet"
 #: In the real ground truth of 06 the first 12 relative rotations are identical (-0.039 deg yaw
 #: each: the pose at the start is interpolated, not measured), so the shared comparison starts at 12.
 DEFAULT_REAL = f"{SNIPPET}:06:12:51"
@@ -204,6 +203,10 @@ def log_errors(path: Path, nuisances, seed: int) -> list[tuple[float, int]]:
     """(error [deg], frame k) of every pair (k-1, k) of a VO log of a whole synthetic sequence."""
     log = VOLog.load(path)
     seq = path.stem
+    source = log.header.get("source")
+    stored = source.get("seed") if isinstance(source, dict) else None
+    if stored is not None and stored != seed:
+        raise InputError(f"{path}: a log of world seed {stored}, scored against seed {seed}: give --long-seed {stored}")
     gt = SyntheticSource({seq: range(len(load_kitti_trajectory(seq)))}, seed, nuisances).ground_truth(seq)
     rel = relative_poses(gt[log.frames])
     err = np.swapaxes(rel[:, :3, :3], 1, 2) @ rotvec_to_matrix(log.rotvec)
@@ -211,14 +214,26 @@ def log_errors(path: Path, nuisances, seed: int) -> list[tuple[float, int]]:
 
 
 def parse_stretch(text: str) -> tuple[str, range]:
-    seq, a, b = text.split(":")
-    return seq, range(int(a), int(b))
+    """``SEQ:A:B`` -> (SEQ, frames A..B-1)."""
+    try:
+        seq, a, b = text.split(":")
+        frames = range(int(a), int(b))
+    except ValueError:
+        raise InputError(f"{text!r}: expected SEQ:A:B with frame numbers A < B (e.g. 06:12:51)") from None
+    if len(frames) < 2:
+        raise InputError(f"{text!r}: frames {a}..{b} hold fewer than two frames")
+    return seq, frames
 
 
 def parse_real(text: str) -> tuple[Path, str, range]:
-    root, rest = text.rsplit(":", 3)[0], text.rsplit(":", 3)[1:]
-    seq, frames = parse_stretch(":".join(rest))
-    return Path(root), seq, frames
+    """``ROOT:SEQ:A:B`` -> (ROOT, SEQ, frames A..B-1), ROOT a KITTI-layout folder that exists."""
+    parts = text.rsplit(":", 3)
+    if len(parts) != 4:
+        raise InputError(f"{text!r}: expected ROOT:SEQ:A:B (a KITTI-layout folder, a sequence, frames A..B-1)")
+    seq, frames = parse_stretch(":".join(parts[1:]))
+    if not Path(parts[0]).is_dir():
+        raise InputError(f"{parts[0]}: not found (the real KITTI-layout folder of --real {text})")
+    return Path(parts[0]), seq, frames
 
 
 def worst_list(r: Run, n: int) -> str:
@@ -236,31 +251,33 @@ def main() -> None:
     p.add_argument("--long", nargs="*", default=[], metavar="SEQ:A:B", help="synthetic-only stretches")
     p.add_argument("--long-seed", type=int, default=0)
     p.add_argument("--progress", action="store_true", help="log the progress of long stretches to stderr")
-    p.add_argument("--worst", type=int, default=5, help="list the N worst frames of each synthetic run")
+    p.add_argument("--worst", type=positive_int, default=5, help="list the N worst frames of each synthetic run")
     p.add_argument("--logs", type=Path, help="score the VO logs NN.npz of whole synthetic sequences here")
     args = bench.parse()
     nz = load_nuisances(args.nuisances)
+    stretches = [parse_real(text) for text in args.real], [parse_stretch(text) for text in args.long]
+    logs = sorted(args.logs.glob("*.npz")) if args.logs and args.logs.is_dir() else []
+    if args.logs and not logs:
+        raise InputError(f"{args.logs}: no VO logs NN.npz here (--logs)")
     t0 = time.process_time()
-    for text in args.real:
-        root, seq_id, frames = parse_real(text)
+    for root, seq_id, frames in stretches[0]:
         real_fig = real(root, seq_id, frames).figures()
         bench.record(f"real {seq_id} {frames.start}:{frames.stop}", real_fig)
         for seed in args.seeds:
-            run = synthetic(seq_id, frames, nz, seed)
-            bench.record(f"synth {seq_id} {frames.start}:{frames.stop} seed {seed}", run.figures())
-            bench.record(f"compare {seq_id} {frames.start}:{frames.stop} seed {seed}", compare(real_fig, run.figures()))
-            print(f"  worst: {worst_list(run, args.worst)}", flush=True)
+            synth = synthetic(seq_id, frames, nz, seed)
+            bench.record(f"synth {seq_id} {frames.start}:{frames.stop} seed {seed}", synth.figures())
+            bench.record(f"compare {seq_id} {frames.start}:{frames.stop} seed {seed}", compare(real_fig, synth.figures()))
+            print(f"  worst: {worst_list(synth, args.worst)}", flush=True)
     errors: list[tuple[float, str]] = []  # (error [deg], "SEQ/frame") of every long-stretch pair
-    for text in args.long:
-        seq_id, frames = parse_stretch(text)
+    for seq_id, frames in stretches[1]:
         label = f"{seq_id} {frames.start}:{frames.stop}"
-        run = synthetic(seq_id, frames, nz, args.long_seed, progress_log(label) if args.progress else None)
-        fig = run.figures()
+        synth = synthetic(seq_id, frames, nz, args.long_seed, progress_log(label) if args.progress else None)
+        fig = synth.figures()
         bench.record(f"long {seq_id} {frames.start}:{frames.stop} seed {args.long_seed}",
-                     {**distribution(run), **{k: fig[k] for k in ("med", "p90", "max", *AXES)}})
-        print(f"  worst: {worst_list(run, args.worst)}", flush=True)
-        errors += [(float(e), f"{seq_id}/{k}") for e, k in zip(run.rot_err_deg, run.frames)]
-    for path in sorted(args.logs.glob("*.npz")) if args.logs else []:
+                     {**distribution(synth), **{k: fig[k] for k in ("med", "p90", "max", *AXES)}})
+        print(f"  worst: {worst_list(synth, args.worst)}", flush=True)
+        errors += [(float(e), f"{seq_id}/{k}") for e, k in zip(synth.rot_err_deg, synth.frames)]
+    for path in logs:
         errors += [(float(e), f"{path.stem}/{k}") for e, k in log_errors(path, nz, args.long_seed)]
     if len(args.long) > 1 or args.logs:
         e = np.array([x for x, _ in errors])
@@ -273,4 +290,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run(main)

@@ -31,7 +31,7 @@ import os
 from pathlib import Path
 
 import numpy as np
-from _harness import Bench
+from _harness import SHARED, Bench, positive_int, run
 
 from vodrnn.datasets.kitti import Sequence, kitti_camera
 from vodrnn.datasets.synthetic import load_kitti_trajectory, load_nuisances, render_sequence
@@ -44,8 +44,6 @@ from vodrnn.vo.log import VOLog
 from vodrnn.vo.pipeline import STAGES, MonocularVO
 from vodrnn.vo.scale import ScaleSource
 
-SHARED = next((p / "shared" for p in Path(__file__).resolve().parents[1:4] if (p / "shared").is_dir()),
-              Path("../shared"))
 MIN_STEP_M = 0.2
 
 
@@ -104,16 +102,24 @@ def main() -> None:
                    default=[str(SHARED / "kitti" / "real_snippet"), "06"])
     p.add_argument("--no-real", action="store_true")
     p.add_argument("--no-synthetic", action="store_true")
-    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--workers", type=positive_int, default=1)
     args = bench.parse()
+    frames = None
+    if args.frames:
+        try:
+            frames = tuple(int(x) for x in args.frames.split(":"))
+        except ValueError:
+            frames = ()
+        if len(frames) != 2 or not 0 <= frames[0] < frames[1] - 1:
+            p.error(f"--frames {args.frames}: expected A:B with 0 <= A < B - 1")
     vo = VOConfig(scale="camera-height", camera_height=args.height)
     rows = {}
     if not args.no_synthetic:
         jobs = {}
         for seq in args.seqs:
             n = len(load_kitti_trajectory(seq))
-            if args.frames:
-                a, b = (int(x) for x in args.frames.split(":"))
+            if frames:
+                a, b = frames
             else:
                 a, b = 0, int(round(args.length * n))
             jobs[seq] = (seq, a, min(b, n), args.seed, args.nuisance, vo.to_dict())
@@ -138,4 +144,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run(main)

@@ -23,7 +23,7 @@ import time
 import cv2
 import numpy as np
 
-from _harness import Bench
+from _harness import Bench, positive_int, run
 
 from vodrnn.datasets.kitti import kitti_camera
 from vodrnn.datasets.synthetic import DEFAULT, NONE, StreetRenderer, load_kitti_trajectory, write_sequence
@@ -108,7 +108,7 @@ def trackability(bench: Bench, nuisances, label: str) -> None:
 
 def main() -> None:
     bench = Bench("synth_speed", __doc__)
-    bench.parser.add_argument("--frames", type=int, default=300)
+    bench.parser.add_argument("--frames", type=positive_int, default=300)
     bench.parser.add_argument("--skip-tracking", action="store_true", help="leave out the ORB trackability rows")
     args = bench.parse()
     T = load_kitti_trajectory("00")
@@ -138,4 +138,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run(main)

@@ -30,7 +30,7 @@ import sys
 import time
 from pathlib import Path
 
-from _harness import Bench
+from _harness import Bench, positive_int, run
 from tqdm import tqdm
 
 from vodrnn.datasets.synthetic import load_kitti_trajectory, load_nuisances
@@ -38,7 +38,7 @@ from vodrnn.evaluation.report import format_table
 from vodrnn.evaluation.spread import format_aggregate, write_aggregate_report
 from vodrnn.experiment import ExperimentConfig, load_config, run_experiment, split_sequences
 from vodrnn.run.sources import SyntheticSource
-from vodrnn.vo.config import detector_preset
+from vodrnn.vo.config import DETECTORS, detector_preset
 
 
 def run_seed(seed: int, config: ExperimentConfig, out: Path, nuisance: str, length: float,
@@ -77,17 +77,17 @@ def main() -> None:
     ap.add_argument("--out", required=True, type=Path)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--config", default="paper")
-    ap.add_argument("--detector", help="replace the configuration's VO by this detector's preset")
+    ap.add_argument("--detector", choices=DETECTORS, help="replace the configuration's VO by this detector's preset")
     ap.add_argument("--nuisance", default="default")
-    ap.add_argument("--epochs", type=int, help="override the configuration's epochs")
+    ap.add_argument("--epochs", type=positive_int, help="override the configuration's epochs")
     ap.add_argument("--length", type=float, default=1.0, help="fraction of each trajectory to render")
-    ap.add_argument("--workers", type=int)
+    ap.add_argument("--workers", type=positive_int)
     ap.add_argument("--cluster", help="'ray' or 'ray=ADDRESS' (default: the local process pool)")
     args = bench.parse()
     config = load_config(args.config)
     if args.detector:
         config = dataclasses.replace(config, vo=detector_preset(args.detector))
-    if args.epochs:
+    if args.epochs is not None:
         config = dataclasses.replace(config, training=dataclasses.replace(config.training, epochs=args.epochs))
     per_seed = {}
     for seed in args.seeds:
@@ -112,4 +112,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run(main)

@@ -16,8 +16,9 @@ the same run.  Then, per configuration, the frame rate: the wall time of
 next image in a background thread), the CPU time of the process per frame (all
 threads; ``1000 / cpu_ms_frame`` is the rate one idle core would give, an estimate
 that a shared machine does not spoil), the stage columns (means per frame, wall),
-and accuracy (no alignment, ground-truth scale, both trajectories start at the
-ground-truth first pose) when the sequence has ground truth.  ``--threads`` sets
+and accuracy (no alignment, both trajectories start at the ground-truth first pose;
+the step lengths from the ground truth, or from the camera height in the
+``PRESET+camera-height`` rows) when the sequence has ground truth.  ``--threads`` sets
 the VO's OpenCV threads (default: the library's choice).  Then: matching of 2000
 SIFT descriptors (ours against OpenCV's brute-force cross-check), and the resident
 memory while streaming many frames (it must stay flat).
@@ -31,7 +32,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from _harness import Bench
+from _harness import SHARED, Bench, positive_int, run
 
 from vodrnn.datasets.kitti import Sequence
 from vodrnn.geometry import rotation_angle
@@ -39,9 +40,7 @@ from vodrnn.vo.config import PRESETS, VOConfig
 from vodrnn.vo.matching import mutual_nearest
 from vodrnn.vo.pipeline import STAGES, MonocularVO
 
-# repo/../shared (a worktree at work/wt/NAME finds it one level further up)
-SNIPPET = next((p / "shared" / "kitti" / "real_snippet" for p in Path(__file__).resolve().parents[1:4]
-                if (p / "shared" / "kitti" / "real_snippet").is_dir()), Path("../shared/kitti/real_snippet"))
+SNIPPET = SHARED / "kitti" / "real_snippet"
 
 
 def rss_mb() -> float:
@@ -127,10 +126,10 @@ def main() -> None:
     p = bench.parser
     p.add_argument("--dataset", default=str(SNIPPET))
     p.add_argument("--seq", default="06")
-    p.add_argument("--configs", nargs="+", default=list(PRESETS))
-    p.add_argument("--repeats", type=int, default=2, help="runs per configuration (best is shown)")
+    p.add_argument("--configs", nargs="+", default=list(PRESETS), choices=list(PRESETS))
+    p.add_argument("--repeats", type=positive_int, default=2, help="runs per configuration (best is shown)")
     p.add_argument("--threads", type=int, default=None, help="OpenCV threads of the VO (default: the library's)")
-    p.add_argument("--memory-frames", type=int, default=1000)
+    p.add_argument("--memory-frames", type=positive_int, default=1000)
     args = bench.parse()
     seq = Sequence(args.dataset, args.seq)
     print(f"{seq}: {seq.image_size[0]}x{seq.image_size[1]}, OpenCV {cv2.__version__}", flush=True)
@@ -143,4 +142,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run(main)

@@ -123,3 +123,14 @@ def test_pooled_row_and_notes_for_figures_a_sequence_lacks(tmp_path, shipped_pos
     assert "warning: 05: the estimate stops at frame 39 of the 271 ground-truth frames" in out
     assert "note: 05: no devkit segment" in out and "t_rel, r_rel undefined" in out
     assert "note: the mean of t_rel, r_rel is over 1 of the 2 sequences (without 05)" in out
+
+
+def test_two_files_take_one_label(tmp_path, shipped_poses_dir, capsys):
+    gt = read_poses(shipped_poses_dir / "04.txt")
+    write_poses(tmp_path / "gt.txt", gt)
+    write_poses(tmp_path / "est.txt", gt)
+    args = ["eval", "--gt", str(tmp_path / "gt.txt"), "--est", str(tmp_path / "est.txt"), "--seqs"]
+    assert main(args + ["04"]) == 0
+    assert capsys.readouterr().out.splitlines()[2].startswith("04 ")
+    assert main(args + ["04", "05"]) == 2
+    _one_line_error(capsys, "--seqs 04 05: two pose files are one sequence")

@@ -50,6 +50,9 @@ def pair_files(gt: PathLike, est: PathLike, seqs: list[str] | None = None) -> di
     if est.is_file() != gt.is_file():
         raise InputError(f"{gt} and {est}: give two pose files or two folders of NN.txt files")
     if est.is_file():
+        if seqs and len(seqs) > 1:
+            raise InputError(f"--seqs {' '.join(seqs)}: two pose files are one sequence; give one name "
+                             "(its label) or two folders")
         return {seqs[0] if seqs else est.stem: (gt, est)}
     names = seqs or sorted(p.stem for p in est.glob("*.txt") if p.stem.isdigit())  # not a README.txt
     if not names:
