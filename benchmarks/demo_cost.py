@@ -1,11 +1,13 @@
 """Where the time of ``vodrnn demo`` goes: CPU seconds of rendering, VO and training, and the 2-core floor.
 
-    python benchmarks/demo_cost.py [--frames 60] [--epochs 300] [--samples 805] [--json FILE]
+    python benchmarks/demo_cost.py [--frames 60] [--epochs 300] [--samples 807] [--json FILE]
 
 Streams ``--frames`` frames of the demo's first stretch from a renderer child process into
 the demo's VO, as a demo job does (``SyntheticVOJob``), and fits every corrector of the demo
-configuration for ``--epochs`` epochs on ``--samples`` random rows (LM-BR's cost per epoch
-depends on the number of rows, not on their values; the demo's training set has about 805),
+configuration for ``--epochs`` epochs on ``--samples`` VO-like rows in three training parts
+(LM-BR's cost per epoch depends on the number of rows, not on their values, but how many epochs
+it runs before it converges does: VO-like rows run all of them, as the demo's do; the demo's
+training set has about 807),
 with one OpenCV and one BLAS thread as in the demo's worker processes.  CPU time is measured
 beside wall time: ``process_time`` for this process (the VO), the reaped children's
 ``getrusage`` for the renderer (its start-up measured alone on one frame, and taken off), so
@@ -42,7 +44,7 @@ def main() -> None:
     bench.parser.add_argument("--frames", type=positive_int, default=60,
                               help="frames to render and run the VO on (at least 2)")
     bench.parser.add_argument("--epochs", type=positive_int, default=None, help="training epochs (default: the demo's)")
-    bench.parser.add_argument("--samples", type=positive_int, default=805, help="training rows")
+    bench.parser.add_argument("--samples", type=positive_int, default=807, help="training rows")
     args = bench.parse()
     if args.frames < 2:
         bench.parser.error("--frames: at least 2 (the VO's first frame has no motion)")
@@ -70,15 +72,21 @@ def main() -> None:
     bench.record("renderer start-up", {"wall_s": w1 - w0, "cpu_s": startup_cpu})
     bench.record("render (child process)", {"frames": n, "ms_per_frame_cpu": 1e3 * render_cpu})
     bench.record("vo (this process)", {"frames": n, "ms_per_frame_cpu": 1e3 * vo_cpu})
-    bench.record("stream render -> vo", {"frames": n, "ms_per_frame_wall": 1e3 * (w2 - w1) / n})
+    bench.record("stream render -> vo (wall, with the renderer start-up)",
+                 {"frames": n, "ms_per_frame_wall": 1e3 * (w2 - w1) / n})
+    # VO-like rows: the inputs' increments are the targets with a gain and noise (random targets
+    # would let LM-BR stop within a few dozen epochs, where the demo's data runs all of them),
+    # in three training parts as the demo's split has (the validated correctors' folds)
     rng = np.random.default_rng(0)
-    X, Y = rng.normal(size=(args.samples, 11)) * 0.01, rng.normal(size=(args.samples, 3)) * 0.01
+    Y = rng.normal(size=(args.samples, 3)) * 0.01
+    X = np.hstack([1.01 * Y + rng.normal(size=Y.shape) * 1e-3, rng.normal(size=(args.samples, 8))])
+    parts = np.arange(args.samples) * 3 // args.samples
     epochs = args.epochs or config.training.epochs
     train_cpu = 0.0
     for name in config.correctors:
         model = make_corrector(name, **{**config.training.to_dict(), "epochs": epochs})
         t0, p0, _ = _clock()
-        model.fit(X, Y)
+        model.fit(X, Y, groups=parts, folds=parts)
         t1, p1, _ = _clock()
         train_cpu += p1 - p0
         bench.record(f"train {name}", {"epochs_run": model.fit_info_.get("epochs"), "wall_s": t1 - t0,
