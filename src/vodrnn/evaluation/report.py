@@ -106,6 +106,10 @@ def part_metrics(part: PartResult) -> dict[str, Any]:
     ``{"vo": {PART_KEYS..., INCREMENT_KEY}, "<corrector>": {...}, "distance_m": length of
     the part [m], "frames": count, "first_frame"/"last_frame": dataset frame numbers,
     "source": ...}``.
+
+    The part is evaluated as a sequence of its own: its devkit segments (t_rel, r_rel) start at
+    its first frame and every 10 frames after it, where ``vodrnn eval`` of the same frames in a
+    13-column file starts them at the dataset's frames 0, 10, 20, ... (a few segments differ).
     """
     if not part.trajectories:
         raise ValueError(f"test part {part.name} has no trajectory")
