@@ -32,7 +32,8 @@ from vodrnn.drnn.correctors import CORRECTORS, make_corrector
 from vodrnn.evaluation.metrics import evaluate
 from vodrnn.geometry import rebase
 from vodrnn.splits import PAPER_SPLIT
-from vodrnn.trajectories import correct_trajectory, integrate_steps, motion, read_sequence, training_set
+from vodrnn.datasets.trajectory_files import read_sequence
+from vodrnn.trajectories import correct_trajectory, integrate_steps, motion, training_set
 
 
 

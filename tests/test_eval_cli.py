@@ -134,3 +134,29 @@ def test_two_files_take_one_label(tmp_path, shipped_poses_dir, capsys):
     assert capsys.readouterr().out.splitlines()[2].startswith("04 ")
     assert main(args + ["04", "05"]) == 2
     _one_line_error(capsys, "--seqs 04 05: two pose files are one sequence")
+
+
+def test_tum_estimates_are_dated_by_times_txt(tmp_path, shipped_poses_dir, capsys):
+    """A TUM trajectory (every 3rd frame, as a keyframe file) gives the figures of the same poses
+    in a 13-column file; without --times it is one clear line."""
+    from scipy.spatial.transform import Rotation
+
+    gt = read_poses(shipped_poses_dir / "04.txt")
+    write_poses(tmp_path / "gt" / "04.txt", gt)
+    stamps = 0.1037 * np.arange(len(gt))
+    (tmp_path / "root" / "sequences" / "04").mkdir(parents=True)
+    np.savetxt(tmp_path / "root" / "sequences" / "04" / "times.txt", stamps, fmt="%.6e")
+    keep = np.arange(0, len(gt), 3)
+    est = gt[keep].copy()
+    est[:, :3, 3] *= 1.03
+    q = Rotation.from_matrix(est[:, :3, :3]).as_quat()
+    (tmp_path / "tum").mkdir()
+    np.savetxt(tmp_path / "tum" / "04.tum", np.column_stack([stamps[keep], est[:, :3, 3], q]), fmt="%.9f")
+    write_poses(tmp_path / "kitti" / "04.txt", est, frames=keep)
+    outs = []
+    for folder, extra in (("tum", ["--times", str(tmp_path / "root")]), ("kitti", [])):
+        assert main(["eval", "--gt", str(tmp_path / "gt"), "--est", str(tmp_path / folder), *extra]) == 0
+        outs.append(capsys.readouterr().out.splitlines()[2])
+    assert outs[0] == outs[1] and outs[0].startswith("04 ")
+    assert main(["eval", "--gt", str(tmp_path / "gt"), "--est", str(tmp_path / "tum")]) == 2
+    _one_line_error(capsys, "04.tum: a TUM trajectory needs the sequence's times.txt", "--times ROOT")

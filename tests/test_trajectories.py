@@ -5,12 +5,12 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from vodrnn.datasets.kitti import format_poses, write_poses
+from vodrnn.datasets.trajectory_files import read_trajectory, sequence_names
 from vodrnn.drnn.correctors import AffineCorrector, make_corrector
 from vodrnn.errors import InputError
 from vodrnn.geometry import make_pose, rotvec_to_matrix
 from vodrnn.splits import Part, Split
-from vodrnn.trajectories import (correct_trajectory, integrate_steps, motion, read_trajectory,
-                                 sequence_names, training_set)
+from vodrnn.trajectories import correct_trajectory, integrate_steps, motion, training_set
 
 
 def _drive(n, rng, held=()):

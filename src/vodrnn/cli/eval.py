@@ -11,9 +11,9 @@ from vodrnn.evaluation.alignment import Alignment
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("eval", help="evaluate trajectories against ground truth (KITTI devkit metrics)",
                        description="Evaluate estimated trajectories against ground truth. GT and EST "
-                       "are two KITTI pose files, or two folders of NN.txt files (every file in EST "
+                       "are two pose files, or two folders of NN.txt files (every trajectory in EST "
                        "is evaluated unless --seqs is given). Estimates may use the 13-column "
-                       "indexed format with frames missing.")
+                       "indexed format with frames missing, or TUM (NN.tum, with --times).")
     p.add_argument("--gt", required=True, help="ground-truth pose file or folder")
     p.add_argument("--est", required=True, help="estimated pose file or folder")
     p.add_argument("--seqs", nargs="+", metavar="NN", help="sequences to evaluate (folders); with two files, the one name to label them")
@@ -22,6 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "scale = one least-squares scale of the positions; scale_7dof = the scale of a Sim(3) "
                    "fit alone; 6dof = SE(3) (Umeyama); 7dof = Sim(3). RMSE_rot and RMSE_t (the "
                    "paper's) are never aligned")
+    p.add_argument("--times", metavar="ROOT", help="KITTI root whose sequences/NN/times.txt date TUM estimates")
     p.add_argument("--json", metavar="FILE", help="write the figures as JSON")
     p.add_argument("--plots", metavar="DIR", help="write trajectory and segment-error PNGs")
     p.set_defaults(func=run)
@@ -38,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
         check_writable(args.plots, folder=True, label="--plots")
         if args.json and Path(args.json).resolve() == Path(args.plots).resolve():
             raise InputError(f"--plots {args.plots}: is the --json file; give the figures a folder of their own")
-    result = evaluate_files(args.gt, args.est, args.seqs, args.align)
+    result = evaluate_files(args.gt, args.est, args.seqs, args.align, args.times)
     print(format_table(result))
     if args.json:
         write_json(args.json, result)

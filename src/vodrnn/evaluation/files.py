@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vodrnn.datasets.kitti import read_pose_file, read_poses
+from vodrnn.datasets.kitti import read_poses
+from vodrnn.datasets.trajectory_files import read_trajectory, sequence_names
 from vodrnn.errors import InputError
 from vodrnn.evaluation.metrics import Alignment, Evaluation, evaluate, mean_metrics, pooled_segments
 from vodrnn.fileio import write_json_atomic
@@ -39,9 +40,11 @@ class FileEvaluation:
 
 
 def pair_files(gt: PathLike, est: PathLike, seqs: list[str] | None = None) -> dict[str, tuple[Path, Path]]:
-    """Match ground-truth and estimate files: two files, or two folders of ``NN.txt``.
+    """Match ground-truth and estimate files: two files, or two folders (GT ``NN.txt``; EST ``NN.txt``
+    or ``NN.tum``).
 
-    With folders, every ``NN.txt`` of ``est`` is evaluated unless ``seqs`` names a subset.
+    With folders, every trajectory of ``est`` is evaluated unless ``seqs`` names a subset; with two
+    files, ``seqs`` may give the one sequence's label (default: the estimate's file name).
     """
     gt, est = Path(gt), Path(est)
     for p in (gt, est):
@@ -54,27 +57,35 @@ def pair_files(gt: PathLike, est: PathLike, seqs: list[str] | None = None) -> di
             raise InputError(f"--seqs {' '.join(seqs)}: two pose files are one sequence; give one name "
                              "(its label) or two folders")
         return {seqs[0] if seqs else est.stem: (gt, est)}
-    names = seqs or sorted(p.stem for p in est.glob("*.txt") if p.stem.isdigit())  # not a README.txt
+    names = seqs or sequence_names(est)  # digit names only: not a README.txt
     if not names:
-        raise InputError(f"{est}: no NN.txt pose files")
+        raise InputError(f"{est}: no trajectories (NN.txt or NN.tum)")
     pairs = {}
     for name in names:
-        g, e = gt / f"{name}.txt", est / f"{name}.txt"
-        for p in (g, e):
-            if not p.is_file():
-                raise InputError(f"{p}: not found")
-        pairs[name] = (g, e)
+        g = gt / f"{name}.txt"
+        if not g.is_file():
+            raise InputError(f"{g}: not found")
+        found = [est / f"{name}{suffix}" for suffix in (".txt", ".tum") if (est / f"{name}{suffix}").is_file()]
+        if len(found) != 1:
+            raise InputError(f"{est / (name + '.txt')}: " + ("not found" if not found else
+                             f"{found[1].name} is there too; keep one trajectory of sequence {name}"))
+        pairs[name] = (g, found[0])
     return pairs
 
 
 def evaluate_files(gt: PathLike, est: PathLike, seqs: list[str] | None = None,
-                   alignment: Alignment | str = Alignment.NONE) -> FileEvaluation:
-    """Evaluate pose files (see :func:`pair_files`) against ground truth."""
+                   alignment: Alignment | str = Alignment.NONE, times: PathLike | None = None) -> FileEvaluation:
+    """Evaluate trajectory files (see :func:`pair_files`) against ground truth.
+
+    Estimates are read by :func:`~vodrnn.datasets.trajectory_files.read_trajectory` (KITTI 12 or
+    13 columns, or TUM); ``times`` is the KITTI root whose ``sequences/NN/times.txt`` dates TUM
+    files (NN: the sequence's name or label).  Only the frames an estimate has are evaluated.
+    """
     alignment = Alignment(alignment)
     results, gt_frames = {}, {}
     for name, (g, e) in pair_files(gt, est, seqs).items():
         gt_poses = read_poses(g)  # every frame: a ground truth that skips frames is refused
-        est_file = read_pose_file(e)
+        est_file = read_trajectory(e, None if times is None else Path(times) / "sequences" / name / "times.txt")
         if est_file.frames[-1] >= len(gt_poses):
             raise InputError(f"{e}: frame {est_file.frames[-1]} is beyond the {len(gt_poses)} "
                              f"ground-truth poses of {g}")

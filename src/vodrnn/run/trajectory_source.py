@@ -1,7 +1,7 @@
 """Trajectories of another VO as a source: the correctors trained and evaluated on any VO's output.
 
 :class:`TrajectorySource` reads, for every sequence, a trajectory written by some VO
-(KITTI 12/13 columns or TUM, :func:`vodrnn.trajectories.read_trajectory`) and the
+(KITTI 12/13 columns or TUM, :func:`vodrnn.datasets.trajectory_files.read_trajectory`) and the
 ground truth, checks them all when it is made (before any work), and turns each
 trajectory into a :class:`~vodrnn.vo.log.VOLog` in its "VO" job, so that the stages
 of :mod:`vodrnn.run` (training, correction, evaluation, report) run on it unchanged:
@@ -94,7 +94,7 @@ class TrajectorySource:
     def __init__(self, est: PathLike, gt: PathLike, sequences: Iterable[str] | None = None,
                  times: PathLike | None = None) -> None:
         from vodrnn.datasets.kitti import read_poses
-        from vodrnn.trajectories import read_sequence, sequence_names
+        from vodrnn.datasets.trajectory_files import read_sequence, sequence_names
 
         self.est, self.gt = Path(est), Path(gt)
         for folder, what in ((self.est, "--trajectories"), (self.gt, "--gt")):
