@@ -94,8 +94,8 @@ def main() -> None:
             table = row.get("fold_reductions", row.get("table"))
             bench.record(f"{name} LOSO", {"folds": " ".join(p.sequence for p in PAPER_SPLIT.train),
                 **{k: v for k, v in row.items() if k not in ("fold_reductions", "table")},
-                **{f"s={s}": f"score {100 * score:+.1f}% mean {100 * np.mean(v):+.1f}% min {100 * np.min(v):+.1f}%"
-                   for (s, v), score in zip(table.items(), table["score"]) if s != "score"}})
+                **{f"{what}_s{s}_percent": 100 * value for (s, v), score in zip(table.items(), table["score"])
+                   if s != "score" for what, value in (("score", score), ("mean", np.mean(v)), ("min", np.min(v)))}})
     bench.finish()
 
 

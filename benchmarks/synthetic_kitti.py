@@ -100,8 +100,8 @@ def main() -> None:
                                      title="vodrnn on synthetic KITTI over world seeds")
     for c, figures in agg["summary"].items():
         rot, tra = figures["mean_rot_reduction_percent"], figures["mean_trans_reduction_percent"]
-        bench.record(c, {"rot_reduction_mean": rot["mean"], "rot_reduction_sd": rot["sd"],
-                         "trans_reduction_mean": tra["mean"], "trans_reduction_sd": tra["sd"],
+        bench.record(c, {"rot_reduction_mean_percent": rot["mean"], "rot_reduction_sd_percent": rot["sd"],
+                         "trans_reduction_mean_percent": tra["mean"], "trans_reduction_sd_percent": tra["sd"],
                          "parts_rot_improved_per_seed": "/".join(str(r["summary"][c]["parts_rot_improved"])
                                                                  for r in per_seed.values()),
                          "parts": figures["parts"]["mean"]})
