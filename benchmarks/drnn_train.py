@@ -71,6 +71,7 @@ def mean_of(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
     shared machine and inflate the ratio).
     """
     fn()
+    time.sleep(0.2)  # let BLAS worker threads of earlier multi-threaded calls stop spinning (their CPU time)
     t, c = time.perf_counter(), time.process_time()
     for _ in range(repeats):
         fn()
