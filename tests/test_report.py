@@ -86,6 +86,7 @@ def test_report_files_and_verdicts(report):
     assert "Dataset data." in md
     assert "<a href='results.json'>" in html and "<a href='report.md'>" in html and "(index.html)" in md
     assert "class='better'" in html and "class='worse'" in html
+    assert "<th class='text'>what it is</th>" in html and "<th>rotation RMSE reduction</th>" in html  # text left
 
 
 def test_report_says_what_each_part_and_corrector_is(report):

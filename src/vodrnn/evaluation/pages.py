@@ -55,7 +55,7 @@ _STYLE = (
     "body{font-family:sans-serif;max-width:1250px;margin:2em auto;padding:0 1em;color:#222}"
     "table{border-collapse:collapse;margin:.6em 0 1.2em}td,th{border:1px solid #ccc;padding:3px 7px;"
     "text-align:right;white-space:nowrap}th{background:#f3f3f3;font-weight:600;white-space:normal}"
-    "td:first-child,th:first-child,td.text{text-align:left}td.text{white-space:normal}"
+    "td:first-child,th:first-child,td.text,th.text{text-align:left}td.text{white-space:normal}"
     "caption{caption-side:bottom;text-align:left;font-size:.85em;color:#555;padding-top:.3em}"
     ".better{background:#d9f2d9}.worse{background:#f8d7d7}.paper{color:#555;background:#f6f6fb}"
     ".mean{font-weight:600;border-top:2px solid #888}"
@@ -108,7 +108,8 @@ def to_html(title: str, blocks: list[Block]) -> str:
             cls = f" class='{b.kind}'" if b.kind else ""
             out.append(f"<p{cls}>{e(b.text)} {links(b.links)}</p>")
         elif isinstance(b, Table):
-            head = "".join(f"<th>{e(h)}</th>" for h in b.header)
+            text = [bool(b.rows) and all(row[i].kind == "text" for row in b.rows) for i in range(len(b.header))]
+            head = "".join(f"<th class='text'>{e(h)}</th>" if t else f"<th>{e(h)}</th>" for h, t in zip(b.header, text))
             body = "".join("<tr>" + "".join(f"<td class='{c.kind}'>{e(c.text)}</td>" if c.kind else
                                             f"<td>{e(c.text)}</td>" for c in row) + "</tr>" for row in b.rows)
             caption = f"<caption>{e(b.caption)}</caption>" if b.caption else ""
