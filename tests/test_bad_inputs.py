@@ -113,6 +113,9 @@ def test_bad_nuisance_file(tmp_path, capsys):
 @pytest.mark.parametrize("options, message", [
     (["--size", "100000x100000"], "--size 100000x100000: each side must be 16 to 4096 px"),
     (["--intrinsics", "700,700,5000,180"], "principal point (5000, 180) px is outside the 1226x370 image"),
+    (["--size", "nanx300"], "--size 'nanx300': expected WxH"),
+    (["--intrinsics", "inf,700,600,180"], "--intrinsics 'inf,700,600,180': expected FX,FY,CX,CY"),
+    (["--seq", "../x"], "--seq '../x': a sequence name is letters, digits, _ or -"),
 ])
 def test_bad_synth_camera(tmp_path, capsys, options, message):
     assert main(["synth", "--kitti-trajectory", "04", "--seq", "04", "--out", str(tmp_path / "o"), *options]) == 2

@@ -5,7 +5,7 @@ import pytest
 from test_drnn_data import synthetic_log
 
 from vodrnn.cli import main
-from vodrnn.datasets.kitti import read_poses, write_poses
+from vodrnn.datasets.kitti import read_pose_file, read_poses, write_poses
 from vodrnn.drnn.correct import corrected_increments, part_pairs, part_trajectory
 from vodrnn.drnn.correctors import CORRECTORS, AffineCorrector, load_corrector, make_corrector
 from vodrnn.drnn.inputs import features, gt_increments, segment_labels, stack, training_rows
@@ -130,8 +130,10 @@ def test_train_and_correct_commands(tmp_path, capsys, shipped_poses_dir):
                  "--corrector", "affine", "--model", str(model)]) == 0
     assert main(["correct", "--runs", str(runs), "--model", str(model), "--gt", str(gt_dir)]) == 0
     for seq in ("05", "07"):
-        poses = read_poses(runs / "affine_poses" / f"{seq}.txt")
+        written = read_pose_file(runs / "affine_poses" / f"{seq}.txt")
+        poses = written.poses
         assert poses.shape == (280, 4, 4)
+        np.testing.assert_array_equal(written.frames, np.arange(20, 300))  # the dataset's frames, not 0..279
         np.testing.assert_allclose(poses[0], read_poses(gt_dir / f"{seq}.txt")[20], atol=1e-8)
     aff = load_corrector(model)
     np.testing.assert_allclose(np.diag(aff.coef_[:3]), 1 / 1.016, atol=0.01)  # undoes the gain
@@ -142,7 +144,7 @@ def test_train_and_correct_commands(tmp_path, capsys, shipped_poses_dir):
     assert info["samples"] == 279 + 159 and info["epochs"] == 3
     assert info["windows"] == (27 + 15) + (5 + 3)  # W = 10 and 50 tiles of the two segments
     assert main(["correct", "--runs", str(runs), "--model", str(drift)]) == 0
-    assert read_poses(runs / "drnn_drift_poses" / "07.txt").shape == (280, 4, 4)
+    assert read_pose_file(runs / "drnn_drift_poses" / "07.txt").poses.shape == (280, 4, 4)
     model.write_bytes(b"not a model")
     capsys.readouterr()
     assert main(["correct", "--runs", str(runs), "--model", str(model)]) == 2

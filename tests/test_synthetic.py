@@ -199,6 +199,29 @@ def test_written_sequence_reads_back_as_kitti(tmp_path: Path) -> None:
     assert not (tmp_path / "poses" / "07.txt").exists() and not (seq.path / "synth.json").exists()
     with pytest.raises(InputError, match="calib.txt"):
         Sequence(tmp_path, "07")
+    # ... and the next run finishes it: the folder is its own (synth.partial), not someone else's
+    write_sequence(tmp_path, "07", T, cal, size, NONE, seed=1, frames=range(0, 2), renderers=0)
+    assert len(Sequence(tmp_path, "07")) == 2 and not (seq.path / "synth.partial").exists()
+
+
+def test_calib_has_the_lines_kitti_readers_expect(tmp_path: Path) -> None:
+    write_sequence(tmp_path, "07", straight_poses(3), SMALL_CAL, SMALL_SIZE, NONE, renderers=0)
+    names = [line.split(":")[0] for line in (tmp_path / "sequences" / "07" / "calib.txt").read_text().splitlines()]
+    assert names == ["P0", "P1", "P2", "P3", "Tr"]  # pykitti reads Tr (velodyne to camera 0)
+
+
+def test_a_dataset_synth_did_not_write_is_refused_untouched(tmp_path: Path) -> None:
+    real = tmp_path / "sequences" / "07"
+    (real / "image_0").mkdir(parents=True)
+    (real / "image_0" / "000000.png").write_bytes(b"a real frame")
+    (real / "calib.txt").write_text("P0: 1 0 0 0 0 1 0 0 0 0 1 0\n")
+    with pytest.raises(InputError, match="holds data that vodrnn synth did not write"):
+        write_sequence(tmp_path, "07", straight_poses(3), SMALL_CAL, SMALL_SIZE, NONE, renderers=0)
+    assert (real / "image_0" / "000000.png").read_bytes() == b"a real frame" and (real / "calib.txt").exists()
+    (tmp_path / "other" / "poses").mkdir(parents=True)  # a ground truth alone counts too
+    (tmp_path / "other" / "poses" / "07.txt").write_text("1 0 0 0 0 1 0 0 0 0 1 0\n")
+    with pytest.raises(InputError, match="poses/07.txt"):
+        write_sequence(tmp_path / "other", "07", straight_poses(3), SMALL_CAL, SMALL_SIZE, NONE, renderers=0)
 
 
 def test_missing_egl_is_one_line_with_the_install_command(monkeypatch, capsys, tmp_path: Path) -> None:
@@ -351,3 +374,19 @@ def test_culling_the_hidden_sides_leaves_the_image_unchanged(seq: str, frames: r
         both = [street.frame(k) for k in frames]
     for a, b in zip(culled, both):
         assert np.mean(a != b) < 2e-4
+
+
+def test_synth_says_when_the_camera_leaves_a_pose_file(tmp_path: Path, capsys) -> None:
+    from vodrnn.datasets.kitti import write_poses
+
+    sideways = straight_poses(4)
+    sideways[:, 0, 3] += np.arange(4.0)  # 1 m to the right a frame: no car drives that
+    write_poses(tmp_path / "side.txt", sideways)
+    args = ["synth", "--poses", str(tmp_path / "side.txt"), "--seq", "x1", "--out", str(tmp_path / "o"),
+            "--size", "64x32", "--intrinsics", "50,50,32,16"]
+    assert main(args) == 0
+    err = capsys.readouterr().err
+    assert "the camera is rendered along the path a car can drive under the poses: up to" in err
+    write_poses(tmp_path / "straight.txt", straight_poses(4))
+    assert main([*args[:2], str(tmp_path / "straight.txt"), *args[3:5], "--out", str(tmp_path / "p"), *args[7:]]) == 0
+    assert "rendered along the path" not in capsys.readouterr().err  # a drivable file: nothing to say

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from vodrnn.cli import main
-from vodrnn.datasets.kitti import Sequence, read_poses
+from vodrnn.datasets.kitti import Sequence, read_pose_file, read_poses
 from vodrnn.errors import InputError
 from vodrnn.frames import FrameRange
 from vodrnn.run.layout import RunFolder
@@ -57,8 +57,9 @@ def test_cli_writes_logs_and_kitti_poses(small_root, tmp_path, capsys):
     for seq in ("06", "16"):
         log = VOLog.load(log_path(out, seq))
         assert list(log.frames) == [1, 2, 3, 4]
-        poses = read_poses(poses_path(out, seq))
-        assert poses.shape == (4, 4, 4)
+        written = read_pose_file(poses_path(out, seq))
+        poses = written.poses
+        assert poses.shape == (4, 4, 4) and list(written.frames) == [1, 2, 3, 4]  # eval pairs them right
         assert np.allclose(poses[0], gt[1], atol=1e-8)
         assert np.allclose(poses, log.trajectory(), atol=1e-8)
         assert np.linalg.norm(poses[-1, :3, 3] - gt[4, :3, 3]) < 0.1

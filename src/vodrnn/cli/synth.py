@@ -3,13 +3,17 @@
 from __future__ import annotations
 
 import argparse
+import math
+import re
 
-from vodrnn.cli._args import non_negative_int, parse_frames
+from vodrnn.cli._args import non_negative_int, notice_printer, parse_frames
 from vodrnn.errors import InputError
 from vodrnn.frames import FrameRange
 
 #: Largest image side [px] the renderer is asked for (its scene image adds a margin on each side).
 MAX_IMAGE_SIDE = 4096
+#: A rendered camera this far [m] from a given pose file's position is said so.
+DEPARTURE_NOTICE_M = 0.1
 
 
 def _numbers(text: str, count: int, option: str, example: str) -> list[float]:
@@ -18,8 +22,8 @@ def _numbers(text: str, count: int, option: str, example: str) -> list[float]:
         values = [float(p) for p in parts]
     except ValueError:
         values = []
-    if len(values) != count or min(values) <= 0:
-        raise InputError(f"{option} {text!r}: expected {example}")
+    if len(values) != count or not all(math.isfinite(v) and v > 0 for v in values):
+        raise InputError(f"{option} {text!r}: expected {example} (positive numbers)")
     return values
 
 
@@ -31,15 +35,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--kitti-trajectory", metavar="NN",
                      help="drive the shipped KITTI ground-truth trajectory NN (00-10)")
-    src.add_argument("--poses", metavar="FILE", help="drive the trajectory in a KITTI pose file")
+    src.add_argument("--poses", metavar="FILE",
+                     help="drive the trajectory in a KITTI pose file (rendered along the path a car can "
+                          "drive under it, as for KITTI's: steps sideways or steeply up are clipped, said "
+                          "when they are; poses/NN.txt keeps the file's poses)")
     p.add_argument("--seq", required=True, metavar="NN",
-                   help="sequence name to write; sets image size and nominal calibration (KITTI 00-10)")
-    p.add_argument("--out", required=True, metavar="ROOT", help="dataset root to write into")
-    p.add_argument("--frames", type=parse_frames, metavar="A:B", help="render poses A..B-1 only (default: all)")
+                   help="sequence name to write (letters, digits, _ or -); KITTI 00-10 set the image size "
+                        "and nominal calibration")
+    p.add_argument("--out", required=True, metavar="ROOT",
+                   help="dataset root to write into (a sequence there that synth did not write is refused)")
+    p.add_argument("--frames", type=parse_frames, metavar="A:B",
+                   help="render poses A..B-1 only (default: all), written as frames 0.. of their own: "
+                        "images 000000.png.., times from 0, poses relative to pose A (synth.json keeps A)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="world and noise seed (default 0)")
     p.add_argument("--nuisance", default="default", metavar="default|none|FILE",
                    help="imaging nuisances: realistic 'default', clean 'none', or a TOML file")
-    p.add_argument("--size", metavar="WxH", help="override the image size [px]")
+    p.add_argument("--size", metavar="WxH",
+                   help="override the image size [px]; the intrinsics stay the sequence's (a crop from "
+                        "the top left), so give --intrinsics too for a scaled camera")
     p.add_argument("--intrinsics", metavar="FX,FY,CX,CY", help="override the nominal intrinsics [px]")
     p.set_defaults(func=run)
 
@@ -49,6 +62,8 @@ def run(args: argparse.Namespace) -> int:
     from vodrnn.datasets.kitti import KITTI_CAMERAS, Calibration, kitti_camera, read_poses
     from vodrnn.datasets.synthetic import load_kitti_trajectory, load_nuisances, require_renderer, write_sequence
 
+    if not re.fullmatch(r"[A-Za-z0-9_-]+", args.seq):
+        raise InputError(f"--seq {args.seq!r}: a sequence name is letters, digits, _ or - (it names a folder)")
     nuisances = load_nuisances(args.nuisance)
     if args.kitti_trajectory:
         poses, source = load_kitti_trajectory(args.kitti_trajectory), f"KITTI ground truth {args.kitti_trajectory}"
@@ -70,9 +85,26 @@ def run(args: argparse.Namespace) -> int:
     cx, cy = calibration.K[0, 2], calibration.K[1, 2]
     if not (0 < cx < size[0] and 0 < cy < size[1]):
         raise InputError(f"principal point ({cx:g}, {cy:g}) px is outside the {size[0]}x{size[1]} image")
+    if args.poses:
+        _say_departure(poses, frames, args.seq, notice_printer("synth"))
     require_renderer()
     with progress_bar(f"synth {args.seq}") as progress:
         out = write_sequence(args.out, args.seq, poses, calibration, size, nuisances, args.seed, frames,
                              source, progress)
-    print(f"wrote {len(frames)} frames to {out}")
+    print(f"wrote {len(frames)} frame{'s' if len(frames) != 1 else ''} to {out}")
     return 0
+
+
+
+def _say_departure(poses, frames: range, seq: str, notice) -> None:
+    """A notice when the rendered (drivable) camera path leaves the given poses (N, 4, 4) [m]."""
+    import numpy as np
+
+    from vodrnn.datasets.synthetic.trajectories import drivable_poses
+
+    gap = np.linalg.norm(drivable_poses(poses)[:, :3, 3] - poses[:, :3, 3], axis=1)[frames.start:frames.stop]
+    worst = int(np.argmax(gap))
+    if gap[worst] > DEPARTURE_NOTICE_M:
+        notice(f"the camera is rendered along the path a car can drive under the poses: up to "
+               f"{gap[worst]:.2f} m from them at pose {frames.start + worst} (steps sideways or steeply up "
+               f"are clipped); poses/{seq}.txt keeps the given poses, as a GPS/IMU ground truth would")

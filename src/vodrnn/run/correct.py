@@ -43,7 +43,8 @@ def correct_logs(folder: RunFolder, logs: Mapping[str, VOLog], corrector: Correc
     for i, (seq, log) in enumerate(logs.items()):
         start = None if gt is None else log_ground_truth(log, gt, seq)[0][0]
         path = folder.corrected_poses(corrector.name, seq)
-        write_poses(path, log.trajectory(rotvec=corrected_increments(log, corrector), start_pose=start))
+        write_poses(path, log.trajectory(rotvec=corrected_increments(log, corrector), start_pose=start),
+                    log.pose_file_frames())
         written.append(path)
         if progress is not None:
             progress(i + 1, len(logs))

@@ -4,7 +4,8 @@
 
     OUT/logs/NN.npz             VO log of sequence NN (:class:`~vodrnn.vo.log.VOLog`), its
                                 fingerprint in the header (:mod:`vodrnn.run.cache`)
-    OUT/vo_poses/NN.txt         the VO trajectory, KITTI format, one pose per log frame
+    OUT/vo_poses/NN.txt         the VO trajectory, KITTI format, one pose per log frame (13 columns,
+                                frame index first, when the frames do not start at 0)
     OUT/models/NAME.npz         a trained corrector (:mod:`vodrnn.drnn.correctors`)
     OUT/models/NAME.json        its training record, fingerprint and file checksum
     OUT/NAME_poses/NN.txt       the trajectory corrected by corrector NAME

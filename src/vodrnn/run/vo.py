@@ -90,13 +90,13 @@ def run_vo(source: Source, requests: Mapping[str, FrameRange | None], config: VO
         log.header["fingerprint"] = keys[seq]
         log.header["code"] = source_digest()
         log.save(folder.log(seq))
-        write_poses(folder.vo_poses(seq), log.trajectory())
+        write_poses(folder.vo_poses(seq), log.trajectory(), log.pose_file_frames())
         logs[seq] = log
 
     run_jobs(vo_worker, jobs, workers, progress, cluster=cluster, finished=keep)
     for seq, log in logs.items():
         if not folder.vo_poses(seq).is_file():
-            write_poses(folder.vo_poses(seq), log.trajectory())
+            write_poses(folder.vo_poses(seq), log.trajectory(), log.pose_file_frames())
         warning = lost_frames_notice(seq, log)
         if warning:
             tell(notice, warning)

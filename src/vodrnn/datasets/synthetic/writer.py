@@ -3,14 +3,16 @@
 ::
 
     ROOT/sequences/NN/image_0/000000.png ...   8-bit grayscale
-    ROOT/sequences/NN/calib.txt                 NOMINAL P0..P3 (what a user of KITTI would be given)
+    ROOT/sequences/NN/calib.txt                 NOMINAL P0..P3 (what a user of KITTI would be given), Tr
     ROOT/sequences/NN/times.txt                 10 Hz
     ROOT/sequences/NN/synth.json                every parameter, the seed, the vodrnn version
     ROOT/poses/NN.txt                           ground truth, first written frame = identity
 
 Images are encoded by a pool of writer threads (OpenCV releases the GIL), each
 written atomically; the text files come last, so a folder with a ``synth.json``
-is complete.
+is complete.  While it is written the folder holds ``synth.partial`` instead.  A sequence
+folder (or ``poses/NN.txt``) that holds data without either file was not written by
+``vodrnn synth`` (e.g. real KITTI): it is refused, never overwritten.
 """
 
 from __future__ import annotations
@@ -46,12 +48,33 @@ PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, PNG_COMPRESSION,
               cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB]
 #: KITTI's stereo baseline [m], used for the nominal P1..P3 (camera 0 is the one rendered).
 _BASELINES = {"P0": 0.0, "P1": -0.54, "P2": 0.06, "P3": -0.48}
+#: ``Tr`` of calib.txt, velodyne to camera 0: the synthetic world has no lidar, so this is the
+#: nominal mounting (axes x forward, y left, z up to KITTI's camera axes; the scanner 0.08 m above
+#: and 0.27 m behind camera 0), there for readers that expect the line (pykitti needs it).
+_TR_VELO_TO_CAM = np.array([[0.0, -1.0, 0.0, 0.0], [0.0, 0.0, -1.0, -0.08], [1.0, 0.0, 0.0, -0.27]])
+#: Written first and removed last: the folder is being written by ``vodrnn synth``.
+PARTIAL = "synth.partial"
 
 
 def kitti_projections(calibration: Calibration) -> dict[str, NDArray[np.float64]]:
-    """Nominal P0..P3 in KITTI's form: P_i = K [I | (b_i, 0, 0)] with KITTI's rig baselines [m]."""
+    """Nominal P0..P3 in KITTI's form, P_i = K [I | (b_i, 0, 0)] with KITTI's rig baselines [m],
+    and the nominal ``Tr`` (:data:`_TR_VELO_TO_CAM`)."""
     K = calibration.K
-    return {name: np.hstack([K, (K @ np.array([b, 0.0, 0.0]))[:, None]]) for name, b in _BASELINES.items()}
+    out = {name: np.hstack([K, (K @ np.array([b, 0.0, 0.0]))[:, None]]) for name, b in _BASELINES.items()}
+    return {**out, "Tr": _TR_VELO_TO_CAM}
+
+
+def _check_own(seq_dir: Path, poses_file: Path) -> None:
+    """InputError if ``seq_dir`` or ``poses_file`` holds data that ``vodrnn synth`` did not write."""
+    if (seq_dir / "synth.json").is_file() or (seq_dir / PARTIAL).is_file():
+        return
+    held = [p for p in (seq_dir.iterdir() if seq_dir.is_dir() else []) if p.name != "image_0"]
+    held += list((seq_dir / "image_0").iterdir()) if (seq_dir / "image_0").is_dir() else []
+    held += [poses_file] if poses_file.exists() else []
+    if held:
+        raise InputError(f"{seq_dir}: holds data that vodrnn synth did not write ({held[0]}"
+                         f"{f' and {len(held) - 1} more' if len(held) > 1 else ''}); give a new --out "
+                         "(synth replaces only a sequence it wrote)")
 
 
 def _write_png(path: Path, image: NDArray[np.uint8]) -> None:
@@ -92,10 +115,12 @@ def write_sequence(root: str | os.PathLike[str], seq: str, poses: NDArray[np.flo
         raise InputError("no frames to render (empty --frames range)")
     seq_dir = root / "sequences" / seq
     image_dir = seq_dir / "image_0"
+    _check_own(seq_dir, root / "poses" / f"{seq}.txt")
     try:
         image_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"{image_dir}: cannot create the output folder ({exc.strerror})") from None
+    write_text_atomic(seq_dir / PARTIAL, "being written by vodrnn synth\n")
     names = {f"{i:06d}.png" for i in range(len(frames))}
     for stale in image_dir.glob("*.png"):  # images of an earlier, longer run would break the counts
         if stale.name not in names:
@@ -129,4 +154,5 @@ def write_sequence(root: str | os.PathLike[str], seq: str, poses: NDArray[np.flo
         "nuisances": nuisances.to_dict(), "world": world_parameters(), "png_compression": PNG_COMPRESSION,
     }
     write_text_atomic(seq_dir / "synth.json", json.dumps(meta, indent=2) + "\n")
+    (seq_dir / PARTIAL).unlink()
     return seq_dir
