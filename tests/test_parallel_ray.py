@@ -162,6 +162,21 @@ def test_attach_to_a_running_cluster_leaves_it_running(local_ray, tmp_path):
     assert ray.is_initialized() and run_jobs(square_job, {"c": 4}, cluster="ray") == {"c": 16}
 
 
+def test_a_cluster_running_other_code_is_refused(local_ray, tmp_path):
+    """Its results would be cached as this code's: a driver whose code differs from the workers' stops."""
+    code = ("import vodrnn.provenance as p; from vodrnn.errors import InputError; from vodrnn.parallel import run_jobs\n"
+            "p.source_digest = lambda: 'f' * 64  # as if this driver's code had changed\n"
+            f"try:\n    run_jobs(abs, {{'a': -1}}, cluster='ray={local_ray}')\n"
+            "except InputError as exc:\n    print(exc)\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(vodrnn.__file__).parents[1]),
+                                                         os.environ.get("PYTHONPATH", "")])}
+    done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert f"the Ray workers at {local_ray} run other vodrnn code (source " in done.stdout
+    assert "here ffffffffffff); install this version on every node" in done.stdout
+
+
 def test_unreachable_cluster_is_one_line():
     with pytest.raises(InputError, match="cannot reach the Ray cluster at 127.0.0.1:1"):
         run_jobs(square_job, {"a": 1}, cluster="ray=127.0.0.1:1")

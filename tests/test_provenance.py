@@ -34,6 +34,9 @@ def test_any_change_of_the_code_changes_the_fingerprints(tmp_path):
     assert changed_digest != digest and changed_key != key
     world.write_text(original)
     assert _in_copy(tmp_path)[:2] == [digest, key]
+    shipped = package / "data" / "kitti_poses.npz"  # the trajectories a synthetic source renders along
+    shipped.write_bytes(shipped.read_bytes() + b"\0")
+    assert _in_copy(tmp_path)[0] != digest
 
 
 def test_a_checkout_names_its_commit_and_an_installed_copy_none():

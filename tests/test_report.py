@@ -191,3 +191,11 @@ def test_a_corrector_that_changes_nothing_is_shown_as_no_change(tmp_path, parts)
     assert results["summary"]["identity"]["mean_rot_reduction_percent"] == 0.0
     html = (tmp_path / "index.html").read_text()
     assert "class='better'" not in html and "class='worse'" not in html  # neither green nor red
+
+
+def test_a_new_report_leaves_no_figure_of_parts_it_does_not_have(tmp_path, parts):
+    write_report(tmp_path, parts, training={}, config=CONFIG, title="t")
+    assert (tmp_path / "figures" / "10_errors.png").exists()
+    write_report(tmp_path, parts[:1], training={}, config=CONFIG, title="t")  # part 07 alone
+    assert sorted(p.name for p in (tmp_path / "figures").iterdir()) == [
+        "07_errors.png", "07_trajectory.png", "07_trajectory_all.png"]

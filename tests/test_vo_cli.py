@@ -65,6 +65,12 @@ def test_cli_writes_logs_and_kitti_poses(small_root, tmp_path, capsys):
         assert np.linalg.norm(poses[-1, :3, 3] - gt[4, :3, 3]) < 0.1
     err = capsys.readouterr().err  # one line over both sequences, its total known from the start
     assert "vo: started, 8 frames" in err and "vo: done 8/8 frames in" in err
+    # a rerun reuses the logs and writes their trajectories again: a stale one does not survive
+    kept = poses_path(out, "06").read_text()
+    poses_path(out, "06").write_text("not the log's trajectory\n")
+    assert main(["vo", "--dataset", str(small_root), "--seq", "06", "16", "--frames", "1:5",
+                 "--out", str(out)]) == 0
+    assert poses_path(out, "06").read_text() == kept
 
 
 def test_cli_detector_and_config_file(small_root, tmp_path):

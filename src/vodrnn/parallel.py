@@ -41,6 +41,8 @@ RAY_OBJECT_STORE_BYTES = 128 * 2**20
 _POLL_S = 0.2
 #: How long to wait for a cluster's address to accept a connection [s].
 _CONNECT_TIMEOUT_S = 5.0
+#: How long [s] the check of the cluster workers' code may take (a cold worker imports numpy, scipy).
+_WORKER_CHECK_S = 120.0
 
 
 def _single_threaded() -> None:
@@ -123,9 +125,38 @@ def cluster_session(cluster: str | None, workers: int | None = None) -> Iterator
         except (ConnectionError, RuntimeError, ValueError) as exc:
             raise InputError(f"cannot connect to the Ray cluster at {spec.address}: {exc}") from None
     try:
+        if spec.address is not None:
+            _check_worker_code(ray, spec.address)
         yield
     finally:
         ray.shutdown()  # stops a local Ray; from a cluster it only disconnects this process
+
+
+def _worker_code() -> str:
+    """The source digest of the vodrnn a Ray worker imports (run as a task)."""
+    from vodrnn.provenance import source_digest
+
+    return source_digest()
+
+
+def _check_worker_code(ray: Any, address: str) -> None:
+    """InputError unless the cluster's workers run this vodrnn code: their results are cached as
+    this code's (the digest in every fingerprint), so other code there would pass for it."""
+    from vodrnn.provenance import source_digest
+
+    try:
+        theirs = ray.get(ray.remote(num_cpus=0)(_worker_code).remote(), timeout=_WORKER_CHECK_S)
+    except ray.exceptions.RayError as exc:
+        raise InputError(f"the Ray workers at {address} cannot run vodrnn ({_first_line(exc)}); install "
+                         "this version on every node") from None
+    if theirs != source_digest():
+        raise InputError(f"the Ray workers at {address} run other vodrnn code (source {theirs[:12]}, here "
+                         f"{source_digest()[:12]}); install this version on every node")
+
+
+def _first_line(exc: BaseException) -> str:
+    lines = [line for line in str(exc).splitlines() if line.strip()]
+    return f"{type(exc).__name__}: {lines[-1] if lines else ''}"[:300]
 
 
 class _ProgressBuffer:
@@ -201,6 +232,9 @@ def _run_on_ray(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, An
         _discard(ray, pending)
         # the job's own exception (e.g. an InputError), as the local pool raises it
         raise (err.cause if isinstance(err.cause, BaseException) else err) from None
+    except ray.exceptions.RayError as err:  # the cluster, not a job: a worker or actor that died
+        _discard(ray, pending)
+        raise InputError(f"the Ray cluster failed: {_first_line(err)}") from None
     drain()
     return results
 

@@ -15,15 +15,23 @@ from pathlib import Path
 
 from vodrnn import __version__
 
-#: The package folder whose ``*.py`` files make the source digest.
+#: The package folder whose ``*.py`` files and data files make the source digest.
 PACKAGE = Path(__file__).resolve().parent
+
+
+def _source_files() -> list[Path]:
+    """The package's Python files and the files of its ``data/`` folder (the shipped trajectories
+    decide what a synthetic source renders), in sorted order."""
+    data = [p for p in (PACKAGE / "data").rglob("*") if p.is_file() and "__pycache__" not in p.parts]
+    return sorted({*PACKAGE.rglob("*.py"), *data})
 
 
 @lru_cache(maxsize=1)
 def source_digest() -> str:
-    """SHA-256 (hex) of the package's Python files: their paths (relative) and bytes, in sorted order."""
+    """SHA-256 (hex) of the package's code and data (:func:`_source_files`): their paths (relative)
+    and bytes, in sorted order."""
     h = hashlib.sha256()
-    for path in sorted(PACKAGE.rglob("*.py")):
+    for path in _source_files():
         h.update(path.relative_to(PACKAGE).as_posix().encode() + b"\0")
         h.update(path.read_bytes() + b"\0")
     return h.hexdigest()

@@ -444,6 +444,10 @@ def write_report(folder: PathLike, parts: list[PartResult], training: dict[str, 
     # the correctors drawn beside the VO take the first (clearest) colours
     colours = _colours([BASELINE, *shown, *(c for c in correctors if c not in shown)])
     figures = {p.name: _figures(folder, p, shown, colours) for p in parts}
+    drawn = {folder / rel for images, linked in figures.values() for _, rel in (*images, *linked)}
+    for stale in (folder / "figures").glob("*.png"):  # of parts an earlier report had: not this one's
+        if stale not in drawn:
+            stale.unlink()
     results = {"test_parts": test_parts, "summary": summ, "training": training, "config": config,
                "skipped": skipped}
     write_json_atomic(folder / "results.json", results)
