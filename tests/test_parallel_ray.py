@@ -146,19 +146,25 @@ def test_job_error_is_raised_as_the_job_raised_it(local_ray, tmp_path):
     assert kept == [("a", 9)]
 
 
+def _driver(code: str, cwd: Path) -> str:
+    """Run ``code`` in a second Python process (this vodrnn on its path) in ``cwd``; its stdout."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(vodrnn.__file__).parents[1]),
+                                                         os.environ.get("PYTHONPATH", "")])}
+    done = subprocess.run([sys.executable, "-c", code], cwd=cwd, env=env, capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return done.stdout
+
+
 def test_attach_to_a_running_cluster_leaves_it_running(local_ray, tmp_path):
     """A second process attaches with ray=ADDRESS, runs its jobs, and disconnects; the cluster lives on."""
     (tmp_path / "tiny.py").write_text(inspect.getsource(square_job))  # a module the driver imports
     code = ("import tiny; from vodrnn.parallel import run_jobs; seen = []; "
             f"print(run_jobs(tiny.square_job, {{'b': 3, 'a': 2}}, cluster='ray={local_ray}', "
             "progress=lambda *a: seen.append(a)), sorted(seen))")
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(vodrnn.__file__).parents[1]),
-                                                         os.environ.get("PYTHONPATH", "")])}
     # Ray puts the driver's working directory on its workers' import path: tiny.py is found there.
-    done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
-                          capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stderr[-2000:]
-    assert done.stdout.strip().splitlines()[-1] == "{'b': 9, 'a': 4} [('a', 1, 1), ('b', 1, 1)]"
+    out = _driver(code, tmp_path)
+    assert out.strip().splitlines()[-1] == "{'b': 9, 'a': 4} [('a', 1, 1), ('b', 1, 1)]"
     assert ray.is_initialized() and run_jobs(square_job, {"c": 4}, cluster="ray") == {"c": 16}
 
 
@@ -168,13 +174,9 @@ def test_a_cluster_running_other_code_is_refused(local_ray, tmp_path):
             "p.source_digest = lambda: 'f' * 64  # as if this driver's code had changed\n"
             f"try:\n    run_jobs(abs, {{'a': -1}}, cluster='ray={local_ray}')\n"
             "except InputError as exc:\n    print(exc)\n")
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(vodrnn.__file__).parents[1]),
-                                                         os.environ.get("PYTHONPATH", "")])}
-    done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
-                          capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stderr[-2000:]
-    assert f"the Ray workers at {local_ray} run other vodrnn code (source " in done.stdout
-    assert "here ffffffffffff); install this version on every node" in done.stdout
+    out = _driver(code, tmp_path)
+    assert f"the Ray workers at {local_ray} run other vodrnn code (source " in out
+    assert "here ffffffffffff); install this version on every node" in out
 
 
 def test_unreachable_cluster_is_one_line():
