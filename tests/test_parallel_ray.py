@@ -182,3 +182,18 @@ def test_a_cluster_running_other_code_is_refused(local_ray, tmp_path):
 def test_unreachable_cluster_is_one_line():
     with pytest.raises(InputError, match="cannot reach the Ray cluster at 127.0.0.1:1"):
         run_jobs(square_job, {"a": 1}, cluster="ray=127.0.0.1:1")
+
+
+def test_an_address_of_another_service_is_one_line_at_once():
+    """A port that answers but is no Ray cluster (a web server, the dashboard): Ray would retry for minutes."""
+    server = subprocess.Popen([sys.executable, "-u", "-m", "http.server", "0", "--bind", "127.0.0.1"],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        port = server.stdout.readline().split("port ")[1].split()[0]  # "Serving HTTP on 127.0.0.1 port N ..."
+        with pytest.raises(InputError, match=f"127.0.0.1:{port} answers, but not as a Ray cluster does"):
+            run_jobs(square_job, {"a": 1}, cluster=f"ray=127.0.0.1:{port}")
+    finally:
+        server.terminate()
+        server.wait()
+    with pytest.raises(InputError, match="give HOST:PORT or ray://HOST:PORT"):
+        run_jobs(square_job, {"a": 1}, cluster="ray=http://127.0.0.1:8265")

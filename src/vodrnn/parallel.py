@@ -81,15 +81,29 @@ def parse_cluster(spec: str) -> RayCluster:
     return RayCluster(address or None)
 
 
+#: The client preface of HTTP/2 and an empty SETTINGS frame: a gRPC server (Ray's GCS and its
+#: client server are) answers with a SETTINGS frame of its own.
+_HTTP2_HELLO = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])
+_SETTINGS_FRAME = 4
+
+
 def _check_reachable(address: str) -> None:
-    """InputError unless ``HOST:PORT`` accepts connections: Ray itself retries an unreachable one for minutes."""
+    """InputError unless ``HOST:PORT`` accepts connections and speaks gRPC, as a Ray cluster's address
+    does: Ray itself retries an unreachable address, or one of another service, for minutes."""
+    if "://" in address and not address.startswith("ray://"):
+        raise InputError(f"cluster address {address!r}: give HOST:PORT or ray://HOST:PORT")
     host, sep, port = address.removeprefix("ray://").rpartition(":")
     if not sep or not port.isdigit():
         return  # "auto" and the like: Ray resolves them itself
     try:
-        socket.create_connection((host.strip("[]"), int(port)), timeout=_CONNECT_TIMEOUT_S).close()
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=_CONNECT_TIMEOUT_S) as conn:
+            conn.sendall(_HTTP2_HELLO)
+            reply = conn.recv(9)
     except OSError as exc:
         raise InputError(f"cannot reach the Ray cluster at {address} ({exc.strerror or exc})") from None
+    if len(reply) < 4 or reply[3] != _SETTINGS_FRAME:
+        raise InputError(f"{address} answers, but not as a Ray cluster does (no gRPC): give the address "
+                         "'ray start --head' printed (its GCS port, 6379 by default, or ray://HOST:10001)")
 
 
 @contextmanager
