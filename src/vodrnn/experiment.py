@@ -10,6 +10,7 @@ experiment resumes and a copied run folder does not redo the VO.
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
@@ -35,6 +36,11 @@ def split_sequences(split: Split) -> list[str]:
 
 def _stage(progress: StageProgress | None, stage: str) -> Callable[[str, int, int], None] | None:
     return None if progress is None else (lambda item, done, total: progress(stage, item, done, total))
+
+
+def _now() -> str:
+    """The UTC time, ISO 8601 to the second."""
+    return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
 
 
 def _scale_text(config: ExperimentConfig) -> str:
@@ -73,6 +79,7 @@ def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, prog
     from vodrnn.run.train import train_correctors, training_set
     from vodrnn.run.vo import run_vo
 
+    started = _now()
     with cluster_session(cluster, workers):  # one Ray start-up for every stage
         folder = RunFolder(out)
         sequences = split_sequences(config.split)
@@ -100,7 +107,9 @@ def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, prog
             folder, parts, records,
             {**{k: v for k, v in config.to_dict().items() if source.runs_vo or k != "vo"},  # no VO of ours ran
              "version": __version__, "code": describe(),
-             "scale_source": _scale_text(config) if source.runs_vo else "the other VO's own steps"},
+             "scale_source": _scale_text(config) if source.runs_vo else "the other VO's own steps",
+             "run": {"source": source.description, "started": started, "reported": _now(),
+                     "cluster": cluster or "local process pool", "workers": workers}},
             title=f"vodrnn experiment '{config.name}'",
             notes=(notes or []) + [f"Source: {source.description}.",
                                    ("" if source.runs_vo else "The other VO's own rotation increments and steps; ")
