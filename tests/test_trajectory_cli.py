@@ -76,6 +76,15 @@ def test_experiment_on_trajectories_skips_moment_correctors_and_removes_a_plante
     assert main(["experiment", "--trajectories", str(est_dir), "--gt", str(gt_dir),
                  "--config", str(tmp / "cfg.toml"), "--out", str(out), "--workers", "1"]) == 0
     assert (out / "logs" / "03.npz").stat().st_mtime_ns == stamp
+    # trajectories corrected by a model (vodrnn correct --runs) go when that model is trained again
+    assert main(["correct", "--runs", str(out), "--model", str(out / "models" / "affine.npz")]) == 0
+    assert (out / "affine_poses" / "03.txt").is_file()
+    (out / "models" / "affine.npz").unlink()
+    capsys.readouterr()
+    assert main(["experiment", "--trajectories", str(est_dir), "--gt", str(gt_dir),
+                 "--config", str(tmp / "cfg.toml"), "--out", str(out), "--workers", "1"]) == 0
+    assert not (out / "affine_poses").exists()
+    assert "affine_poses/ removed: corrected by the affine model that this training replaces" in capsys.readouterr().err
 
 
 def test_train_and_correct_one_step_each(run_inputs, capsys):

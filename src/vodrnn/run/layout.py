@@ -57,8 +57,11 @@ class RunFolder:
     def model_record(self, name: str) -> Path:
         return self.root / "models" / f"{name}.json"
 
+    def corrected_folder(self, name: str) -> Path:
+        return self.root / f"{name}_poses"
+
     def corrected_poses(self, name: str, seq: str) -> Path:
-        return self.root / f"{name}_poses" / f"{seq}.txt"
+        return self.corrected_folder(name) / f"{seq}.txt"
 
     @property
     def dataset(self) -> Path:

@@ -11,6 +11,7 @@ corrector's model copied over it, a truncated file) is retrained with a notice.
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -129,6 +130,10 @@ def train_correctors(folder: RunFolder, names: tuple[str, ...], options: dict[st
     jobs = {name: (name, options, data.X, data.Y, data.groups, data.folds) for name in names if done[name] is None}
     def keep(name: str, result: tuple[Corrector, dict[str, Any]]) -> None:  # on disk as soon as it is done
         model, record = result
+        stale = folder.corrected_folder(name)  # written by `vodrnn correct` with the model replaced here
+        if stale.is_dir():
+            shutil.rmtree(stale)
+            tell(notice, f"{stale.name}/ removed: corrected by the {name} model that this training replaces")
         model.save(folder.model(name))
         write_json_atomic(folder.model_record(name), {"fingerprint": keys[name], "code": source_digest(),
                                                       "sha256": file_digest(folder.model(name)), "record": record})
