@@ -3,7 +3,7 @@
 Usage (from the repository root)::
 
     PYTHONPATH=src python benchmarks/real_vo.py [--est DIR] [--gt DIR]
-        [--correctors affine,drnn3,...] [--epochs 1500] [--json FILE]
+        [--correctors affine,drnn3,...] [--epochs 1500] [--bounds] [--json FILE]
 
 Each corrector is trained on the trajectories' training parts of the paper split
 (:func:`vodrnn.trajectories.training_set`, folds = training parts for its
@@ -16,6 +16,15 @@ Rows: per test part the rotation RMSE [deg] and translation RMSE [m] of the VO a
 the corrected trajectory and their reductions; per corrector the mean reductions, the
 parts better, the fit time, the time to correct the whole of sequence 00 and the
 validation figures of ``fit_info_``.  Correctors that need feature moments are skipped.
+
+``--bounds`` (instead of the correctors): what a map of the increments could reach at best,
+with the integrated orientation itself as the objective (the RMSE of
+:func:`vodrnn.drnn.drift.integrated_rmse`, minimised by Powell's method).  Per test part, fitted
+on that part's own ground truth (not a corrector: a bound): a constant bias added to the
+increments, and an affine map ``xi = A xi_vo + b``; and the affine map fitted on the training
+parts (over windows of ``--bound-window`` frames, half overlapping) and applied to the test
+parts, which says whether what the training sequences teach carries over.  Frames where the VO
+did not update keep their increment throughout.
 """
 
 from __future__ import annotations
@@ -27,12 +36,16 @@ from pathlib import Path
 import numpy as np
 from _harness import SHARED, Bench, positive_int, run
 
+from scipy.optimize import minimize
+
 from vodrnn.datasets.kitti import read_poses
+from vodrnn.datasets.trajectory_files import read_sequence
 from vodrnn.drnn.correctors import CORRECTORS, make_corrector
+from vodrnn.drnn.drift import integrated_rmse
+from vodrnn.drnn.inputs import gt_increments
 from vodrnn.evaluation.metrics import evaluate
 from vodrnn.geometry import rebase
 from vodrnn.splits import PAPER_SPLIT
-from vodrnn.datasets.trajectory_files import read_sequence
 from vodrnn.trajectories import correct_trajectory, integrate_steps, motion, training_set
 
 
@@ -42,6 +55,63 @@ def part_metrics(gt: np.ndarray, poses: np.ndarray) -> tuple[float, float]:
     return m["rmse_rot_deg"], m["rmse_trans_m"]
 
 
+def _stretch(est_dir: Path, gt_dir: Path, part) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """VO increments, ground-truth increments and the VO's updated frames (M,) of one part."""
+    gt = read_poses(gt_dir / f"{part.sequence}.txt")
+    first, stop = part.frame_range(len(gt))
+    rotvec, _, ok = motion(read_sequence(est_dir, part.sequence).covering(first, stop))
+    return rotvec, gt_increments(gt[first:stop]), ok
+
+
+def _mapped(coef: np.ndarray, xi: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """``A xi + b`` on the updated frames, coef = [A (3x3, row-major), b (3)]."""
+    out = xi.copy()
+    out[ok] = xi[ok] @ coef[:9].reshape(3, 3) + coef[9:]
+    return out
+
+
+def _fit(loss, x0: np.ndarray) -> np.ndarray:
+    return minimize(loss, x0, method="Powell", options={"maxiter": 40_000, "xtol": 1e-7, "ftol": 1e-10}).x
+
+
+def bounds(bench: Bench, est_dir: Path, gt_dir: Path, window: int) -> None:
+    """Rows of ``--bounds`` (module docstring): integrated rotation RMSE [deg] and reductions [%]."""
+    identity = np.r_[np.eye(3).ravel(), np.zeros(3)]
+    train = [_stretch(est_dir, gt_dir, p) for p in PAPER_SPLIT.train]
+
+    def windowed(coef: np.ndarray) -> float:  # mean square over windows of every training part
+        total, frames = 0.0, 0
+        for xi, y, ok in train:
+            for s in range(0, max(len(xi) - window // 4, 1), window // 2):
+                rows = slice(s, min(s + window, len(xi)))
+                n = rows.stop - rows.start
+                total += n * integrated_rmse(_mapped(coef, xi[rows], ok[rows]), y[rows]) ** 2
+                frames += n
+        return total / frames
+
+    t0 = time.perf_counter()
+    learnt = _fit(windowed, identity)
+    fit_s = time.perf_counter() - t0
+    found: dict[str, list[float]] = {"bias_own": [], "affine_own": [], "affine_trained": []}
+    for part in PAPER_SPLIT.test:
+        xi, y, ok = _stretch(est_dir, gt_dir, part)
+        vo = integrated_rmse(xi, y)
+        fits = {"bias_own": _fit(lambda b: integrated_rmse(_mapped(np.r_[np.eye(3).ravel(), b], xi, ok), y),
+                                 np.zeros(3)),
+                "affine_own": _fit(lambda c: integrated_rmse(_mapped(c, xi, ok), y), identity),
+                "affine_trained": learnt}
+        row = {"vo_deg": np.degrees(vo)}
+        for name, coef in fits.items():
+            coef = coef if len(coef) == 12 else np.r_[np.eye(3).ravel(), coef]
+            after = integrated_rmse(_mapped(coef, xi, ok), y)
+            found[name].append(100 * (1 - after / vo))
+            row.update({f"{name}_deg": np.degrees(after), f"{name}_reduction_percent": found[name][-1]})
+        bench.record(f"bounds {part.sequence}", row)
+    bench.record("bounds mean", {**{f"{k}_reduction_percent": float(np.mean(v)) for k, v in found.items()},
+                                 **{f"{k}_parts_better": int(np.sum(np.array(v) > 0)) for k, v in found.items()},
+                                 "window": window, "fit_s": fit_s})
+
+
 def main() -> None:
     bench = Bench("real_vo", __doc__)
     bench.parser.add_argument("--est", type=Path, default=SHARED / "reference" / "real_vo" / "mono_klt_junqiwu02")
@@ -49,7 +119,14 @@ def main() -> None:
     bench.parser.add_argument("--correctors", default=",".join(CORRECTORS),
                               help="comma-separated registry names (default: all)")
     bench.parser.add_argument("--epochs", type=positive_int, default=1500, help="LM-BR epochs of the networks")
+    bench.parser.add_argument("--bounds", action="store_true", help="the objective's bounds, not the correctors")
+    bench.parser.add_argument("--bound-window", type=positive_int, default=500,
+                              help="frames a window of the training parts' fit of --bounds")
     args = bench.parse()
+    if args.bounds:
+        bounds(bench, args.est, args.gt, args.bound_window)
+        bench.finish()
+        return
     unknown = [n for n in args.correctors.split(",") if n not in CORRECTORS]
     if unknown:
         bench.parser.error(f"--correctors: unknown {', '.join(map(repr, unknown))}; choose from {', '.join(CORRECTORS)}")
