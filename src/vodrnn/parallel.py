@@ -19,6 +19,7 @@ import importlib.util
 import logging
 import multiprocessing
 import os
+import signal
 import socket
 import sys
 from collections.abc import Callable, Iterator, Mapping
@@ -51,6 +52,12 @@ def _single_threaded() -> None:
 
     cv2.setNumThreads(1)
     threadpool_limits(1)
+
+
+def _ignore_interrupt() -> None:
+    """Pool workers leave Ctrl-C to the parent, which stops them (a worker's own KeyboardInterrupt
+    printed the start of a traceback under the parent's one-line message)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _run_job(worker: Callable[[Any, Report | None], R], name: str, job: Any, queue: Any) -> R:
@@ -264,7 +271,7 @@ def _run_in_pool(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, A
             while queue is not None and not queue.empty():
                 progress(*queue.get())
 
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_ignore_interrupt)
         try:
             futures = {pool.submit(_run_job, worker, name, job, queue): name for name, job in jobs.items()}
             pending = set(futures)
