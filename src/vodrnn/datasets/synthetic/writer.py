@@ -17,7 +17,6 @@ folder (or ``poses/NN.txt``) that holds data without either file was not written
 
 from __future__ import annotations
 
-import json
 import os
 from collections import deque
 from collections.abc import Callable
@@ -35,7 +34,7 @@ from vodrnn.datasets.synthetic.path import CAMERA_HEIGHT
 from vodrnn.datasets.synthetic.stream import FRAME_INTERVAL, render_sequence
 from vodrnn.datasets.synthetic.world import world_parameters
 from vodrnn.errors import InputError
-from vodrnn.fileio import atomic_path, write_text_atomic
+from vodrnn.fileio import atomic_path, write_json_atomic, write_text_atomic
 
 #: PNG compression level (0-9): 1 is several times faster than the default 3 and ~10 % larger.
 PNG_COMPRESSION = 1
@@ -153,6 +152,6 @@ def write_sequence(root: str | os.PathLike[str], seq: str, poses: NDArray[np.flo
         "nominal_K": calibration.K.tolist(), "true_K": true_K.tolist(),
         "nuisances": nuisances.to_dict(), "world": world_parameters(), "png_compression": PNG_COMPRESSION,
     }
-    write_text_atomic(seq_dir / "synth.json", json.dumps(meta, indent=2) + "\n")
+    write_json_atomic(seq_dir / "synth.json", meta)
     (seq_dir / PARTIAL).unlink()
     return seq_dir
