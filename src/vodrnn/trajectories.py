@@ -150,6 +150,6 @@ def correct_folder(est_dir: PathLike, corrector: Corrector, out_dir: PathLike, g
     written = []
     for name, frames, poses in work:
         path = out_dir / f"{name}.txt"
-        write_poses(path, poses, None if np.array_equal(frames, np.arange(len(frames))) else frames)
+        write_poses(path, poses, frames)
         written.append(path)
     return written

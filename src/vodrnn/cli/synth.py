@@ -5,10 +5,15 @@ from __future__ import annotations
 import argparse
 import math
 import re
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from vodrnn.cli._args import non_negative_int, notice_printer, parse_frames
 from vodrnn.errors import InputError
 from vodrnn.frames import FrameRange
+
+if TYPE_CHECKING:
+    import numpy as np
 
 #: Largest image side [px] the renderer is asked for (its scene image adds a margin on each side).
 MAX_IMAGE_SIDE = 4096
@@ -95,8 +100,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-
-def _say_departure(poses, frames: range, seq: str, notice) -> None:
+def _say_departure(poses: "np.ndarray", frames: range, seq: str, notice: Callable[[str], None]) -> None:
     """A notice when the rendered (drivable) camera path leaves the given poses (N, 4, 4) [m]."""
     import numpy as np
 

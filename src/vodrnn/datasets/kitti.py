@@ -253,8 +253,14 @@ def format_poses(poses: NDArray[np.float64], frames: NDArray[np.int64] | None = 
 
 
 def write_poses(path: PathLike, poses: NDArray[np.float64], frames: NDArray[np.int64] | None = None) -> None:
-    """Write poses (N, 4, 4) as a KITTI pose file (13 columns with ``frames``), atomically."""
-    write_text_atomic(path, format_poses(poses, frames))
+    """Write poses (N, 4, 4) as a KITTI pose file, atomically.
+
+    ``frames`` (N,) are the poses' dataset frames: the file has 12 columns when they are 0, 1, ...
+    (or not given), else 13 with the frame index first, so that the poses of frames A..B are not
+    read as those of frames 0..B-A.
+    """
+    consecutive = frames is None or np.array_equal(frames, np.arange(len(poses)))
+    write_text_atomic(path, format_poses(poses, None if consecutive else frames))
 
 
 def read_image(path: PathLike) -> NDArray[np.uint8]:

@@ -169,16 +169,21 @@ def _associate(path: PathLike, linenos: list[int], stamps: FloatArray,
     return frames.astype(np.int64)
 
 
-def read_sequence(directory: PathLike, sequence: str, times_dir: PathLike | None = None) -> Trajectory:
-    """``directory/NN.txt`` (or ``NN.tum``), TUM timestamps from ``times_dir/NN/times.txt``."""
+def sequence_file(directory: PathLike, sequence: str) -> Path:
+    """The trajectory file of ``sequence`` in ``directory``: ``NN.txt`` or ``NN.tum``, exactly one."""
     directory = Path(directory)
     found = [directory / name for name in (f"{sequence}.txt", f"{sequence}.tum") if (directory / name).is_file()]
     if not found:
         raise InputError(f"{directory / (sequence + '.txt')}: trajectory of sequence {sequence} not found")
     if len(found) > 1:
         raise InputError(f"{found[0]}: {found[1].name} is there too; keep one trajectory of sequence {sequence}")
+    return found[0]
+
+
+def read_sequence(directory: PathLike, sequence: str, times_dir: PathLike | None = None) -> Trajectory:
+    """``directory/NN.txt`` (or ``NN.tum``), TUM timestamps from ``times_dir/NN/times.txt``."""
     times = None if times_dir is None else Path(times_dir) / sequence / "times.txt"
-    return read_trajectory(found[0], times)
+    return read_trajectory(sequence_file(directory, sequence), times)
 
 
 def sequence_names(directory: Path) -> list[str]:

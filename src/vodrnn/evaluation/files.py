@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from vodrnn.datasets.kitti import read_poses
-from vodrnn.datasets.trajectory_files import read_trajectory, sequence_names
+from vodrnn.datasets.trajectory_files import read_trajectory, sequence_file, sequence_names
 from vodrnn.errors import InputError
 from vodrnn.evaluation.metrics import Alignment, Evaluation, evaluate, mean_metrics, pooled_segments
 from vodrnn.fileio import write_json_atomic
@@ -65,11 +65,7 @@ def pair_files(gt: PathLike, est: PathLike, seqs: list[str] | None = None) -> di
         g = gt / f"{name}.txt"
         if not g.is_file():
             raise InputError(f"{g}: not found")
-        found = [est / f"{name}{suffix}" for suffix in (".txt", ".tum") if (est / f"{name}{suffix}").is_file()]
-        if len(found) != 1:
-            raise InputError(f"{est / (name + '.txt')}: " + ("not found" if not found else
-                             f"{found[1].name} is there too; keep one trajectory of sequence {name}"))
-        pairs[name] = (g, found[0])
+        pairs[name] = (g, sequence_file(est, name))
     return pairs
 
 
@@ -86,9 +82,7 @@ def evaluate_files(gt: PathLike, est: PathLike, seqs: list[str] | None = None,
     for name, (g, e) in pair_files(gt, est, seqs).items():
         gt_poses = read_poses(g)  # every frame: a ground truth that skips frames is refused
         est_file = read_trajectory(e, None if times is None else Path(times) / "sequences" / name / "times.txt")
-        if est_file.frames[-1] >= len(gt_poses):
-            raise InputError(f"{e}: frame {est_file.frames[-1]} is beyond the {len(gt_poses)} "
-                             f"ground-truth poses of {g}")
+        est_file.check_within(len(gt_poses), g)
         if len(est_file.frames) < 2:
             raise InputError(f"{e}: at least two poses are needed")
         results[name] = evaluate(gt_poses, est_file.poses, est_file.frames, alignment)

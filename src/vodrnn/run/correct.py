@@ -44,7 +44,7 @@ def correct_logs(folder: RunFolder, logs: Mapping[str, VOLog], corrector: Correc
         start = None if gt is None else log_ground_truth(log, gt, seq)[0][0]
         path = folder.corrected_poses(corrector.name, seq)
         write_poses(path, log.trajectory(rotvec=corrected_increments(log, corrector), start_pose=start),
-                    log.pose_file_frames())
+                    log.frames)
         written.append(path)
         if progress is not None:
             progress(i + 1, len(logs))

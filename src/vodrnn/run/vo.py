@@ -89,7 +89,7 @@ def run_vo(source: Source, requests: Mapping[str, FrameRange | None], config: VO
     def keep(seq: str, log: VOLog) -> None:  # on disk as soon as it is done: a stopped run resumes
         log.header["fingerprint"] = keys[seq]
         log.header["code"] = source_digest()
-        write_poses(folder.vo_poses(seq), log.trajectory(), log.pose_file_frames())  # before the log,
+        write_poses(folder.vo_poses(seq), log.trajectory(), log.frames)  # before the log,
         log.save(folder.log(seq))  # which marks the pair as done
         logs[seq] = log
 
@@ -97,7 +97,7 @@ def run_vo(source: Source, requests: Mapping[str, FrameRange | None], config: VO
     for seq in sorted(logs.keys() - jobs.keys()):
         # a reused log's trajectory is rewritten from it (a few ms): one of an earlier run stopped
         # between the two files, or an edited file, must not stay beside the log
-        write_poses(folder.vo_poses(seq), logs[seq].trajectory(), logs[seq].pose_file_frames())
+        write_poses(folder.vo_poses(seq), logs[seq].trajectory(), logs[seq].frames)
     for seq, log in logs.items():
         warning = lost_frames_notice(seq, log)
         if warning:

@@ -127,13 +127,6 @@ class VOLog:
         """(M,) True where the VO estimate is its own (status OK)."""
         return self.status == FrameStatus.OK
 
-    def pose_file_frames(self) -> NDArray[np.int64] | None:
-        """The frame indices to write beside :meth:`trajectory` in a pose file: None when the log's
-        frames are 0, 1, ... (12 columns), else its dataset frames (the 13-column format), so that
-        the poses of a run over frames A..B are not read as those of frames 0..B-A."""
-        frames = np.asarray(self.frames)
-        return None if np.array_equal(frames, np.arange(len(frames))) else frames
-
     def trajectory(self, rotvec: NDArray[np.float64] | None = None,
                    start_pose: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
         """Integrate the log into poses (N, 4, 4) T_wc.
