@@ -11,8 +11,8 @@ times other counts through ``vodrnn.threads.configure``), wall and CPU time.
 Beside it, in the same run, the floor: the epoch's dominant products timed alone
 (mean of ``--repeats`` calls, as the epoch time is a mean) on the trained weights, i.e.
 the Jacobian factors (hidden layer and slopes) and the structured Gram and cross
-products of the normal equations (``kron_gram``, which builds its own pair
-products); the ratio epoch / floor says how much the rest of
+products of the normal equations (``KronGram``, which builds the slopes' pair
+products; the inputs' are built once a fit, as in training); the ratio epoch / floor says how much the rest of
 the epoch (solves, trace, residual evaluations, assembly) costs.  For reference:
 the same two matrix products on prebuilt operands, and the plain ``Z^T Z`` (syrk)
 of the first-layer factors that the structured product replaces.  CPU times
@@ -44,7 +44,7 @@ from vodrnn import threads
 from vodrnn.datasets.kitti import read_poses
 from vodrnn.drnn.correct import corrected_increments, part_pairs, part_trajectory
 from vodrnn.drnn.correctors import make_corrector
-from vodrnn.drnn.gram import kron_gram, pair_products
+from vodrnn.drnn.gram import KronGram, pair_products
 from vodrnn.drnn.inputs import gt_increments, stack, training_rows
 from vodrnn.drnn.model import DRNN, Network
 from vodrnn.errors import InputError
@@ -107,7 +107,8 @@ def floor(model: DRNN, X: np.ndarray, repeats: int) -> dict[str, float]:
     Z = (slope[:, None, :] * Xt[None, :, :]).reshape(-1, len(Xn))
     k, a = Z.shape[0], B.shape[0]
     fig: dict[str, float] = {}
-    for name, fn in (("factors", factors), ("gram_cross", lambda: kron_gram(slope, Xt, None, B)),
+    gram = KronGram(Xt)  # the inputs' pair products: built once a fit, as in training
+    for name, fn in (("factors", factors), ("gram_cross", lambda: gram(slope, B)),
                      ("gemm_alone", lambda: (Q @ P.T, Z @ B.T)), ("syrk_ZtZ", lambda: Z @ Z.T)):
         fig[f"{name}_ms"], fig[f"{name}_cpu_ms"] = mean_of(fn, repeats)
     fig["floor_ms"] = fig["factors_ms"] + fig["gram_cross_ms"]

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from vodrnn.drnn.gram import kron_gram, pair_products, pairs
+from vodrnn.drnn.gram import KronGram, pair_products, pairs
 from vodrnn.drnn.lmbr import lmbr
-from vodrnn.drnn.model import DRNN, Network, window_matrix
+from vodrnn.drnn.model import DRNN, FitData, Network, window_matrix
 
 
 @pytest.mark.parametrize("n", [1, 2, 5, 6, 30])
@@ -31,7 +31,7 @@ def test_kron_gram_equals_the_explicit_products(shape, weighted):
     rng = np.random.default_rng(m)
     S, X, B = rng.normal(size=(n_s, m)), rng.normal(size=(n_x, m)), rng.normal(size=(4, m))
     d = rng.uniform(0, 2, m) if weighted else None
-    gram, cross = kron_gram(S, X, d, B)
+    gram, cross = KronGram(X, d)(S, B)
     Z = (S.T[:, :, None] * X.T[:, None, :]).reshape(m, n_s * n_x)
     Zd = Z * (np.ones(m) if d is None else d)[:, None]
     np.testing.assert_allclose(gram, Zd.T @ Z, rtol=1e-12, atol=1e-12 * np.abs(Zd.T @ Z).max())
@@ -57,7 +57,7 @@ def test_normal_equations_equal_the_explicit_jacobian_for_any_row_operator(kind,
     m = 1100  # more than one chunk of the Gram products
     X, Y = rng.uniform(-1, 1, (m, 4)), rng.uniform(-1, 1, (m, 3))
     S = _operators(m, rng)[kind]
-    JtJ, Jtr, r = net.normal_equations(w, X, Y, S)
+    JtJ, Jtr, r = net.normal_equations(w, FitData.of(X, Y, S))
     J = net.jacobian(w, X)  # (M, O, P)
     E = net.forward(w, X) - Y
     if S is not None:
@@ -121,7 +121,8 @@ def test_lmbr_epochs_equal_the_reference_formulation(windows):
     w0 = net.nguyen_widrow(np.random.default_rng(0))
     epochs = 25
     x_ref, hist_ref = _reference_lmbr(residuals, jacobian, w0, epochs)
-    out = lmbr(residuals, lambda w: net.normal_equations(w, X, Y, S), w0, epochs=epochs, min_grad=0.0)
+    data = FitData.of(X, Y, S)
+    out = lmbr(residuals, lambda w: net.normal_equations(w, data), w0, epochs=epochs, min_grad=0.0)
     assert out.njev == epochs
     np.testing.assert_allclose(out.x, x_ref, rtol=1e-10, atol=1e-10)
     hist = np.column_stack([out.history["alpha"], out.history["beta"], out.history["gamma"]])
@@ -133,7 +134,8 @@ def test_drnn_fit_does_not_depend_on_the_thread_count():
     X, Y = rng.uniform(-1, 1, (200, 11)), rng.uniform(-1, 1, (200, 3))
     net = Network(11, 6, 3)
     w0 = net.nguyen_widrow(rng)
+    data = FitData.of(X, Y, None)
     runs = [lmbr(lambda w: (net.forward(w, X) - Y).ravel(),
-                 lambda w: net.normal_equations(w, X, Y, None), w0, epochs=5, threads=t).x for t in (1, 2)]
+                 lambda w: net.normal_equations(w, data), w0, epochs=5, threads=t).x for t in (1, 2)]
     np.testing.assert_allclose(runs[0], runs[1], rtol=1e-10, atol=1e-12)
     assert DRNN(hidden=6, epochs=3).fit(X, Y).fit_info_["epochs"] == 3

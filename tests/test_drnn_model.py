@@ -5,7 +5,7 @@ import pytest
 import scipy.sparse as sp
 
 from vodrnn.drnn.lmbr import from_jacobian
-from vodrnn.drnn.model import DRNN, Network, Scaler, window_matrix
+from vodrnn.drnn.model import DRNN, FitData, Network, Scaler, window_matrix
 from vodrnn.errors import InputError
 
 
@@ -33,7 +33,7 @@ def test_structured_normal_equations_equal_the_plain_jacobian_product():
     X, Y = rng.uniform(-1, 1, (40, 4)), rng.uniform(-1, 1, (40, 3))
     groups = np.repeat([0, 1, 2], [15, 20, 5])
     S = sp.vstack([sp.identity(40, format="csr"), window_matrix(groups, (5, 10), 0.7)], format="csr")
-    JtJ, Jtr, r = net.normal_equations(w, X, Y, S)
+    JtJ, Jtr, r = net.normal_equations(w, FitData.of(X, Y, S))
 
     def residuals(v):
         return (S @ (net.forward(v, X) - Y)).ravel()

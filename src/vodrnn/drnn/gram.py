@@ -23,11 +23,13 @@ from functools import lru_cache
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import NDArray
+from scipy.linalg import blas
 
 FloatArray = NDArray[np.float64]
-#: samples per chunk: the pair products of a chunk (465 x 1024 doubles) stay in the cache
-#: hierarchy between being built and used (256 to 2048 measured alike on the 2-core machine)
-CHUNK = 1024
+#: samples per chunk: the pair products of a chunk (465 x 256 doubles, 0.95 MB) stay in a
+#: core's L2 cache between being built and used (on the 2-core machine, 1 MB of L2 a core,
+#: 256 measured 8-15 % faster than 1024, 128 and 512 between them)
+CHUNK = 256
 
 
 def pair_products(V: FloatArray, out: FloatArray | None = None) -> FloatArray:
@@ -81,41 +83,55 @@ def _gram_gather(n_s: int, n_x: int) -> NDArray[np.intp]:
     return flat
 
 
-def kron_gram(S: FloatArray, X: FloatArray, weights: FloatArray | None,
-              B: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """``Z^T diag(d) Z`` and ``Z^T diag(d) B^T`` for the rows ``Z[m] = S[:, m] (x) X[:, m]``.
+class KronGram:
+    """``Z^T diag(d) Z`` and ``Z^T diag(d) B^T`` for the rows ``Z[m] = S[:, m] (x) X[:, m]``, X and d fixed.
+
+    The pair products of X (with the weights folded in) do not change while a network
+    is trained, so they are built once, chunk by chunk; each call builds the pair
+    products of S and accumulates the chunks' products in place (BLAS ``beta = 1``).
 
     Parameters
     ----------
-    S : (H, M) first factor, one column a sample (the sigmoid slopes).
     X : (D, M) second factor (the inputs with a trailing row of ones).
     weights : (M,) non-negative sample weights d, or None for all ones.
-    B : (K, M) right-hand side of the cross product, one column a sample.
-
-    Returns
-    -------
-    gram : (H D, H D), rows and columns ordered (h, i) -> h D + i.
-    cross : (H D, K).
     """
-    n_s, m = S.shape
-    n_x = len(X)
-    if weights is not None:
-        Q = pair_products(X * np.sqrt(weights))  # d_m x_mi x_mj: the weights folded in once
-        B = B * weights
-    else:
-        Q = pair_products(X)
-    n_p = n_s * (n_s + 1) // 2
-    G, G_part = np.zeros((len(Q), n_p)), np.empty((len(Q), n_p))
-    cross, cross_part = np.zeros((n_s * n_x, len(B))), np.empty((n_s * n_x, len(B)))
-    P_buf, Z_buf = np.empty(n_p * CHUNK), np.empty(n_s * n_x * CHUNK)
-    for start in range(0, m, CHUNK):
-        cols = slice(start, min(start + CHUNK, m))
-        c = cols.stop - cols.start
-        P = pair_products(S[:, cols], P_buf[:n_p * c].reshape(n_p, c))
-        np.matmul(Q[:, cols], P.T, out=G_part)
-        G += G_part
-        Z = Z_buf[:n_s * n_x * c].reshape(n_s, n_x, c)
-        np.multiply(S[:, None, cols], X[None, :, cols], out=Z)
-        np.matmul(Z.reshape(n_s * n_x, c), B[:, cols].T, out=cross_part)
-        cross += cross_part
-    return np.take(G, _gram_gather(n_s, n_x)), cross
+
+    def __init__(self, X: FloatArray, weights: FloatArray | None = None) -> None:
+        self._n_x, self._m = X.shape
+        self._X, self._weights = X, weights
+        Q = pair_products(X if weights is None else X * np.sqrt(weights))  # d_m x_mi x_mj
+        self._Q = [np.ascontiguousarray(Q[:, start:start + CHUNK]) for start in range(0, self._m, CHUNK)]
+
+    def __call__(self, S: FloatArray, B: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The Gram and cross products for the first factor S.
+
+        Parameters
+        ----------
+        S : (H, M) first factor, one column a sample (the sigmoid slopes).
+        B : (K, M) right-hand side of the cross product, one column a sample.
+
+        Returns
+        -------
+        gram : (H D, H D), rows and columns ordered (h, i) -> h D + i.
+        cross : (H D, K).
+        """
+        n_s, m = S.shape
+        if m != self._m or B.shape[1] != m:
+            raise ValueError(f"KronGram: {self._m} samples, given S with {m} and B with {B.shape[1]}")
+        X, n_x = self._X, self._n_x
+        B = B if self._weights is None else B * self._weights
+        n_p = n_s * (n_s + 1) // 2
+        # Fortran-ordered transposes, so that BLAS accumulates into them without copies
+        GT = np.zeros((n_p, n_x * (n_x + 1) // 2), order="F")
+        CT = np.zeros((len(B), n_s * n_x), order="F")
+        P_buf, Z_buf = np.empty(n_p * CHUNK), np.empty(n_s * n_x * CHUNK)
+        for Q, start in zip(self._Q, range(0, m, CHUNK)):
+            cols = slice(start, start + Q.shape[1])
+            c = Q.shape[1]
+            P = pair_products(S[:, cols], P_buf[:n_p * c].reshape(n_p, c))
+            blas.dgemm(1.0, P.T, Q.T, beta=1.0, c=GT, trans_a=1, overwrite_c=1)
+            Z = Z_buf[:n_s * n_x * c].reshape(n_s, n_x, c)
+            np.multiply(S[:, None, cols], X[None, :, cols], out=Z)
+            blas.dgemm(1.0, np.ascontiguousarray(B[:, cols]).T, Z.reshape(n_s * n_x, c).T, beta=1.0, c=CT,
+                       trans_a=1, overwrite_c=1)
+        return np.take(GT.T, _gram_gather(n_s, n_x)), CT.T

@@ -35,7 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 from vodrnn.drnn import _store
 from vodrnn.drnn.checks import input_array, require_fitted, training_arrays
 from vodrnn.drnn.estimator import HyperParameters
-from vodrnn.drnn.gram import kron_gram
+from vodrnn.drnn.gram import KronGram
 from vodrnn.drnn.lmbr import HISTORY_KEYS, LMBRResult, Progress, lmbr
 from vodrnn.errors import InputError
 
@@ -150,9 +150,9 @@ class Network:
         np.matmul(W2, B[:h + 1], out=B[h + 1:])
         return B
 
-    def normal_equations(self, w: FloatArray, Xn: FloatArray, Yn: FloatArray, S: sp.csr_matrix | None,
+    def normal_equations(self, w: FloatArray, data: "FitData",
                          layers: FloatArray | None = None) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """``J^T J``, ``J^T r`` and r for the residuals r = S (f(Xn) - Yn), flattened (G, O).
+        """``J^T J``, ``J^T r`` and r for the residuals r = S (f(Xn) - Yn) of ``data``, flattened (G, O).
 
         ``layers``: :meth:`layers` of w if already computed (an LM-BR epoch starts at the
         point whose residuals were just evaluated); it is overwritten.
@@ -164,20 +164,19 @@ class Network:
         metric ``C = S^T S``; the first-layer block is ``(W2^T W2 (x) 1) o Z^T C Z``.
         C is split into the diagonal d of the rows of S with one entry (all of them
         for S = None or a diagonal S), whose ``Z^T diag(d) Z`` exploits the Kronecker
-        rows (:func:`~vodrnn.drnn.gram.kron_gram`), and the rows with several
+        rows (:class:`~vodrnn.drnn.gram.KronGram`), and the rows with several
         entries (windows), whose products are formed explicitly.
         """
         W1, W2 = self.unpack(w)
-        m, h, d1, o = len(Xn), self.hidden, self.n_in + 1, self.n_out
-        Xt = with_ones(Xn)  # one column a sample throughout: contiguous rows for the products
+        m, h, d1, o = data.Xt.shape[1], self.hidden, self.n_in + 1, self.n_out
+        Xt, weights, multi = data.Xt, data.weights, data.multi
         B = self.layers(w, Xt) if layers is None else layers  # [a; 1; e]
         A, E0 = B[:h + 1], B[h + 1:]
-        E0 -= Yn.T
+        E0 -= data.Yn.T
         slope = self._act_slope(A[:h])
-        weights, multi = _split_metric(S, m)
         W2h = W2[:, :-1]
         Wrep = np.repeat(W2h, d1, axis=1)  # (O, H(D+1)): W2[o, h] for each (h, d)
-        ZtZ, ZA = kron_gram(slope, Xt, weights, A)
+        ZtZ, ZA = data.gram(slope, A)
         Ew = E0 if weights is None else E0 * weights
         grad1 = ((W2h.T @ Ew) * slope) @ Xt.T  # first-layer part of J^T r, back-propagated (H, D+1)
         AB = (A if weights is None else A * weights) @ B.T
@@ -199,7 +198,7 @@ class Network:
             JtJ[cols, :k] = JtJ[:k, cols].T
             JtJ[cols, cols] = AA
         Jtr = np.concatenate([grad1.ravel(), AE.T.ravel()])
-        r = E0.T if S is None else S @ E0.T
+        r = E0.T if data.S is None else data.S @ E0.T
         return JtJ, Jtr, np.ascontiguousarray(r).ravel()
 
     def nguyen_widrow(self, rng: np.random.Generator) -> FloatArray:
@@ -238,6 +237,34 @@ def _split_metric(S: sp.csr_matrix | None, m: int) -> tuple[FloatArray | None, s
     d = np.bincount(S.indices[first], weights=S.data[first] ** 2, minlength=m)
     several = counts > 1
     return d, (S[several] if several.any() else None)
+
+
+@dataclass(frozen=True)
+class FitData:
+    """A training set as the normal equations use it at every epoch, prepared once.
+
+    Attributes
+    ----------
+    Xt : (D+1, M) normalised inputs, one column a sample, with a last row of ones.
+    Yn : (M, O) normalised targets.
+    S : row operator of the residuals (None = the identity).
+    weights, multi : ``S^T S = diag(weights) + multi^T multi`` (:func:`_split_metric`).
+    gram : the structured Gram products over ``Xt`` and ``weights``.
+    """
+
+    Xt: FloatArray
+    Yn: FloatArray
+    S: sp.csr_matrix | None
+    weights: FloatArray | None
+    multi: sp.csr_matrix | None
+    gram: KronGram
+
+    @classmethod
+    def of(cls, Xn: FloatArray, Yn: FloatArray, S: sp.csr_matrix | None) -> "FitData":
+        """Prepare inputs Xn (M, D), targets Yn (M, O) and the row operator S (R, M) or None."""
+        Xt = with_ones(Xn)
+        weights, multi = _split_metric(S, len(Xn))
+        return cls(Xt, Yn, S, weights, multi, KronGram(Xt, weights))
 
 
 def window_matrix(groups: ArrayLike, windows: tuple[int, ...], weight: float = 1.0) -> sp.csr_matrix:
@@ -283,20 +310,23 @@ class _Objective:
     """
 
     def __init__(self, net: Network, Xn: FloatArray, Yn: FloatArray, S: sp.csr_matrix | None) -> None:
-        self.net, self.Xn, self.Yn, self.S = net, Xn, Yn, S
-        self.Xt = with_ones(Xn)
+        self.net, self.data = net, FitData.of(Xn, Yn, S)
         self._last: tuple[FloatArray, FloatArray] | None = None
 
+    @property
+    def S(self) -> sp.csr_matrix | None:
+        return self.data.S
+
     def residuals(self, w: FloatArray) -> FloatArray:
-        B = self.net.layers(w, self.Xt)
+        B = self.net.layers(w, self.data.Xt)
         self._last = (w.copy(), B)
-        E = B[self.net.hidden + 1:].T - self.Yn
+        E = B[self.net.hidden + 1:].T - self.data.Yn
         return (E if self.S is None else self.S @ E).ravel()
 
     def normal_equations(self, w: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         last, self._last = self._last, None
         layers = last[1] if last is not None and np.array_equal(last[0], w) else None
-        return self.net.normal_equations(w, self.Xn, self.Yn, self.S, layers)
+        return self.net.normal_equations(w, self.data, layers)
 
 
 class DRNN(HyperParameters):
