@@ -1,3 +1,4 @@
+import fcntl
 import json
 import os
 import stat
@@ -5,7 +6,7 @@ import stat
 import numpy as np
 import pytest
 
-from vodrnn.fileio import atomic_path, write_json_atomic, write_text_atomic
+from vodrnn.fileio import LOCK_NAME, atomic_path, folder_lock, write_json_atomic, write_text_atomic
 
 
 @pytest.fixture(params=[0o022, 0o027])
@@ -49,3 +50,23 @@ def test_json_is_standard_with_null_for_figures_that_have_no_value(tmp_path):
         raise ValueError(f"non-standard JSON constant {token}")
     doc = json.loads(path.read_text(), parse_constant=refuse)
     assert doc == {"t_rel": None, "r": [1.5, None, None], "n": 3, "name": "09", "nested": [{"x": None}]}
+
+
+def test_a_folder_lock_is_one_per_folder_nests_in_its_process_and_ends_with_the_block(tmp_path):
+    folder = tmp_path / "run"
+    with folder_lock(folder):
+        with folder_lock(folder):  # nested in one process: the same lock
+            pass
+        # another holder (here a second open file description, as another process has) is refused
+        fd = os.open(folder / LOCK_NAME, os.O_RDWR)
+        try:
+            with pytest.raises(BlockingIOError):
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        finally:
+            os.close(fd)
+        assert f"pid {os.getpid()} on " in (folder / LOCK_NAME).read_text()
+    fd = os.open(folder / LOCK_NAME, os.O_RDWR)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # released when the block ended
+    finally:
+        os.close(fd)

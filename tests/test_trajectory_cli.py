@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -24,6 +26,9 @@ stop = 0.6
 sequence = "03"
 start = 0.6
 """
+#: a process that holds the run folder argv[1] until it is killed
+HOLD_FOLDER = ("import sys, time\nfrom vodrnn.fileio import folder_lock\n"
+               "with folder_lock(sys.argv[1]):\n    print('held', flush=True)\n    time.sleep(120)\n")
 YAW_BIAS = np.radians(0.02)  # rad a frame: the planted systematic error of the "other VO"
 
 
@@ -200,3 +205,23 @@ def test_tum_trajectories_dated_by_times_txt(run_inputs, capsys):
     assert main(["train", "--est", str(tum), "--gt", str(gt_dir), "--split", str(tmp / "two.toml"),
                  "--corrector", "affine", "--model", str(model)]) == 2
     assert "times" in _error_line(capsys)
+
+
+def test_a_run_folder_in_use_by_another_run_is_refused_untouched(run_inputs, capsys):
+    tmp, gt_dir, est_dir = run_inputs
+    out = tmp / "busy"
+    holder = subprocess.Popen([sys.executable, "-c", HOLD_FOLDER, str(out)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        assert main(["experiment", "--trajectories", str(est_dir), "--gt", str(gt_dir),
+                     "--config", str(tmp / "cfg.toml"), "--out", str(out), "--workers", "1"]) == 2
+        line = _error_line(capsys)
+        assert f"in use by another vodrnn run (pid {holder.pid} on " in line
+        assert sorted(p.name for p in out.iterdir()) == [".vodrnn.lock"]  # no log, model or report
+    finally:
+        holder.kill()
+        holder.wait()
+    # the system released the killed holder's lock: the same command now runs
+    assert main(["experiment", "--trajectories", str(est_dir), "--gt", str(gt_dir),
+                 "--config", str(tmp / "cfg.toml"), "--out", str(out), "--workers", "1"]) == 0
+    assert (out / "results.json").is_file()

@@ -105,7 +105,9 @@ def run_demo(out: PathLike, config: PathLike = "demo", progress: StageProgress |
     folder.check_writable()
     from vodrnn.parallel import cluster_session
 
-    with cluster_session(cluster, workers):  # rendering and the experiment share one Ray start-up
+    # the folder first (another run holding it stops this one before Ray starts), then one Ray
+    # start-up that rendering and the experiment share
+    with folder.lock(), cluster_session(cluster, workers):
         if keep_dataset:
             from vodrnn.run.sources import KittiSource
 

@@ -80,20 +80,22 @@ def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, prog
     from vodrnn.run.vo import run_vo
 
     started = _now()
-    with cluster_session(cluster, workers):  # one Ray start-up for every stage
-        folder = RunFolder(out)
-        sequences = split_sequences(config.split)
-        require_sequences(source, sequences)
-        folder.check_writable()
-        names = tuple(n for n in config.correctors if source.has_moments or not make_corrector(n).needs_moments)
-        skipped = {n: f"reads the feature moments, which are not in {source.description}"
-                   for n in config.correctors if n not in names}
-        if not names:
-            raise InputError(f"configuration '{config.name}': every corrector ({', '.join(config.correctors)}) "
-                             f"reads the feature moments, which are not in {source.description}; list "
-                             f"increment-only ones ({', '.join(increment_only())})")
-        for name, reason in skipped.items():
-            tell(notice, f"corrector {name} {reason}: skipped")
+    folder = RunFolder(out)
+    sequences = split_sequences(config.split)
+    require_sequences(source, sequences)
+    folder.check_writable()
+    names = tuple(n for n in config.correctors if source.has_moments or not make_corrector(n).needs_moments)
+    skipped = {n: f"reads the feature moments, which are not in {source.description}"
+               for n in config.correctors if n not in names}
+    if not names:
+        raise InputError(f"configuration '{config.name}': every corrector ({', '.join(config.correctors)}) "
+                         f"reads the feature moments, which are not in {source.description}; list "
+                         f"increment-only ones ({', '.join(increment_only())})")
+    for name, reason in skipped.items():
+        tell(notice, f"corrector {name} {reason}: skipped")
+    # held from the first file written to the report; taken before Ray starts, so that a folder
+    # another run holds stops this one at once
+    with folder.lock(), cluster_session(cluster, workers):  # one Ray start-up for every stage
         logs = run_vo(source, {seq: None for seq in sequences}, config.vo, folder, workers,
                       _stage(progress, "vo"), notice, cluster)
         data = training_set(logs, source, config.split)

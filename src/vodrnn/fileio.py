@@ -1,22 +1,27 @@
-"""Atomic file writing: a temporary file in the target folder, then a rename."""
+"""Atomic file writing (a temporary file in the target folder, then a rename), and folder locks."""
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import json
 import math
 import os
 import secrets
+import socket
 import tempfile
+import time
 from collections.abc import Iterator
 from pathlib import Path
-
 from typing import Any
 
 from vodrnn.errors import InputError
 
 #: Mode asked for a new file; the process umask takes its bits away, as for ``open(..., "w")``.
 _FILE_MODE = 0o666
+#: The lock file of a folder that a run writes into (see :func:`folder_lock`).
+LOCK_NAME = ".vodrnn.lock"
+_HELD: dict[Path, int] = {}  # folders this process holds, and how deeply nested
 
 
 def _create_temporary(target: Path) -> Path:
@@ -115,3 +120,48 @@ def check_writable(path: str | os.PathLike[str], folder: bool = False, label: st
     except OSError as exc:
         raise InputError(f"{where}: cannot be written in {existing} ({exc.strerror})") from None
     return target
+
+
+@contextlib.contextmanager
+def folder_lock(folder: str | os.PathLike[str], label: str = "") -> Iterator[None]:
+    """Hold ``folder`` for this process while the block runs; makes the folder.
+
+    An advisory lock (``flock``) on ``folder/.vodrnn.lock``: a second process that asks for
+    the same folder gets an :class:`InputError` at once, naming the holder (its pid, host and
+    start, which the file records), instead of both writing into one run folder.  The system
+    releases the lock when its process ends, however it ends, so a killed run leaves none
+    behind (the file stays).  Nested locks of one folder in one process are one lock.
+
+    Parameters
+    ----------
+    folder : the folder to hold.
+    label : how the user gave it (e.g. ``"--out"``), put before the path in the message.
+    """
+    path = Path(folder).resolve()
+    if path in _HELD:
+        _HELD[path] += 1
+        try:
+            yield
+        finally:
+            _HELD[path] -= 1
+        return
+    path.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path / LOCK_NAME, os.O_RDWR | os.O_CREAT, _FILE_MODE)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 300, 0).decode(errors="replace").strip() or "another process"
+            where = f"{label} {folder}" if label else str(folder)
+            raise InputError(f"{where}: in use by another vodrnn run ({holder}); wait for it to end "
+                             "or give another folder") from None
+        since = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"pid {os.getpid()} on {socket.gethostname()}, since {since}\n".encode(), 0)
+        _HELD[path] = 1
+        try:
+            yield
+        finally:
+            del _HELD[path]
+    finally:
+        os.close(fd)  # releases the lock

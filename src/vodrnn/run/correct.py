@@ -40,12 +40,13 @@ def correct_logs(folder: RunFolder, logs: Mapping[str, VOLog], corrector: Correc
     if corrector.needs_moments and not has_moments:
         raise InputError(f"corrector {corrector.name!r} reads the feature moments, which these logs lack")
     written = []
-    for i, (seq, log) in enumerate(logs.items()):
-        start = None if gt is None else log_ground_truth(log, gt, seq)[0][0]
-        path = folder.corrected_poses(corrector.name, seq)
-        write_poses(path, log.trajectory(rotvec=corrected_increments(log, corrector), start_pose=start),
-                    log.frames)
-        written.append(path)
-        if progress is not None:
-            progress(i + 1, len(logs))
+    with folder.lock():
+        for i, (seq, log) in enumerate(logs.items()):
+            start = None if gt is None else log_ground_truth(log, gt, seq)[0][0]
+            path = folder.corrected_poses(corrector.name, seq)
+            write_poses(path, log.trajectory(rotvec=corrected_increments(log, corrector), start_pose=start),
+                        log.frames)
+            written.append(path)
+            if progress is not None:
+                progress(i + 1, len(logs))
     return written

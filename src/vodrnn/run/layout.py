@@ -11,6 +11,7 @@
     OUT/NAME_poses/NN.txt       the trajectory corrected by corrector NAME
     OUT/results.json, OUT/report.md, OUT/index.html, OUT/figures/   the report
     OUT/dataset/                a rendered dataset, when the demo is asked to keep it
+    OUT/.vodrnn.lock            held by the run writing into the folder (:meth:`RunFolder.lock`)
 
 All paths inside a run folder are relative to it, and nothing in it records the
 folder's own location, so a run folder can be copied or moved and reused.
@@ -18,11 +19,13 @@ folder's own location, so a run folder can be copied or moved and reused.
 
 from __future__ import annotations
 
+import contextlib
 import os
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-from vodrnn.fileio import check_writable
+from vodrnn.fileio import check_writable, folder_lock
 
 PathLike = str | os.PathLike[str]
 
@@ -40,6 +43,14 @@ class RunFolder:
         """Fail early (one line) when the folder could not be made or written; makes nothing
         (it is made when its first file is written, so a run stopped by bad input leaves none)."""
         check_writable(self.root, folder=True)
+
+    @contextlib.contextmanager
+    def lock(self) -> Iterator[None]:
+        """Hold the folder while the block writes into it: another run's lock is an InputError
+        (:func:`vodrnn.fileio.folder_lock`; nested locks in one process are one).  Makes the folder,
+        so take it after the inputs are checked."""
+        with folder_lock(self.root):
+            yield
 
     def log(self, seq: str) -> Path:
         return self.root / "logs" / f"{seq}.npz"

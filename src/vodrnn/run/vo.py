@@ -83,21 +83,22 @@ def run_vo(source: Source, requests: Mapping[str, FrameRange | None], config: VO
              for seq, frames in requests.items()}
     settings = config.to_dict()
     keys = {seq: fingerprint({"source": source.identity(seq, span), "vo": settings}) for seq, span in spans.items()}
-    logs: dict[str, Any] = {seq: _cached(folder, seq, keys[seq], notice) for seq in spans}
-    todo = sorted((seq for seq, log in logs.items() if log is None), key=lambda s: -len(spans[s]))
-    jobs = {seq: source.vo_job(seq, spans[seq], settings) for seq in todo}  # longest first: load balance
-    def keep(seq: str, log: VOLog) -> None:  # on disk as soon as it is done: a stopped run resumes
-        log.header["fingerprint"] = keys[seq]
-        log.header["code"] = source_digest()
-        write_poses(folder.vo_poses(seq), log.trajectory(), log.frames)  # before the log,
-        log.save(folder.log(seq))  # which marks the pair as done
-        logs[seq] = log
+    with folder.lock():  # another run writing these logs would mix its files with ours
+        logs: dict[str, Any] = {seq: _cached(folder, seq, keys[seq], notice) for seq in spans}
+        todo = sorted((seq for seq, log in logs.items() if log is None), key=lambda s: -len(spans[s]))
+        jobs = {seq: source.vo_job(seq, spans[seq], settings) for seq in todo}  # longest first: load balance
+        def keep(seq: str, log: VOLog) -> None:  # on disk as soon as it is done: a stopped run resumes
+            log.header["fingerprint"] = keys[seq]
+            log.header["code"] = source_digest()
+            write_poses(folder.vo_poses(seq), log.trajectory(), log.frames)  # before the log,
+            log.save(folder.log(seq))  # which marks the pair as done
+            logs[seq] = log
 
-    run_jobs(vo_worker, jobs, workers, progress, cluster=cluster, finished=keep)
-    for seq in sorted(logs.keys() - jobs.keys()):
-        # a reused log's trajectory is rewritten from it (a few ms): one of an earlier run stopped
-        # between the two files, or an edited file, must not stay beside the log
-        write_poses(folder.vo_poses(seq), logs[seq].trajectory(), logs[seq].frames)
+        run_jobs(vo_worker, jobs, workers, progress, cluster=cluster, finished=keep)
+        for seq in sorted(logs.keys() - jobs.keys()):
+            # a reused log's trajectory is rewritten from it (a few ms): one of an earlier run stopped
+            # between the two files, or an edited file, must not stay beside the log
+            write_poses(folder.vo_poses(seq), logs[seq].trajectory(), logs[seq].frames)
     for seq, log in logs.items():
         warning = lost_frames_notice(seq, log)
         if warning:
