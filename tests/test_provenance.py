@@ -54,6 +54,29 @@ def test_a_checkout_names_its_commit_and_an_installed_copy_none():
     assert f"commit {commit})" in describe()
 
 
+@pytest.mark.skipif(shutil.which("git") is None, reason="git is not installed")
+def test_a_new_untracked_module_marks_the_commit_as_changed(tmp_path):
+    src = tmp_path / "src"
+    shutil.copytree(Path(vodrnn.__file__).parent, src / "vodrnn", ignore=shutil.ignore_patterns("__pycache__"))
+    (tmp_path / ".gitignore").write_text("__pycache__/\n")
+
+    def git(*args):
+        subprocess.run(["git", "-C", str(tmp_path), "-c", "user.name=t", "-c", "user.email=t@t", *args],
+                       capture_output=True, check=True)
+
+    def commit_seen():
+        return subprocess.run([sys.executable, "-c", "from vodrnn.provenance import git_commit; print(git_commit())"],
+                              env={**os.environ, "PYTHONPATH": str(src)}, capture_output=True, text=True,
+                              check=True).stdout.strip()
+
+    git("init", "-q")
+    git("add", ".")
+    git("commit", "-q", "-m", "copy")
+    assert not commit_seen().endswith("+changes")
+    (src / "vodrnn" / "extra.py").write_text("X = 1\n")  # what source_digest() counts, git does not track
+    assert commit_seen().endswith("+changes")
+
+
 def test_the_code_stamp_does_not_hide_any_key_of_the_description():
     from vodrnn.run.cache import fingerprint
 

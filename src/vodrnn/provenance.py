@@ -40,14 +40,15 @@ def source_digest() -> str:
 @lru_cache(maxsize=1)
 def git_commit() -> str | None:
     """Short commit of the git work tree the package is in, with ``+changes`` if its files differ
-    from it; None for an installed package (or where git is missing)."""
+    from it (an untracked file too: the source digest counts it); None for an installed package
+    (or where git is missing)."""
     def git(*args: str) -> str:
         return subprocess.run(["git", "-C", str(PACKAGE), *args], capture_output=True, text=True,
                               check=True, timeout=10).stdout.strip()
     try:
         git("ls-files", "--error-unmatch", "__init__.py")  # not a copy in an ignored folder of a checkout
         commit = git("rev-parse", "--short", "HEAD")
-        changed = git("status", "--porcelain", "--untracked-files=no", "--", ".")
+        changed = git("status", "--porcelain", "--untracked-files=normal", "--", ".")
     except (OSError, subprocess.SubprocessError):
         return None
     return commit + ("+changes" if changed else "")
