@@ -41,7 +41,8 @@ def non_negative_int(text: str) -> int:
 def add_parallel(parser: argparse.ArgumentParser) -> None:
     """``--workers N`` and ``--cluster SPEC``."""
     parser.add_argument("--workers", type=positive_int, metavar="N",
-                        help="parallel processes (default: one per core)")
+                        help="parallel processes (default: one per core); with --cluster ray the CPUs "
+                             "of the local Ray; not used with ray=ADDRESS, whose cluster has its own")
     parser.add_argument("--cluster", metavar="SPEC",
                         help="run the jobs on a cluster: 'ray' (a local Ray) or 'ray=ADDRESS' "
                              "(default: this machine's process pool)")
