@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from vodrnn.drnn.gram import KronGram, pair_products, pairs
+from vodrnn.drnn.gram import CHUNK, KronGram, pair_products, pairs
 from vodrnn.drnn.lmbr import lmbr
 from vodrnn.drnn.model import DRNN, FitData, Network, window_matrix
 
@@ -24,18 +24,20 @@ def test_pair_products_cover_every_unordered_pair_once(n):
     np.testing.assert_array_equal(P, V[i] * V[j])
 
 
-@pytest.mark.parametrize("shape", [(5, 4, 37), (6, 3, 2500), (3, 12, 1)])
+@pytest.mark.parametrize("shape", [(5, 4, 37), (6, 3, 2500), (3, 12, 1), (4, 5, CHUNK), (4, 5, CHUNK + 1)])
 @pytest.mark.parametrize("weighted", [False, True])
-def test_kron_gram_equals_the_explicit_products(shape, weighted):
+def test_the_structured_gram_equals_the_explicit_products_at_every_call(shape, weighted):
     n_s, n_x, m = shape
     rng = np.random.default_rng(m)
-    S, X, B = rng.normal(size=(n_s, m)), rng.normal(size=(n_x, m)), rng.normal(size=(4, m))
-    d = rng.uniform(0, 2, m) if weighted else None
-    gram, cross = KronGram(X, d)(S, B)
-    Z = (S.T[:, :, None] * X.T[:, None, :]).reshape(m, n_s * n_x)
-    Zd = Z * (np.ones(m) if d is None else d)[:, None]
-    np.testing.assert_allclose(gram, Zd.T @ Z, rtol=1e-12, atol=1e-12 * np.abs(Zd.T @ Z).max())
-    np.testing.assert_allclose(cross, Zd.T @ B.T, rtol=1e-12, atol=1e-12 * np.abs(Zd.T @ B.T).max())
+    X, d = rng.normal(size=(n_x, m)), (rng.uniform(0, 2, m) if weighted else None)
+    gram_of = KronGram(X, d)
+    for _ in range(2):  # one KronGram serves every epoch of a fit: a second call must not add to the first
+        S, B = rng.normal(size=(n_s, m)), rng.normal(size=(4, m))
+        gram, cross = gram_of(S, B)
+        Z = (S.T[:, :, None] * X.T[:, None, :]).reshape(m, n_s * n_x)
+        Zd = Z * (np.ones(m) if d is None else d)[:, None]
+        np.testing.assert_allclose(gram, Zd.T @ Z, rtol=1e-12, atol=1e-12 * np.abs(Zd.T @ Z).max())
+        np.testing.assert_allclose(cross, Zd.T @ B.T, rtol=1e-12, atol=1e-12 * np.abs(Zd.T @ B.T).max())
 
 
 def _operators(m, rng):

@@ -6,6 +6,7 @@ import stat
 import numpy as np
 import pytest
 
+from vodrnn.errors import InputError
 from vodrnn.fileio import LOCK_NAME, atomic_path, folder_lock, write_json_atomic, write_text_atomic
 
 
@@ -53,7 +54,7 @@ def test_json_is_standard_with_null_for_figures_that_have_no_value(tmp_path):
 
 
 def test_a_folder_lock_is_one_per_folder_nests_in_its_process_and_ends_with_the_block(tmp_path):
-    folder = tmp_path / "run"
+    folder = tmp_path / "new" / "run"
     with folder_lock(folder):
         with folder_lock(folder):  # nested in one process: the same lock
             pass
@@ -65,8 +66,18 @@ def test_a_folder_lock_is_one_per_folder_nests_in_its_process_and_ends_with_the_
         finally:
             os.close(fd)
         assert f"pid {os.getpid()} on " in (folder / LOCK_NAME).read_text()
-    fd = os.open(folder / LOCK_NAME, os.O_RDWR)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # released when the block ended
-    finally:
-        os.close(fd)
+    assert not (tmp_path / "new").exists()  # made for the lock and left empty: removed with it
+    with folder_lock(folder):
+        (folder / "log.npz").write_bytes(b"x")
+    assert sorted(p.name for p in folder.iterdir()) == ["log.npz"]  # what the run wrote stays, the lock goes
+
+
+def test_a_lock_file_left_by_a_killed_run_is_taken_over_and_one_that_is_no_file_is_one_line(tmp_path):
+    (tmp_path / LOCK_NAME).write_text("pid 1 on elsewhere, since 2026-01-01T00:00:00Z\n")  # nobody holds it
+    with folder_lock(tmp_path):
+        assert f"pid {os.getpid()} on " in (tmp_path / LOCK_NAME).read_text()
+    assert not (tmp_path / LOCK_NAME).exists() and tmp_path.is_dir()  # the folder was there before
+    (tmp_path / LOCK_NAME).mkdir()
+    with pytest.raises(InputError, match=r"cannot be locked for this run \(.*\.vodrnn\.lock: "):
+        with folder_lock(tmp_path):
+            pass

@@ -218,10 +218,19 @@ def test_a_run_folder_in_use_by_another_run_is_refused_untouched(run_inputs, cap
         line = _error_line(capsys)
         assert f"in use by another vodrnn run (pid {holder.pid} on " in line
         assert sorted(p.name for p in out.iterdir()) == [".vodrnn.lock"]  # no log, model or report
+        assert main(["train", "--runs", str(out), "--gt", str(gt_dir), "--split", str(tmp / "two.toml"),
+                     "--corrector", "affine", "--model", str(tmp / "m.npz")]) == 2  # it would read the logs
+        assert f"in use by another vodrnn run (pid {holder.pid} on " in _error_line(capsys)
     finally:
         holder.kill()
         holder.wait()
     # the system released the killed holder's lock: the same command now runs
     assert main(["experiment", "--trajectories", str(est_dir), "--gt", str(gt_dir),
                  "--config", str(tmp / "cfg.toml"), "--out", str(out), "--workers", "1"]) == 0
-    assert (out / "results.json").is_file()
+    assert (out / "results.json").is_file() and not (out / ".vodrnn.lock").exists()
+    # a run refused under the lock (no cluster at that address) leaves no folder behind
+    refused = tmp / "refused"
+    assert main(["experiment", "--trajectories", str(est_dir), "--gt", str(gt_dir), "--config",
+                 str(tmp / "cfg.toml"), "--out", str(refused), "--cluster", "ray=127.0.0.1:1"]) == 2
+    assert "cannot reach the Ray cluster at 127.0.0.1:1" in _error_line(capsys)
+    assert not refused.exists()

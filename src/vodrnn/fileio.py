@@ -123,19 +123,16 @@ def check_writable(path: str | os.PathLike[str], folder: bool = False, label: st
 
 
 @contextlib.contextmanager
-def folder_lock(folder: str | os.PathLike[str], label: str = "") -> Iterator[None]:
-    """Hold ``folder`` for this process while the block runs; makes the folder.
+def folder_lock(folder: str | os.PathLike[str]) -> Iterator[None]:
+    """Hold ``folder`` for this process (all its threads) while the block runs.
 
     An advisory lock (``flock``) on ``folder/.vodrnn.lock``: a second process that asks for
     the same folder gets an :class:`InputError` at once, naming the holder (its pid, host and
     start, which the file records), instead of both writing into one run folder.  The system
-    releases the lock when its process ends, however it ends, so a killed run leaves none
-    behind (the file stays).  Nested locks of one folder in one process are one lock.
-
-    Parameters
-    ----------
-    folder : the folder to hold.
-    label : how the user gave it (e.g. ``"--out"``), put before the path in the message.
+    releases the lock when its process ends, however it ends (after a SIGKILL the file stays,
+    and the next run takes it over).  At the end of the block the file is removed, and so are
+    the folders this call made if the block left them empty (a run refused for bad input
+    leaves nothing).  Nested locks of one folder in one process are one lock.
     """
     path = Path(folder).resolve()
     if path in _HELD:
@@ -145,23 +142,55 @@ def folder_lock(folder: str | os.PathLike[str], label: str = "") -> Iterator[Non
         finally:
             _HELD[path] -= 1
         return
-    path.mkdir(parents=True, exist_ok=True)
-    fd = os.open(path / LOCK_NAME, os.O_RDWR | os.O_CREAT, _FILE_MODE)
+    made = [p for p in (path, *path.parents) if not p.exists()][::-1]  # outermost first
+    fd = _acquire(path, str(folder))
+    _HELD[path] = 1
     try:
+        yield
+    finally:
+        del _HELD[path]
+        with contextlib.suppress(OSError):
+            os.unlink(path / LOCK_NAME)  # while still held: _acquire checks it locked the file in place
+        os.close(fd)  # releases the lock
+        for folder_made in reversed(made):
+            try:
+                folder_made.rmdir()
+            except OSError:  # not empty: the run wrote there (or another run came in)
+                break
+
+
+def _acquire(path: Path, where: str) -> int:
+    """An open descriptor of ``path/LOCK_NAME`` that this process holds the flock of."""
+    lock = path / LOCK_NAME
+    while True:
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+            try:
+                fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, _FILE_MODE)
+            except PermissionError:  # another user's lock file, left by a killed run: flock works read-only
+                fd = os.open(lock, os.O_RDONLY | os.O_NOFOLLOW)
+        except FileNotFoundError:
+            continue  # the last holder removed its empty folder as we came: make it again
+        except OSError as exc:
+            raise InputError(f"{where}: cannot be locked for this run ({lock}: {exc.strerror})") from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
+        except OSError as exc:
             holder = os.pread(fd, 300, 0).decode(errors="replace").strip() or "another process"
-            where = f"{label} {folder}" if label else str(folder)
-            raise InputError(f"{where}: in use by another vodrnn run ({holder}); wait for it to end "
-                             "or give another folder") from None
-        since = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"pid {os.getpid()} on {socket.gethostname()}, since {since}\n".encode(), 0)
-        _HELD[path] = 1
+            os.close(fd)
+            if isinstance(exc, BlockingIOError):
+                raise InputError(f"{where}: in use by another vodrnn run ({holder}); wait for it to end "
+                                 "(a run folder is written by one run at a time)") from None
+            raise InputError(f"{where}: cannot be locked for this run ({lock}: {exc.strerror})") from None
         try:
-            yield
-        finally:
-            del _HELD[path]
-    finally:
-        os.close(fd)  # releases the lock
+            in_place = os.stat(lock, follow_symlinks=False).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            in_place = False
+        if in_place:
+            since = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+            text = f"pid {os.getpid()} on {socket.gethostname()}, since {since}\n".encode()
+            with contextlib.suppress(OSError):  # a read-only descriptor records nothing
+                os.pwrite(fd, text, 0)  # before the truncation: a reader never sees an empty file
+                os.ftruncate(fd, len(text))
+            return fd
+        os.close(fd)  # the holder removed this file as it let go: lock the one now in place

@@ -52,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     folder = RunFolder(args.runs)
     logs = load_logs(folder)
+    folder.check_writable()  # NAME_poses/ goes there
     has_moments = all(log.header.get("moments", True) for log in logs.values())
     with progress_bar(f"correct {corrector.name}", unit="sequence") as progress:
         written = correct_logs(folder, logs, corrector, gt, has_moments, progress=progress)

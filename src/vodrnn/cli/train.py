@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 from pathlib import Path
 
 from vodrnn.cli._args import non_negative_int, positive_int
@@ -51,23 +52,26 @@ def run(args: argparse.Namespace) -> int:
     split = get_split(args.split)
     options = TrainingOptions(epochs=args.epochs, seed=args.seed)
     corrector = make_corrector(args.corrector)
-    if args.est is not None:
-        from vodrnn.run.trajectory_source import TrajectorySource, trajectory_logs
+    with contextlib.ExitStack() as held:
+        if args.est is not None:
+            from vodrnn.run.trajectory_source import TrajectorySource, trajectory_logs
 
-        if not Path(args.est).is_dir():
-            raise InputError(f"{args.est}: --est folder not found (it needs a folder of NN.txt or NN.tum)")
+            if not Path(args.est).is_dir():
+                raise InputError(f"{args.est}: --est folder not found (it needs a folder of NN.txt or NN.tum)")
 
-        source = TrajectorySource(args.est, args.gt, sorted({p.sequence for p in split.train}), args.times)
-        logs, gt = trajectory_logs(source), source
-    else:
-        logs, gt = load_logs(RunFolder(args.runs)), PoseFolder(Path(args.gt))
-    if corrector.needs_moments and not all(log.header.get("moments", True) for log in logs.values()):
-        raise InputError(f"corrector {args.corrector!r} reads the VO's feature moments, which trajectories "
-                         f"lack; choose an increment-only corrector ({', '.join(increment_only())})")
-    data = training_set(logs, gt, split)
-    with progress_bar(f"train {args.corrector}", unit="epoch") as progress:
-        corrector, record = fit_worker((args.corrector, options.to_dict(), data.X, data.Y, data.groups, data.folds),
-                                      progress)
-    corrector.save(model_path)
+            source = TrajectorySource(args.est, args.gt, sorted({p.sequence for p in split.train}), args.times)
+            logs, gt = trajectory_logs(source), source
+        else:
+            folder = RunFolder(args.runs)
+            held.enter_context(folder.lock())  # no other run writes the logs (or the model) meanwhile
+            logs, gt = load_logs(folder), PoseFolder(Path(args.gt))
+        if corrector.needs_moments and not all(log.header.get("moments", True) for log in logs.values()):
+            raise InputError(f"corrector {args.corrector!r} reads the VO's feature moments, which trajectories "
+                             f"lack; choose an increment-only corrector ({', '.join(increment_only())})")
+        data = training_set(logs, gt, split)
+        with progress_bar(f"train {args.corrector}", unit="epoch") as progress:
+            corrector, record = fit_worker((args.corrector, options.to_dict(), data.X, data.Y, data.groups,
+                                            data.folds), progress)
+        corrector.save(model_path)
     print(f"trained {corrector.name} on {len(data)} frames of split {split.name!r} ({record['stop']}): {model_path}")
     return 0

@@ -26,9 +26,8 @@ from numpy.typing import NDArray
 from scipy.linalg import blas
 
 FloatArray = NDArray[np.float64]
-#: samples per chunk: the pair products of a chunk (465 x 256 doubles, 0.95 MB) stay in a
-#: core's L2 cache between being built and used (on the 2-core machine, 1 MB of L2 a core,
-#: 256 measured 8-15 % faster than 1024, 128 and 512 between them)
+#: samples per chunk, measured: on the 2-core machine (1 MB of L2 a core) 256 was 8-15 % faster
+#: than 1024, and 128 and 512 lay between (a chunk's pair products are 465 x 256 doubles, 0.95 MB)
 CHUNK = 256
 
 
@@ -129,9 +128,9 @@ class KronGram:
             cols = slice(start, start + Q.shape[1])
             c = Q.shape[1]
             P = pair_products(S[:, cols], P_buf[:n_p * c].reshape(n_p, c))
-            blas.dgemm(1.0, P.T, Q.T, beta=1.0, c=GT, trans_a=1, overwrite_c=1)
+            GT = blas.dgemm(1.0, P.T, Q.T, beta=1.0, c=GT, trans_a=1, overwrite_c=1)  # GT itself (F-ordered)
             Z = Z_buf[:n_s * n_x * c].reshape(n_s, n_x, c)
             np.multiply(S[:, None, cols], X[None, :, cols], out=Z)
-            blas.dgemm(1.0, np.ascontiguousarray(B[:, cols]).T, Z.reshape(n_s * n_x, c).T, beta=1.0, c=CT,
-                       trans_a=1, overwrite_c=1)
+            CT = blas.dgemm(1.0, np.ascontiguousarray(B[:, cols]).T, Z.reshape(n_s * n_x, c).T, beta=1.0, c=CT,
+                            trans_a=1, overwrite_c=1)
         return np.take(GT.T, _gram_gather(n_s, n_x)), CT.T

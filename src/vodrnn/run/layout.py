@@ -11,7 +11,7 @@
     OUT/NAME_poses/NN.txt       the trajectory corrected by corrector NAME
     OUT/results.json, OUT/report.md, OUT/index.html, OUT/figures/   the report
     OUT/dataset/                a rendered dataset, when the demo is asked to keep it
-    OUT/.vodrnn.lock            held by the run writing into the folder (:meth:`RunFolder.lock`)
+    OUT/.vodrnn.lock            while a run uses the folder: its pid, host and start (:meth:`RunFolder.lock`)
 
 All paths inside a run folder are relative to it, and nothing in it records the
 folder's own location, so a run folder can be copied or moved and reused.
@@ -46,9 +46,9 @@ class RunFolder:
 
     @contextlib.contextmanager
     def lock(self) -> Iterator[None]:
-        """Hold the folder while the block writes into it: another run's lock is an InputError
-        (:func:`vodrnn.fileio.folder_lock`; nested locks in one process are one).  Makes the folder,
-        so take it after the inputs are checked."""
+        """Hold the folder while the block reads and writes it: another run's lock is an InputError
+        (:func:`vodrnn.fileio.folder_lock`; nested locks in one process are one; a block that
+        writes nothing leaves no folder behind)."""
         with folder_lock(self.root):
             yield
 

@@ -126,6 +126,15 @@ def train_correctors(folder: RunFolder, names: tuple[str, ...], options: dict[st
     keys = {name: fingerprint({"corrector": name, "params": params[name]}, data.X, data.Y, data.groups,
                                *(() if data.folds is None else (data.folds,)))
             for name in names}
+    with folder.lock():
+        return _train(folder, names, options, data, keys, params, workers, progress, notice, cluster)
+
+
+def _train(folder: RunFolder, names: tuple[str, ...], options: dict[str, Any], data: TrainingSet,
+           keys: dict[str, str], params: dict[str, dict[str, Any]], workers: int | None,
+           progress: TrainProgress | None, notice: Notice | None, cluster: str | None,
+           ) -> tuple[dict[str, Corrector], dict[str, dict[str, Any]]]:
+    """The body of :func:`train_correctors`, with the folder held."""
     done = {name: _cached(folder, name, keys[name], params[name], notice) for name in names}
     jobs = {name: (name, options, data.X, data.Y, data.groups, data.folds) for name in names if done[name] is None}
     def keep(name: str, result: tuple[Corrector, dict[str, Any]]) -> None:  # on disk as soon as it is done
