@@ -82,3 +82,15 @@ def test_the_code_stamp_does_not_hide_any_key_of_the_description():
 
     keys = ("source", "vodrnn", "code", "description")
     assert len({fingerprint({key: 1}) for key in keys} | {fingerprint({key: 2}) for key in keys}) == 2 * len(keys)
+
+
+def test_a_rebuilt_artefact_names_what_differs():
+    from vodrnn.run.cache import changes_text, differences
+
+    saved = {"source": {"frames": [0, 5], "seed": 0, "images": "a" * 64}, "vo": {"fast_threshold": 30}}
+    now = {"source": {"frames": (0, 10), "seed": 0, "images": "b" * 64}, "vo": {"fast_threshold": 30, "new": 1}}
+    assert differences(saved, now) == ["source.frames [0, 5] -> [0, 10]",
+                                       f"source.images {'a' * 20}... -> {'b' * 20}...", "vo.new (none) -> 1"]
+    assert differences(saved, {**saved, "source": {**saved["source"], "frames": (0, 5)}}) == []  # tuple == list
+    assert changes_text(saved, now, most=2) == ("source.frames [0, 5] -> [0, 10], "
+                                                f"source.images {'a' * 20}... -> {'b' * 20}... and 1 more")

@@ -50,6 +50,33 @@ def stale_reason(saved_code: object, otherwise: str) -> str:
     return "made by another version of vodrnn's code" if saved_code != source_digest() else otherwise
 
 
+def differences(saved: Any, current: Any, key: str = "") -> list[str]:
+    """The entries of two JSON-like descriptions that differ, as ``"key old -> new"``, nested keys
+    dotted (``"vo.fast_threshold 30 -> 20"``): what a notice of a rebuilt artefact names."""
+    saved, current = json.loads(json.dumps(saved, default=float)), json.loads(json.dumps(current, default=float))
+    if isinstance(saved, dict) and isinstance(current, dict):
+        found: list[str] = []
+        for k in sorted(saved.keys() | current.keys()):
+            found += differences(saved.get(k, _NONE), current.get(k, _NONE), f"{key}.{k}" if key else k)
+        return found
+    return [] if saved == current else [f"{key} {_short(saved)} -> {_short(current)}"]
+
+
+_NONE = "(none)"  # an entry one of two descriptions lacks
+
+
+def _short(value: Any) -> str:
+    text = value if isinstance(value, str) else json.dumps(value)
+    return text if len(text) <= 24 else text[:20] + "..."
+
+
+def changes_text(saved: Any, current: Any, most: int = 3) -> str:
+    """The first ``most`` :func:`differences`, joined (with how many more), or "" if there are none."""
+    found = differences(saved, current)
+    more = f" and {len(found) - most} more" if len(found) > most else ""
+    return ", ".join(found[:most]) + more
+
+
 def file_digest(path: str | os.PathLike[str]) -> str:
     """SHA-256 (hex) of a file's bytes."""
     h = hashlib.sha256()

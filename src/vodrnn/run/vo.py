@@ -17,7 +17,7 @@ from vodrnn.errors import InputError
 from vodrnn.frames import FrameRange
 from vodrnn.parallel import run_jobs
 from vodrnn.provenance import source_digest
-from vodrnn.run.cache import Notice, fingerprint, stale_reason, tell
+from vodrnn.run.cache import Notice, changes_text, fingerprint, stale_reason, tell
 from vodrnn.run.layout import RunFolder
 from vodrnn.run.sources import Source, VOJob
 from vodrnn.vo.config import VOConfig
@@ -34,7 +34,10 @@ def vo_worker(job: VOJob, report: Callable[[int, int], None] | None) -> VOLog:
     return job.run(report)
 
 
-def _cached(folder: RunFolder, seq: str, key: str, notice: Notice | None) -> VOLog | None:
+def _cached(folder: RunFolder, seq: str, key: str, described: dict[str, Any],
+            notice: Notice | None) -> VOLog | None:
+    """The log of ``seq`` in ``folder`` if its fingerprint is ``key``, else None (with a notice
+    naming what differs from ``described``, the fingerprinted ``{"source": ..., "vo": ...}``)."""
     path = folder.log(seq)
     if not path.exists():
         return None
@@ -44,7 +47,9 @@ def _cached(folder: RunFolder, seq: str, key: str, notice: Notice | None) -> VOL
         tell(notice, f"{exc}; running the VO on {seq} again")
         return None
     if log.header.get("fingerprint") != key:
-        why = stale_reason(log.header.get("code"), "made from other images, frames or VO options")
+        changed = changes_text({"source": log.header.get("source"), "vo": log.header.get("config")}, described)
+        why = stale_reason(log.header.get("code"), f"made with {changed}" if changed else
+                           "made from other images, frames or VO options")
         tell(notice, f"{path}: {why}; running the VO on {seq} again")
         return None
     return log
@@ -82,9 +87,10 @@ def run_vo(source: Source, requests: Mapping[str, FrameRange | None], config: VO
     spans = {seq: (frames or FrameRange()).resolve(source.n_frames(seq), f"{source.description}, sequence {seq}")
              for seq, frames in requests.items()}
     settings = config.to_dict()
-    keys = {seq: fingerprint({"source": source.identity(seq, span), "vo": settings}) for seq, span in spans.items()}
+    described = {seq: {"source": source.identity(seq, span), "vo": settings} for seq, span in spans.items()}
+    keys = {seq: fingerprint(described[seq]) for seq in spans}
     with folder.lock():  # another run writing these logs would mix its files with ours
-        logs: dict[str, Any] = {seq: _cached(folder, seq, keys[seq], notice) for seq in spans}
+        logs: dict[str, Any] = {seq: _cached(folder, seq, keys[seq], described[seq], notice) for seq in spans}
         todo = sorted((seq for seq, log in logs.items() if log is None), key=lambda s: -len(spans[s]))
         jobs = {seq: source.vo_job(seq, spans[seq], settings) for seq in todo}  # longest first: load balance
         def keep(seq: str, log: VOLog) -> None:  # on disk as soon as it is done: a stopped run resumes
