@@ -271,7 +271,7 @@ def test_copied_run_folder_and_foreign_or_corrupt_artefacts(tiny_dataset, tmp_pa
     assert main(["experiment", "--dataset", str(tiny_dataset / "kitti"), "--config",
                  str(tiny_dataset / "other.toml"), "--out", str(moved), "--workers", "1"]) == 0
     err = capsys.readouterr().err
-    assert "07.npz: made with vo.n_features " in err and " -> 800; running the VO on 07 again" in err, err
+    assert "07.npz: made with vo.n_features 1500 -> 800; running the VO on 07 again" in err, err
 
 
 @pytest.mark.slow
