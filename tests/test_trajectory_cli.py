@@ -234,3 +234,20 @@ def test_a_run_folder_in_use_by_another_run_is_refused_untouched(run_inputs, cap
                  str(tmp / "cfg.toml"), "--out", str(refused), "--cluster", "ray=127.0.0.1:1"]) == 2
     assert "cannot reach the Ray cluster at 127.0.0.1:1" in _error_line(capsys)
     assert not refused.exists()
+
+
+def test_a_model_trained_again_says_which_option_or_that_the_rows_changed(run_inputs, capsys):
+    tmp, gt_dir, est_dir = run_inputs
+    out = tmp / "run"
+
+    def experiment(epochs, stop):
+        (tmp / "two.toml").write_text(SPLIT.replace("stop = 0.6", f"stop = {stop}"))
+        (tmp / "c.toml").write_text(f'name = "c"\nsplit = "two.toml"\ncorrectors = ["drnn3"]\n'
+                                    f"[training]\nepochs = {epochs}\n")
+        assert main(["experiment", "--trajectories", str(est_dir), "--gt", str(gt_dir), "--config",
+                     str(tmp / "c.toml"), "--out", str(out), "--workers", "1"]) == 0
+        return capsys.readouterr().err
+
+    experiment(3, 0.6)
+    assert "drnn3.npz: trained with epochs 3 -> 4; training drnn3 again" in experiment(4, 0.6)
+    assert "drnn3.npz: trained on other training rows; training drnn3 again" in experiment(4, 0.5)

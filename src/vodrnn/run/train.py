@@ -14,6 +14,7 @@ import json
 import shutil
 import time
 from collections.abc import Callable, Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -25,7 +26,7 @@ from vodrnn.errors import InputError
 from vodrnn.fileio import write_json_atomic
 from vodrnn.parallel import run_jobs
 from vodrnn.provenance import source_digest
-from vodrnn.run.cache import Notice, file_digest, fingerprint, stale_reason, tell
+from vodrnn.run.cache import Notice, changes_text, file_digest, fingerprint, stale_reason, tell
 from vodrnn.run.layout import RunFolder
 from vodrnn.run.sources import GroundTruth
 from vodrnn.splits import Split
@@ -96,7 +97,7 @@ def _cached(folder: RunFolder, name: str, key: str, params: dict[str, Any],
         tell(notice, f"{record_path}: not a training record{redo}")
         return None
     if saved.get("fingerprint") != key:
-        tell(notice, f"{model_path}: {stale_reason(saved.get('code'), 'trained on other data or with other options')}"
+        tell(notice, f"{model_path}: {stale_reason(saved.get('code'), _other_training(model_path, name, params))}"
                      f"{redo}")
         return None
     if not model_path.is_file() or file_digest(model_path) != saved.get("sha256"):
@@ -112,6 +113,16 @@ def _cached(folder: RunFolder, name: str, key: str, params: dict[str, Any],
         tell(notice, f"{model_path}: holds a {name} of other hyper-parameters{redo}")
         return None
     return model, {**saved["record"], "reused": True}
+
+
+def _other_training(model_path: Path, name: str, params: dict[str, Any]) -> str:
+    """How a model of the same code but another fingerprint was trained: the options that differ
+    from ``params`` (as its file holds them), else other training rows."""
+    try:
+        changed = changes_text(load_corrector(model_path, expected=name).get_params(), params)
+    except (InputError, OSError):
+        return "trained on other data or with other options"
+    return f"trained with {changed}" if changed else "trained on other training rows"
 
 
 def train_correctors(folder: RunFolder, names: tuple[str, ...], options: dict[str, Any], data: TrainingSet,
