@@ -125,7 +125,12 @@ def _alive(pid: int) -> bool:
 
 
 @pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
-def test_sigterm_stops_the_workers_with_the_run(tmp_path):
+@pytest.mark.parametrize("how", [
+    pytest.param(signal.SIGTERM, id="sigterm"),  # the run stops its workers, then ends
+    pytest.param(signal.SIGKILL, id="sigkill", marks=pytest.mark.skipif(  # the kernel ends them
+        not sys.platform.startswith("linux"), reason="the parent-death signal is Linux's")),
+])
+def test_a_stopped_or_killed_run_leaves_no_worker_running(tmp_path, how):
     script = tmp_path / "run.py"
     script.write_text(_STOPPED_RUN)
     run = subprocess.Popen([sys.executable, str(script), str(tmp_path)], stdout=subprocess.PIPE, text=True)
@@ -136,9 +141,9 @@ def test_sigterm_stops_the_workers_with_the_run(tmp_path):
             time.sleep(0.1)
             workers = [int(p.stem) for p in tmp_path.glob("*.pid")]
         assert len(workers) == 2, "the two workers did not start"
-        run.send_signal(signal.SIGTERM)
+        run.send_signal(how)
         out, _ = run.communicate(timeout=30)  # the running jobs (2 minutes) are not waited for
-        assert (run.returncode, out.strip()) == (3, "Terminated")
+        assert (run.returncode, out.strip()) == ((3, "Terminated") if how == signal.SIGTERM else (-how, ""))
         deadline = time.monotonic() + 10
         while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
             time.sleep(0.1)

@@ -26,6 +26,7 @@ from collections.abc import Callable, Iterator, Mapping
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from contextlib import contextmanager
 from dataclasses import dataclass
+from multiprocessing.managers import SyncManager
 from typing import Any, TypeVar
 
 from vodrnn.errors import InputError
@@ -40,6 +41,7 @@ NamedProgress = Callable[[str, int, int], None]
 RAY_OBJECT_STORE_BYTES = 128 * 2**20
 #: How often the caller's loop collects progress and finished jobs [s].
 _POLL_S = 0.2
+_PR_SET_PDEATHSIG = 1  # prctl option, <linux/prctl.h>
 #: How long to wait for a cluster's address to accept a connection [s].
 _CONNECT_TIMEOUT_S = 5.0
 #: How long [s] the check of the cluster workers' code may take (a cold worker imports numpy, scipy).
@@ -54,10 +56,24 @@ def _single_threaded() -> None:
     threadpool_limits(1)
 
 
-def _ignore_interrupt() -> None:
+def _end_with_parent(parent: int) -> None:
+    """Have Linux send this process SIGTERM when its parent ``parent`` (a pid) ends
+    (``prctl(PR_SET_PDEATHSIG)``): a run killed with SIGKILL, which cannot stop its workers
+    itself, leaves none computing or writing into its run folder.  Elsewhere, nothing."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    ctypes.CDLL(None).prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    if os.getppid() != parent:  # the parent ended before the request took effect
+        os.kill(os.getpid(), signal.SIGTERM)
+
+
+def _worker_start(parent: int) -> None:
     """Pool workers leave Ctrl-C to the parent, which stops them (a worker's own KeyboardInterrupt
-    printed the start of a traceback under the parent's one-line message)."""
+    printed the start of a traceback under the parent's one-line message), and end with it."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _end_with_parent(parent)
 
 
 def _run_job(worker: Callable[[Any, Report | None], R], name: str, job: Any, queue: Any) -> R:
@@ -264,14 +280,17 @@ def _run_in_pool(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, A
                  progress: NamedProgress | None, finished: Callable[[str, R], None] | None) -> dict[str, R]:
     ctx = multiprocessing.get_context("spawn")
     results: dict[str, R] = {}
-    with ctx.Manager() as manager:
+    manager = SyncManager(ctx=ctx)
+    manager.start(_end_with_parent, (os.getpid(),))  # the progress queue's server
+    with manager:
         queue = manager.Queue() if progress is not None else None
 
         def drain() -> None:
             while queue is not None and not queue.empty():
                 progress(*queue.get())
 
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_ignore_interrupt)
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_start,
+                                   initargs=(os.getpid(),))
         try:
             futures = {pool.submit(_run_job, worker, name, job, queue): name for name, job in jobs.items()}
             pending = set(futures)
