@@ -248,6 +248,7 @@ def test_a_model_trained_again_says_which_option_or_that_the_rows_changed(run_in
                      str(tmp / "c.toml"), "--out", str(out), "--workers", "1"]) == 0
         return capsys.readouterr().err
 
-    experiment(3, 0.6)
+    # a validated network's progress counts its folds' epochs (2 folds x 3) before the fit's, and says so
+    assert "train drnn3 (validation folds, then the fit): started, 9 epochs" in experiment(3, 0.6)
     assert "drnn3.npz: trained with epochs 3 -> 4; training drnn3 again" in experiment(4, 0.6)
     assert "drnn3.npz: trained on other training rows; training drnn3 again" in experiment(4, 0.5)

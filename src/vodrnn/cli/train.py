@@ -37,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
     from vodrnn.run.correct import load_logs
     from vodrnn.run.layout import RunFolder
     from vodrnn.run.sources import PoseFolder
-    from vodrnn.run.train import fit_worker, training_set
+    from vodrnn.run.train import fit_worker, progress_label, training_set
     from vodrnn.splits import get_split
     from vodrnn.tables import unknown_key_message
 
@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"corrector {args.corrector!r} reads the VO's feature moments, which trajectories "
                              f"lack; choose an increment-only corrector ({', '.join(increment_only())})")
         data = training_set(logs, gt, split)
-        with progress_bar(f"train {args.corrector}", unit="epoch") as progress:
+        with progress_bar(f"train {progress_label(args.corrector, corrector.get_params())}", unit="epoch") as progress:
             corrector, record = fit_worker((args.corrector, options.to_dict(), data.X, data.Y, data.groups,
                                             data.folds), progress)
         corrector.save(model_path)

@@ -32,7 +32,7 @@ from vodrnn.run.sources import GroundTruth
 from vodrnn.splits import Split
 from vodrnn.vo.log import VOLog
 
-#: ``progress(corrector, done, total)``: epochs done.
+#: ``progress(label, done, total)``: epochs done (label: :func:`progress_label` of the corrector).
 TrainProgress = Callable[[str, int, int], None]
 
 
@@ -67,6 +67,13 @@ def training_set(logs: Mapping[str, VOLog], gt: GroundTruth, split: Split) -> Tr
         raise InputError(f"no usable training frames for split {split.name!r}: the VO lost every frame "
                          "of the training parts, or the logs do not cover them")
     return data
+
+
+def progress_label(name: str, params: Mapping[str, Any]) -> str:
+    """The name a training's progress goes by: a network validated by leave-one-sequence-out
+    counts its folds' epochs before the fit's (2300 = 8 folds x 100 + 1500 in the paper's), and says so."""
+    return f"{name} (validation folds, then the fit)" if params.get("validate") and "validation_epochs" in params \
+        else name
 
 
 def fit_worker(job: tuple, report: Callable[[int, int], None] | None) -> tuple[Corrector, dict[str, Any]]:
@@ -161,5 +168,7 @@ def _train(folder: RunFolder, names: tuple[str, ...], options: dict[str, Any], d
         if record.get("status") in (1, 2):  # stopped before its epochs: say why, not just "1094/1500"
             tell(notice, f"{name}: {record['stop']}")
 
-    run_jobs(fit_worker, jobs, workers, progress, cluster=cluster, finished=keep)
+    labels = {name: progress_label(name, params[name]) for name in names}
+    report = None if progress is None else (lambda name, done, total: progress(labels[name], done, total))
+    run_jobs(fit_worker, jobs, workers, report, cluster=cluster, finished=keep)
     return {n: done[n][0] for n in names}, {n: done[n][1] for n in names}
