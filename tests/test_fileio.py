@@ -1,6 +1,7 @@
 import fcntl
 import json
 import os
+import signal
 import stat
 
 import numpy as np
@@ -81,3 +82,30 @@ def test_a_lock_file_left_by_a_killed_run_is_taken_over_and_one_that_is_no_file_
     with pytest.raises(InputError, match=r"cannot be locked for this run \(.*\.vodrnn\.lock: "):
         with folder_lock(tmp_path):
             pass
+
+
+def test_a_folder_that_cannot_hold_a_lock_file_is_one_line_or_read_unlocked(tmp_path, monkeypatch):
+    real_open = os.open
+
+    def no_lock_file(path, flags, *args):  # as in a folder of another user's: none there, none can be made
+        if str(path).endswith(LOCK_NAME):
+            raise PermissionError(13, "Permission denied") if flags & os.O_CREAT else FileNotFoundError(2, "none")
+        return real_open(path, flags, *args)
+
+    def hung(*_):
+        raise TimeoutError("folder_lock did not return")
+
+    monkeypatch.setattr(os, "open", no_lock_file)
+    previous = signal.signal(signal.SIGALRM, hung)
+    signal.alarm(10)
+    try:
+        with pytest.raises(InputError, match=r"cannot be locked for this run \(.*\.vodrnn\.lock: Permission denied\)"):
+            with folder_lock(tmp_path):
+                pass
+        ran = []
+        with folder_lock(tmp_path, read_only=True):  # a block that only reads runs unlocked
+            ran.append(True)
+        assert ran == [True]
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)

@@ -90,7 +90,7 @@ def test_a_rebuilt_artefact_names_what_differs():
     saved = {"source": {"frames": [0, 5], "seed": 0, "images": "a" * 64}, "vo": {"fast_threshold": 30}}
     now = {"source": {"frames": (0, 10), "seed": 0, "images": "b" * 64}, "vo": {"fast_threshold": 30, "new": 1}}
     assert differences(saved, now) == ["source.frames [0, 5] -> [0, 10]",
-                                       f"source.images {'a' * 20}... -> {'b' * 20}...", "vo.new (none) -> 1"]
+                                       f"source.images {'a' * 20}... -> {'b' * 20}...", "vo.new (not set) -> 1"]
     assert differences(saved, {**saved, "source": {**saved["source"], "frames": (0, 5)}}) == []  # tuple == list
     assert changes_text(saved, now, most=2) == ("source.frames [0, 5] -> [0, 10], "
                                                 f"source.images {'a' * 20}... -> {'b' * 20}... and 1 more")

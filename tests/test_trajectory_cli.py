@@ -14,6 +14,7 @@ from vodrnn.cli import main
 from vodrnn.datasets.kitti import read_pose_file, read_poses, write_poses
 from vodrnn.drnn.correctors import load_corrector
 from vodrnn.geometry import integrate, matrix_to_rotvec, relative_poses
+from vodrnn.run.train import progress_label
 from vodrnn.trajectories import correct_trajectory
 
 SPLIT = """name = "two"
@@ -250,5 +251,7 @@ def test_a_model_trained_again_says_which_option_or_that_the_rows_changed(run_in
 
     # a validated network's progress counts its folds' epochs (2 folds x 3) before the fit's, and says so
     assert "train drnn3 (validation folds, then the fit): started, 9 epochs" in experiment(3, 0.6)
+    params = load_corrector(out / "models" / "drnn3.npz").get_params()
+    assert progress_label("drnn3", params, np.zeros(5, dtype=np.int64)) == "drnn3"  # one part: no fold held out
     assert "drnn3.npz: trained with epochs 3 -> 4; training drnn3 again" in experiment(4, 0.6)
     assert "drnn3.npz: trained on other training rows; training drnn3 again" in experiment(4, 0.5)

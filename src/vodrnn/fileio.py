@@ -123,7 +123,7 @@ def check_writable(path: str | os.PathLike[str], folder: bool = False, label: st
 
 
 @contextlib.contextmanager
-def folder_lock(folder: str | os.PathLike[str]) -> Iterator[None]:
+def folder_lock(folder: str | os.PathLike[str], read_only: bool = False) -> Iterator[None]:
     """Hold ``folder`` for this process (all its threads) while the block runs.
 
     An advisory lock (``flock``) on ``folder/.vodrnn.lock``: a second process that asks for
@@ -132,7 +132,10 @@ def folder_lock(folder: str | os.PathLike[str]) -> Iterator[None]:
     releases the lock when its process ends, however it ends (after a SIGKILL the file stays,
     and the next run takes it over).  At the end of the block the file is removed, and so are
     the folders this call made if the block left them empty (a run refused for bad input
-    leaves nothing).  Nested locks of one folder in one process are one lock.
+    leaves nothing).  Nested locks of one folder in one process are one lock (the outermost
+    block must end last: it releases the lock).  A folder where no lock file exists or can be
+    made (not writable) is an :class:`InputError`, unless ``read_only`` (a block that only
+    reads the folder): then it runs unlocked, as it would have to run on a read-only copy.
     """
     path = Path(folder).resolve()
     if path in _HELD:
@@ -143,7 +146,13 @@ def folder_lock(folder: str | os.PathLike[str]) -> Iterator[None]:
             _HELD[path] -= 1
         return
     made = [p for p in (path, *path.parents) if not p.exists()][::-1]  # outermost first
-    fd = _acquire(path, str(folder))
+    try:
+        fd = _acquire(path, str(folder))
+    except _Unlockable:
+        if not read_only:
+            raise
+        yield
+        return
     _HELD[path] = 1
     try:
         yield
@@ -159,20 +168,27 @@ def folder_lock(folder: str | os.PathLike[str]) -> Iterator[None]:
                 break
 
 
+class _Unlockable(InputError):
+    """No lock file could be opened or locked in the folder (not writable, not a file, ...)."""
+
+
 def _acquire(path: Path, where: str) -> int:
     """An open descriptor of ``path/LOCK_NAME`` that this process holds the flock of."""
     lock = path / LOCK_NAME
     while True:
+        cannot = f"{where}: cannot be locked for this run ({lock}: "
         try:
             path.mkdir(parents=True, exist_ok=True)
-            try:
-                fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, _FILE_MODE)
-            except PermissionError:  # another user's lock file, left by a killed run: flock works read-only
-                fd = os.open(lock, os.O_RDONLY | os.O_NOFOLLOW)
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, _FILE_MODE)
         except FileNotFoundError:
             continue  # the last holder removed its empty folder as we came: make it again
+        except PermissionError as exc:
+            try:  # another user's lock file, left by a killed run: flock works read-only
+                fd = os.open(lock, os.O_RDONLY | os.O_NOFOLLOW)
+            except OSError:  # none, and none can be made here: the folder is not ours to write
+                raise _Unlockable(f"{cannot}{exc.strerror})") from None
         except OSError as exc:
-            raise InputError(f"{where}: cannot be locked for this run ({lock}: {exc.strerror})") from None
+            raise _Unlockable(f"{cannot}{exc.strerror})") from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as exc:
@@ -181,7 +197,7 @@ def _acquire(path: Path, where: str) -> int:
             if isinstance(exc, BlockingIOError):
                 raise InputError(f"{where}: in use by another vodrnn run ({holder}); wait for it to end "
                                  "(a run folder is written by one run at a time)") from None
-            raise InputError(f"{where}: cannot be locked for this run ({lock}: {exc.strerror})") from None
+            raise _Unlockable(f"{cannot}{exc.strerror})") from None
         try:
             in_place = os.stat(lock, follow_symlinks=False).st_ino == os.fstat(fd).st_ino
         except FileNotFoundError:

@@ -63,13 +63,15 @@ def run(args: argparse.Namespace) -> int:
             logs, gt = trajectory_logs(source), source
         else:
             folder = RunFolder(args.runs)
-            held.enter_context(folder.lock())  # no other run writes the logs (or the model) meanwhile
+            # no other run writes the logs meanwhile; a folder we cannot write is read as it is
+            held.enter_context(folder.lock(read_only=True))
             logs, gt = load_logs(folder), PoseFolder(Path(args.gt))
         if corrector.needs_moments and not all(log.header.get("moments", True) for log in logs.values()):
             raise InputError(f"corrector {args.corrector!r} reads the VO's feature moments, which trajectories "
                              f"lack; choose an increment-only corrector ({', '.join(increment_only())})")
         data = training_set(logs, gt, split)
-        with progress_bar(f"train {progress_label(args.corrector, corrector.get_params())}", unit="epoch") as progress:
+        label = progress_label(args.corrector, corrector.get_params(), data.folds)
+        with progress_bar(f"train {label}", unit="epoch") as progress:
             corrector, record = fit_worker((args.corrector, options.to_dict(), data.X, data.Y, data.groups,
                                             data.folds), progress)
         corrector.save(model_path)

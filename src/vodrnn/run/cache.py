@@ -62,7 +62,7 @@ def differences(saved: Any, current: Any, key: str = "") -> list[str]:
     return [] if saved == current else [f"{key} {_short(saved)} -> {_short(current)}"]
 
 
-_NONE = "(none)"  # an entry one of two descriptions lacks
+_NONE = "(not set)"  # an entry one of two descriptions lacks (a configuration leaves out its defaults)
 
 
 def _short(value: Any) -> str:

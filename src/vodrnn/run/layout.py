@@ -45,11 +45,12 @@ class RunFolder:
         check_writable(self.root, folder=True)
 
     @contextlib.contextmanager
-    def lock(self) -> Iterator[None]:
+    def lock(self, read_only: bool = False) -> Iterator[None]:
         """Hold the folder while the block reads and writes it: another run's lock is an InputError
         (:func:`vodrnn.fileio.folder_lock`; nested locks in one process are one; a block that
-        writes nothing leaves no folder behind)."""
-        with folder_lock(self.root):
+        writes nothing leaves no folder behind; ``read_only``: a folder that cannot hold a lock
+        file is read unlocked)."""
+        with folder_lock(self.root, read_only):
             yield
 
     def log(self, seq: str) -> Path:

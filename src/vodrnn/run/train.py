@@ -69,11 +69,13 @@ def training_set(logs: Mapping[str, VOLog], gt: GroundTruth, split: Split) -> Tr
     return data
 
 
-def progress_label(name: str, params: Mapping[str, Any]) -> str:
-    """The name a training's progress goes by: a network validated by leave-one-sequence-out
-    counts its folds' epochs before the fit's (2300 = 8 folds x 100 + 1500 in the paper's), and says so."""
-    return f"{name} (validation folds, then the fit)" if params.get("validate") and "validation_epochs" in params \
-        else name
+def progress_label(name: str, params: Mapping[str, Any], folds: NDArray[np.int64] | None) -> str:
+    """The name a training's progress goes by: a network validated by leave-one-sequence-out over
+    ``folds`` (None: blocks of rows) counts its folds' epochs before the fit's (2300 = 8 folds x 100
+    + 1500 in the paper's), and says so; with one fold nothing is held out."""
+    validated = params.get("validate") and "validation_epochs" in params
+    several = folds is None or len(np.unique(folds)) > 1
+    return f"{name} (validation folds, then the fit)" if validated and several else name
 
 
 def fit_worker(job: tuple, report: Callable[[int, int], None] | None) -> tuple[Corrector, dict[str, Any]]:
@@ -168,7 +170,7 @@ def _train(folder: RunFolder, names: tuple[str, ...], options: dict[str, Any], d
         if record.get("status") in (1, 2):  # stopped before its epochs: say why, not just "1094/1500"
             tell(notice, f"{name}: {record['stop']}")
 
-    labels = {name: progress_label(name, params[name]) for name in names}
+    labels = {name: progress_label(name, params[name], data.folds) for name in names}
     report = None if progress is None else (lambda name, done, total: progress(labels[name], done, total))
     run_jobs(fit_worker, jobs, workers, report, cluster=cluster, finished=keep)
     return {n: done[n][0] for n in names}, {n: done[n][1] for n in names}
