@@ -96,10 +96,9 @@ class KronGram:
     """
 
     def __init__(self, X: FloatArray, weights: FloatArray | None = None) -> None:
-        self._n_x, self._m = X.shape
         self._X, self._weights = X, weights
         Q = pair_products(X if weights is None else X * np.sqrt(weights))  # d_m x_mi x_mj
-        self._Q = [np.ascontiguousarray(Q[:, start:start + CHUNK]) for start in range(0, self._m, CHUNK)]
+        self._Q = [np.ascontiguousarray(Q[:, start:start + CHUNK]) for start in range(0, X.shape[1], CHUNK)]
 
     def __call__(self, S: FloatArray, B: FloatArray) -> tuple[FloatArray, FloatArray]:
         """The Gram and cross products for the first factor S.
@@ -114,10 +113,10 @@ class KronGram:
         gram : (H D, H D), rows and columns ordered (h, i) -> h D + i.
         cross : (H D, K).
         """
-        n_s, m = S.shape
-        if m != self._m or B.shape[1] != m:
-            raise ValueError(f"KronGram: {self._m} samples, given S with {m} and B with {B.shape[1]}")
-        X, n_x = self._X, self._n_x
+        X = self._X
+        (n_s, m), n_x = S.shape, len(X)
+        if m != X.shape[1] or B.shape[1] != m:
+            raise ValueError(f"KronGram: {X.shape[1]} samples, given S with {m} and B with {B.shape[1]}")
         B = B if self._weights is None else B * self._weights
         n_p = n_s * (n_s + 1) // 2
         # Fortran-ordered transposes, so that BLAS accumulates into them without copies
@@ -125,8 +124,8 @@ class KronGram:
         CT = np.zeros((len(B), n_s * n_x), order="F")
         P_buf, Z_buf = np.empty(n_p * CHUNK), np.empty(n_s * n_x * CHUNK)
         for Q, start in zip(self._Q, range(0, m, CHUNK)):
-            cols = slice(start, start + Q.shape[1])
             c = Q.shape[1]
+            cols = slice(start, start + c)
             P = pair_products(S[:, cols], P_buf[:n_p * c].reshape(n_p, c))
             GT = blas.dgemm(1.0, P.T, Q.T, beta=1.0, c=GT, trans_a=1, overwrite_c=1)  # GT itself (F-ordered)
             Z = Z_buf[:n_s * n_x * c].reshape(n_s, n_x, c)

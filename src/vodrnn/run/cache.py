@@ -50,19 +50,22 @@ def stale_reason(saved_code: object, otherwise: str) -> str:
     return "made by another version of vodrnn's code" if saved_code != source_digest() else otherwise
 
 
-def differences(saved: Any, current: Any, key: str = "") -> list[str]:
+_NONE = "(not set)"  # an entry one of two descriptions lacks (a configuration leaves out its defaults)
+
+
+def differences(saved: Any, current: Any) -> list[str]:
     """The entries of two JSON-like descriptions that differ, as ``"key old -> new"``, nested keys
     dotted (``"vo.fast_threshold 30 -> 20"``): what a notice of a rebuilt artefact names."""
-    saved, current = json.loads(json.dumps(saved, default=float)), json.loads(json.dumps(current, default=float))
-    if isinstance(saved, dict) and isinstance(current, dict):
-        found: list[str] = []
-        for k in sorted(saved.keys() | current.keys()):
-            found += differences(saved.get(k, _NONE), current.get(k, _NONE), f"{key}.{k}" if key else k)
-        return found
-    return [] if saved == current else [f"{key} {_short(saved)} -> {_short(current)}"]
+    def plain(value: Any) -> Any:  # as JSON would store it: tuples as lists, numpy scalars as floats
+        return json.loads(json.dumps(value, default=float))
 
+    def walk(old: Any, new: Any, key: str) -> list[str]:
+        if isinstance(old, dict) and isinstance(new, dict):
+            return [line for k in sorted(old.keys() | new.keys())
+                    for line in walk(old.get(k, _NONE), new.get(k, _NONE), f"{key}.{k}" if key else k)]
+        return [] if old == new else [f"{key} {_short(old)} -> {_short(new)}"]
 
-_NONE = "(not set)"  # an entry one of two descriptions lacks (a configuration leaves out its defaults)
+    return walk(plain(saved), plain(current), "")
 
 
 def _short(value: Any) -> str:

@@ -147,30 +147,22 @@ def train_correctors(folder: RunFolder, names: tuple[str, ...], options: dict[st
                                *(() if data.folds is None else (data.folds,)))
             for name in names}
     with folder.lock():
-        return _train(folder, names, options, data, keys, params, workers, progress, notice, cluster)
+        done = {name: _cached(folder, name, keys[name], params[name], notice) for name in names}
+        jobs = {name: (name, options, data.X, data.Y, data.groups, data.folds) for name in names if done[name] is None}
+        def keep(name: str, result: tuple[Corrector, dict[str, Any]]) -> None:  # on disk as soon as it is done
+            model, record = result
+            stale = folder.corrected_folder(name)  # written by `vodrnn correct` with the model replaced here
+            if stale.is_dir():
+                shutil.rmtree(stale)
+                tell(notice, f"{stale.name}/ removed: corrected by the {name} model that this training replaces")
+            model.save(folder.model(name))
+            write_json_atomic(folder.model_record(name), {"fingerprint": keys[name], "code": source_digest(),
+                                                          "sha256": file_digest(folder.model(name)), "record": record})
+            done[name] = (model, record)
+            if record.get("status") in (1, 2):  # stopped before its epochs: say why, not just "1094/1500"
+                tell(notice, f"{name}: {record['stop']}")
 
-
-def _train(folder: RunFolder, names: tuple[str, ...], options: dict[str, Any], data: TrainingSet,
-           keys: dict[str, str], params: dict[str, dict[str, Any]], workers: int | None,
-           progress: TrainProgress | None, notice: Notice | None, cluster: str | None,
-           ) -> tuple[dict[str, Corrector], dict[str, dict[str, Any]]]:
-    """The body of :func:`train_correctors`, with the folder held."""
-    done = {name: _cached(folder, name, keys[name], params[name], notice) for name in names}
-    jobs = {name: (name, options, data.X, data.Y, data.groups, data.folds) for name in names if done[name] is None}
-    def keep(name: str, result: tuple[Corrector, dict[str, Any]]) -> None:  # on disk as soon as it is done
-        model, record = result
-        stale = folder.corrected_folder(name)  # written by `vodrnn correct` with the model replaced here
-        if stale.is_dir():
-            shutil.rmtree(stale)
-            tell(notice, f"{stale.name}/ removed: corrected by the {name} model that this training replaces")
-        model.save(folder.model(name))
-        write_json_atomic(folder.model_record(name), {"fingerprint": keys[name], "code": source_digest(),
-                                                      "sha256": file_digest(folder.model(name)), "record": record})
-        done[name] = (model, record)
-        if record.get("status") in (1, 2):  # stopped before its epochs: say why, not just "1094/1500"
-            tell(notice, f"{name}: {record['stop']}")
-
-    labels = {name: progress_label(name, params[name], data.folds) for name in names}
-    report = None if progress is None else (lambda name, done, total: progress(labels[name], done, total))
-    run_jobs(fit_worker, jobs, workers, report, cluster=cluster, finished=keep)
-    return {n: done[n][0] for n in names}, {n: done[n][1] for n in names}
+        labels = {name: progress_label(name, params[name], data.folds) for name in names}
+        report = None if progress is None else (lambda name, epochs, total: progress(labels[name], epochs, total))
+        run_jobs(fit_worker, jobs, workers, report, cluster=cluster, finished=keep)
+        return {n: done[n][0] for n in names}, {n: done[n][1] for n in names}
