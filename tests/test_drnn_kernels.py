@@ -75,10 +75,13 @@ def test_normal_equations_equal_the_explicit_jacobian_for_any_row_operator(kind,
 def _reference_lmbr(residuals, jacobian, x, epochs):
     """trainbr written plainly: explicit J, dense solves, explicit inverse for the trace."""
     n = x.size
-    alpha, beta, gamma, mu = 0.0, 1.0, float(n), 0.005
     e = residuals(x)
     E_D, E_W = e @ e, x @ x
-    F = E_D
+    gamma, mu = float(n), 0.005  # trainbr.m's start: gamk = numParameters before the first step
+    beta = (e.size - gamma) / (2 * E_D)
+    beta = beta if beta > 0 else 1.0
+    alpha = gamma / (2 * E_W)
+    F = beta * E_D + alpha * E_W
     history = []
     for _ in range(epochs):
         J = jacobian(x)
@@ -94,8 +97,7 @@ def _reference_lmbr(residuals, jacobian, x, epochs):
                 mu = max(mu * 0.1, 1e-20)
                 break
             mu *= 10.0
-        if alpha > 0:
-            gamma = n - alpha * np.trace(np.linalg.inv(H + alpha * np.eye(n)))
+        gamma = n - alpha * np.trace(np.linalg.inv(H + alpha * np.eye(n)))
         alpha, beta = gamma / (2 * E_W), (e.size - gamma) / (2 * E_D)
         F = beta * E_D + alpha * E_W
         history.append((alpha, beta, gamma))

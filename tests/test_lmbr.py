@@ -30,7 +30,7 @@ def test_lm_fits_a_known_noisy_function():
     # beta estimates 1 / (2 sigma^2) of the noise
     assert out.beta == pytest.approx(1 / (2 * 0.01**2), rel=0.3)
     assert set(out.history) == {"E_D", "E_W", "alpha", "beta", "gamma", "mu"}
-    assert len(out.history["E_D"]) == out.njev - (out.status == 1)
+    assert len(out.history["E_D"]) == out.njev - (out.status != 0)  # a stopped epoch records nothing
     assert out.gamma == pytest.approx(3, abs=0.1)  # all three parameters are well determined
 
 
@@ -66,3 +66,42 @@ def test_progress_callback_and_stop_on_min_grad():
     np.testing.assert_allclose(out.x, [2.0, 1.0], atol=1e-6)
     assert out.status == 1 and out.njev < 50
     assert calls and calls[-1][1] == 50 and calls[0] == (1, 50)
+
+
+def test_fewer_residuals_than_parameters_keep_beta_positive_and_gamma_below_both_counts():
+    # 12 samples x 1 output = 12 residuals for the 31 weights of a 1-10-1 network: trainbr's start
+    # (beta = (n - N) / (2 E_D) <= 0 -> 1) and gamma <= rank(J^T J) <= n keep beta positive.
+    rng = np.random.default_rng(2)
+    X, Y = _sine_data(12, rng, 0.1)
+    model = DRNN(hidden=10, epochs=60, seed=1).fit(X, Y)
+    h = model.history_
+    assert np.all(h["beta"] > 0) and np.all(h["alpha"] > 0)
+    assert np.all((h["gamma"] >= 0) & (h["gamma"] <= 12 + 1e-6))
+    assert model.fit_info_["gamma"] > 1  # the fit uses some parameters (not a collapse to 0)
+
+
+def test_the_first_step_is_regularised_as_in_trainbr():
+    # trainbr sets gamma = N, beta = (n - N) / (2 E_D), alpha = N / (2 E_W) before its first step;
+    # the first accepted step therefore lowers beta E_D + alpha E_W, not E_D alone.
+    t = np.linspace(0, 2, 40)
+    y = 1.5 * np.exp(-1.2 * t) + 0.3 + np.random.default_rng(3).normal(0, 0.05, t.size)
+    res, jac = _exp_model(t)
+    fun = lambda x: res(x, y)  # noqa: E731
+    x0 = np.array([1.0, 0.0, 0.0])
+    e0 = fun(x0)
+    beta0, alpha0 = (t.size - 3) / (2 * e0 @ e0), 3 / (2 * x0 @ x0)
+    J, e = jac(x0), e0
+    step = -np.linalg.solve(beta0 * J.T @ J + (alpha0 + 0.005) * np.eye(3), beta0 * J.T @ e + alpha0 * x0)
+    out = lmbr(fun, from_jacobian(fun, jac), x0, epochs=1)
+    np.testing.assert_allclose(out.x, x0 + step, rtol=1e-12)
+
+
+def test_a_robust_fit_keeps_the_history_of_every_irls_pass():
+    from vodrnn.drnn.model import IRLS_PASSES
+    rng = np.random.default_rng(4)
+    X, Y = _sine_data(200, rng, 0.05)
+    model = DRNN(hidden=5, epochs=30, robust=True, seed=0).fit(X, Y)
+    n = len(model.history_["E_D"])
+    # each pass records its epochs (one that stops early records all but its stopped epoch)
+    assert model.fit_info_["epochs"] - IRLS_PASSES <= n <= model.fit_info_["epochs"]
+    assert n > 30 // IRLS_PASSES

@@ -16,7 +16,9 @@ def test_online_example_runs(kitti_snippet, tmp_path):
     assert block, "README.md has no online example block"
     rng = np.random.default_rng(0)
     X = np.hstack([rng.normal(0, 1e-2, (200, 3)), rng.normal(0, 1, (200, 8))])
-    make_corrector("drnn", epochs=3).fit(X, X[:, :3]).save(tmp_path / "drnn.npz")
+    # trained long enough to be close to the identity map (trainbr's first steps are strongly
+    # regularised), so that the end position below checks the steps, not the rotations
+    make_corrector("drnn", epochs=30).fit(X, X[:, :3]).save(tmp_path / "drnn.npz")
     code = block.group(1).replace("KITTI_ROOT", str(kitti_snippet)).replace("RUN/models", str(tmp_path))
     scope: dict = {}
     exec(compile(code, str(README), "exec"), scope)

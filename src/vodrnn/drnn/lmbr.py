@@ -15,18 +15,22 @@ the effective number of parameters is
     gamma = N - 2 alpha tr(H^-1) = N - alpha tr((beta J^T J + alpha I)^-1),
 
 and the new hyper-parameters are ``alpha = gamma / (2 E_W)`` and
-``beta = (n - gamma) / (2 E_D)``.  Start: ``alpha = 0, beta = 1`` (so the first
-re-estimate uses gamma = N), as trainbr does.
+``beta = (n - gamma) / (2 E_D)`` (1 where E_W or E_D is 0, and beta 1 where it would
+not be positive).  They are re-estimated with the epoch's ``J^T J`` (from before its
+step) and the errors after it.  Start, as trainbr does: ``gamma = N`` at the initial
+weights, so ``beta = (n - N) / (2 E_D)`` (1 if not positive: fewer residuals than
+parameters) and ``alpha = N / (2 E_W)``; the first step is already regularised.
 
 The LM step solves ``(beta J^T J + (alpha + mu) I) dx = -(beta J^T e + alpha x)``
 (the Newton system of F / 2 with damping ``mu``) by Cholesky.  ``mu`` starts at
 0.005, is multiplied by 0.1 after a step that lowers F and by 10 after one that
 does not; a failed step costs one residual evaluation, not a new Jacobian.
 Training stops when ``mu`` exceeds 1e10, after ``epochs`` epochs, or when the
-gradient norm ``|2 (beta J^T e + alpha x)|`` of F falls below ``min_grad``.
+norm of the data term's gradient ``|J^T e|`` falls below ``min_grad`` (trainbr's test).
 
 With ``regularise=False`` the same code is plain Levenberg-Marquardt on E_D
-(``alpha = 0, beta = 1`` throughout), as MATLAB's ``trainlm``.
+(``alpha = 0, beta = 1`` throughout), as MATLAB's ``trainlm`` (whose ``mu`` starts at
+0.001: pass ``mu=1e-3`` for its exact start; :class:`~vodrnn.drnn.model.DRNN` does).
 
 The model enters only through two callables: ``residuals(x) -> e`` and
 ``normal_equations(x) -> (J^T J, J^T e, e)``.  :func:`from_jacobian` builds the
@@ -117,6 +121,13 @@ def _inverse_trace(A: FloatArray, alpha: float, work: FloatArray) -> float:
     return float(np.sum(1.0 / (lam + alpha)))
 
 
+def _hyper_parameters(gamma: float, n_res: int, E_D: float, E_W: float) -> tuple[float, float]:
+    """trainbr's ``alpha = gamma / (2 E_W)`` and ``beta = (n - gamma) / (2 E_D)``, 1 where undefined or not positive."""
+    alpha = gamma / (2.0 * E_W) if E_W > 0 else 1.0
+    beta = (n_res - gamma) / (2.0 * E_D) if E_D > 0 else 1.0
+    return alpha, beta if beta > 0 else 1.0
+
+
 def _shifted(A: FloatArray, damping: float, out: FloatArray) -> FloatArray:
     """``A + damping I`` written into ``out``."""
     np.copyto(out, A)
@@ -162,7 +173,7 @@ def lmbr(
     epochs : maximum number of epochs (Jacobian evaluations).
     regularise : False gives plain LM (alpha = 0, beta = 1).
     mu, mu_dec, mu_inc, mu_max : LM damping start, decrease and increase factors, limit.
-    min_grad : stop when the gradient norm of F is below this.
+    min_grad : stop when ``|J^T e|`` is below this.
     progress : optional callback ``progress(done, total)`` called after each epoch.
     threads : BLAS threads during the fit; None = the default of :mod:`vodrnn.threads`
         (one), 0 = leave the process's setting.
@@ -181,11 +192,11 @@ def _minimise(residuals: Residuals, normal_equations: NormalEquations, x: FloatA
               min_grad: float, progress: Progress | None) -> LMBRResult:
     """The iterations of :func:`lmbr`."""
     n_par = x.size
-    alpha, beta = 0.0, 1.0
-    gamma = float(n_par)
     e = residuals(x)
     n_res = e.size
     E_D, E_W = float(e @ e), float(x @ x)
+    gamma = float(n_par)
+    alpha, beta = _hyper_parameters(gamma, n_res, E_D, E_W) if regularise else (0.0, 1.0)
     F = beta * E_D + alpha * E_W
     history: dict[str, list[float]] = {k: [] for k in HISTORY_KEYS}
     A, work = np.empty((n_par, n_par)), np.empty((n_par, n_par))
@@ -194,10 +205,10 @@ def _minimise(residuals: Residuals, normal_equations: NormalEquations, x: FloatA
     for epoch in range(epochs):
         JtJ, Jte, e = normal_equations(x)
         njev += 1
-        grad = beta * Jte + alpha * x  # half the gradient of F
-        if 2.0 * np.linalg.norm(grad) < min_grad:
+        if np.linalg.norm(Jte) < min_grad:
             status, message = 1, "gradient norm below min_grad"
             break
+        grad = beta * Jte + alpha * x  # half the gradient of F
         np.multiply(JtJ, beta, out=A)
         while mu <= mu_max:
             step = _damped_step(A, alpha + mu, grad, work)
@@ -219,9 +230,8 @@ def _minimise(residuals: Residuals, normal_equations: NormalEquations, x: FloatA
             break
         if regularise:
             # trainbr re-estimates with the Hessian of the epoch's Jacobian and the new errors.
-            gamma = n_par - alpha * _inverse_trace(A, alpha, work) if alpha > 0 else float(n_par)
-            alpha = gamma / (2.0 * E_W) if E_W > 0 else 1.0
-            beta = (n_res - gamma) / (2.0 * E_D) if E_D > 0 else 1.0
+            gamma = n_par - alpha * _inverse_trace(A, alpha, work)
+            alpha, beta = _hyper_parameters(gamma, n_res, E_D, E_W)
         F = beta * E_D + alpha * E_W
         for key, value in zip(HISTORY_KEYS, (E_D, E_W, alpha, beta, gamma, mu)):
             history[key].append(value)

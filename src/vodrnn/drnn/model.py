@@ -340,14 +340,15 @@ class DRNN(HyperParameters):
     normalisation : input scaling, ``"minmax"`` (mapminmax) or ``"robust"`` (see module docstring).
     windows : window lengths W of the drift-aware objective; ``()`` = per-frame residuals only.
     window_weight : weight of the window residuals.
-    regularise : Bayesian regularisation (trainbr); False = plain LM (trainlm).
+    regularise : Bayesian regularisation (trainbr); False = plain LM (trainlm, mu from 0.001).
     input_columns : columns of X the network reads (None = all).
     seed : seed of the Nguyen-Widrow initialisation.
     min_grad : gradient stop of the optimiser.
     name : corrector name stored with the model (see :mod:`vodrnn.drnn.correctors`).
     robust : Cauchy-reweighted residuals (:func:`~vodrnn.drnn.drift.cauchy_weights`): the
         epochs are shared by :data:`IRLS_PASSES` LM-BR runs, each warm-started from the
-        previous weights, with the frame weights of the previous run's residuals.
+        previous weights, with the frame weights of the previous run's residuals (each run
+        starts its alpha, beta and mu afresh, as a new trainbr call would).
     validate : choose the shrink towards the VO, ``xi = xi_vo + s (f(X) - xi_vo)``, by
         leave-one-sequence-out (:func:`~vodrnn.drnn.drift.validate_shrink`), each fold
         trained for ``validation_epochs`` epochs; needs X[:, :3] = xi_vo.
@@ -355,7 +356,7 @@ class DRNN(HyperParameters):
     Attributes (after :meth:`fit`)
     ------------------------------
     weights_ : (P,) parameter vector; x_scaler_, y_scaler_ : :class:`Scaler`;
-    network_ : :class:`Network`; history_ : dict of per-epoch arrays;
+    network_ : :class:`Network`; history_ : dict of per-epoch arrays (every IRLS pass, in order);
     fit_info_ : dict (status, message, epochs, gamma, alpha, beta, samples, windows, shrink,
     validation); shrink_ : the validated shrink (1 without ``validate``).
     """
@@ -449,18 +450,20 @@ class DRNN(HyperParameters):
         w, weights = net.nguyen_widrow(np.random.default_rng(self.seed)), None
         passes = IRLS_PASSES if self.robust else 1
         budget = [self.epochs // passes + (i < self.epochs % passes) for i in range(passes)]
-        done = 0
+        done, histories = 0, []
         for epochs in budget:
             objective = _Objective(net, Xn, Yn, drift.residual_operator(labels, self.windows,
                                                                       self.window_weight, weights))
             report = None if progress is None else (lambda d, t, o=offset + done: progress(o + d, total))
             result = lmbr(objective.residuals, objective.normal_equations, w,
-                          epochs=epochs, regularise=self.regularise, min_grad=self.min_grad,
-                          progress=report)
+                          epochs=epochs, regularise=self.regularise, mu=0.005 if self.regularise else 0.001,
+                          min_grad=self.min_grad, progress=report)
             w, done = result.x, done + result.njev
+            histories.append(result.history)
             weights = drift.cauchy_weights(net.forward(w, Xn) - Yn)
         S = objective.S
         self._set_result(result, len(Y), 0 if S is None else S.shape[0] - len(Y))
+        self.history_ = {k: np.concatenate([h[k] for h in histories]) for k in result.history}
         self.fit_info_.update({"epochs": done, "irls_passes": passes, "shrink": self.shrink_,
                                "validation": validation})
         if self.robust:
