@@ -150,3 +150,24 @@ def test_count_mismatch_and_bad_images(tmp_path):
         seq.image(1)
     with pytest.raises(InputError, match="sequence folder not found"):
         kitti.Sequence(tmp_path, "07")
+
+
+def test_calib_p0_is_taken_up_to_its_scale_and_a_camera_that_is_not_rectified_is_refused(tmp_path):
+    cal, _ = kitti.kitti_camera("06")
+    P0 = cal.projections["P0"]
+    kitti.write_calib(tmp_path / "scaled.txt", {"P0": 2.0 * P0})  # the same camera (a projection is up to scale)
+    assert np.allclose(kitti.read_calib(tmp_path / "scaled.txt").K, cal.K)
+    skewed = P0.copy()
+    skewed[0, 1] = 0.5
+    kitti.write_calib(tmp_path / "skew.txt", {"P0": skewed})
+    with pytest.raises(InputError, match="skew.txt: P0's left 3x3 is not a rectified camera's intrinsic matrix"):
+        kitti.read_calib(tmp_path / "skew.txt")
+    turned = P0.copy()
+    turned[:, :3] = P0[:, :3] @ np.array([[1, 0, 0], [0, 0.999, -0.0447], [0, 0.0447, 0.999]])
+    kitti.write_calib(tmp_path / "turned.txt", {"P0": turned})
+    with pytest.raises(InputError, match="not a rectified camera"):
+        kitti.read_calib(tmp_path / "turned.txt")
+    flipped = -P0
+    kitti.write_calib(tmp_path / "flipped.txt", {"P0": flipped})
+    with pytest.raises(InputError, match=r"flipped.txt: P0\[2, 2\] = -1"):
+        kitti.read_calib(tmp_path / "flipped.txt")

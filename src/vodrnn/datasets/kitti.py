@@ -132,10 +132,28 @@ def read_calib(path: PathLike) -> Calibration:
             projections[key.strip()] = M
     if "P0" not in projections:
         raise InputError(f"{path}: no 'P0:' line")
-    K = projections["P0"][:, :3].copy()
+    return Calibration(K=_intrinsics(path, projections["P0"]), projections=projections, Tr=Tr)
+
+
+def _intrinsics(path: PathLike, P0: NDArray[np.float64]) -> NDArray[np.float64]:
+    """K (3, 3) of a rectified camera's projection matrix P0 = s K [I | t], normalised to K[2, 2] = 1.
+
+    A projection matrix is defined up to its scale s, so P0 is divided by ``P0[2, 2]``; a left
+    3x3 that is not then an upper-triangular K without skew (a camera that is not rectified,
+    or a skewed one, which the road geometry does not model) is an InputError.
+    """
+    if not P0[2, 2] > 0:
+        raise InputError(f"{path}: P0[2, 2] = {P0[2, 2]:g}; a rectified camera's P0 has a positive third "
+                         "diagonal entry (1 in KITTI)")
+    K = P0[:, :3] / P0[2, 2]
+    off = np.abs(K[[1, 2, 2, 0], [0, 0, 1, 1]])
+    if np.any(off > 1e-9 * np.abs(K[0, 0])):
+        raise InputError(f"{path}: P0's left 3x3 is not a rectified camera's intrinsic matrix "
+                         "[[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (up to scale): got "
+                         + np.array2string(K, precision=4, separator=", ").replace("\n", ""))
     if K[0, 0] <= 0 or K[1, 1] <= 0:
         raise InputError(f"{path}: P0 has a non-positive focal length")
-    return Calibration(K=K, projections=projections, Tr=Tr)
+    return K
 
 
 def write_calib(path: PathLike, projections: dict[str, NDArray[np.float64]]) -> None:

@@ -25,7 +25,8 @@ Per-pair arrays (M = N - 1 rows):
 ``scale_source`` (M,) int
     Where ``scale`` came from: a :class:`vodrnn.vo.scale.ScaleSource` code (0 ground
     truth, 1 constant, 2 the road and the camera height, 3 the camera-height
-    filter's prediction: no usable road, the last speed kept).
+    filter's prediction: no usable road, the last speed kept; 4 a standstill: no
+    parallax, a step of 0).
 ``scale_confidence`` (M,)
     Confidence in [0, 1] of ``scale`` (1 for ground truth; see
     :class:`vodrnn.vo.scale.ScaleStep`).  Both are absent from logs written before

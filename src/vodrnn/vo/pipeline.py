@@ -46,11 +46,14 @@ Hard frames never stop the pipeline.  Checks, in order:
    which two views of distant features at the end of a turn cannot: synthetic 00 frames
    1244-1246 drifted 6, 15 then 25 deg off in direction, each step under check 6's test,
    and 0.79 deg off in rotation;
-7. an increment (from any check above but the first) that differs from the
-   previous one by more than ``max_rotation_change_deg``: FALLBACK, the previous
-   increment is repeated.  A car cannot change its turn rate that fast: the
-   frame-to-frame change of the KITTI ground-truth increments (00-10, 10 Hz) is at
-   most 2.5 deg, while gross essential-matrix failures jump by several degrees.
+7. an increment (from any check above but the first) that differs from the last
+   measured one by more than ``max_rotation_change_deg`` for each frame since that one
+   was measured: FALLBACK, the previous increment is repeated.  A car cannot change its
+   turn rate that fast: the frame-to-frame change of the KITTI ground-truth increments
+   (00-10, 10 Hz) is at most 2.5 deg, while gross essential-matrix failures jump by
+   several degrees.  The bound grows over frames without a measured increment, so that a
+   turn whose end the VO did not see (lost frames, or a wrong first pair) is not repeated
+   for good.
 
 Step lengths: with ``config.scale == "gt"`` the VO has none of its own
 (:attr:`FrameResult.scale` is None) and :meth:`MonocularVO.run_stream` takes them
@@ -166,12 +169,16 @@ class MonocularVO:
         self._shape: tuple[int, ...] | None = None
         self._last_rotvec = np.zeros(3)
         self._last_direction = np.zeros(3)
+        # check 7's reference: the last measured increment (None before the first) and the
+        # frames since it (each repeats the previous increment)
+        self._last_measured: NDArray[np.float64] | None = None
+        self._unmeasured = 0
         self._prior_confirmed = False
         # the last pair as structure for the three-view check: (inlier pixels in its frames k-2 and
         # k-1, R_rel, direction), None when it is no trusted structure
         self._last_pair: tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float64],
                                NDArray[np.float64]] | None = None
-        self._three_view_ran = False
+        self._three_view_ran = self._standstill = False
         self.n_frames = 0
         self.scale_filter = (CameraHeightScale(self.calibration.K, self.config.camera_height)
                              if self.config.scale == "camera-height" else None)
@@ -233,7 +240,8 @@ class MonocularVO:
         t1 = time.perf_counter()
         scale = {}
         if self.scale_filter is not None:
-            sc = self.scale_filter.update(image, corr.prev, corr.cur, rotvec, direction, status == FrameStatus.OK)
+            sc = self.scale_filter.update(image, corr.prev, corr.cur, rotvec, direction, status == FrameStatus.OK,
+                                          standstill=self._standstill)
             scale = {"scale": sc.scale, "scale_source": sc.source, "scale_confidence": sc.confidence}
         t2 = time.perf_counter()
         return FrameResult(
@@ -247,18 +255,23 @@ class MonocularVO:
                 ) -> tuple[FrameStatus, NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_] | None]:
         """Status, rotation increment, direction and inlier mask (None unless OK) of one pair."""
         status, rotvec, direction, inliers = self._estimate(prev, cur)
-        # |xi_k - xi_k-1| approximates the angle between the two increments (both are small)
-        change = np.degrees(np.linalg.norm(rotvec - self._last_rotvec))
-        if self.n_frames > 2 and change > self.config.max_rotation_change_deg:
-            return FrameStatus.FALLBACK, self._last_rotvec, self._last_direction, None
+        if rotvec is not None and self._last_measured is not None:
+            # |xi_k - xi_j| approximates the angle between the two increments (both are small)
+            change = np.degrees(np.linalg.norm(rotvec - self._last_measured))
+            if change > self.config.max_rotation_change_deg * (self._unmeasured + 1):
+                status, rotvec, direction, inliers = FrameStatus.FALLBACK, None, self._last_direction, None
+        if rotvec is None:  # nothing measured: the previous increment is repeated
+            self._unmeasured += 1
+            return status, self._last_rotvec, direction, inliers
+        self._last_measured, self._unmeasured = rotvec, 0
         return status, rotvec, direction, inliers
 
     def _estimate(self, prev: NDArray[np.float32], cur: NDArray[np.float32]
-                  ) -> tuple[FrameStatus, NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_] | None]:
-        """Checks 1-6 of the module docstring."""
+                  ) -> tuple[FrameStatus, NDArray[np.float64] | None, NDArray[np.float64], NDArray[np.bool_] | None]:
+        """Checks 1-6 of the module docstring; the increment is None where none was measured."""
         c = self.config
-        self._three_view_ran = False
-        fallback = (self._last_rotvec, self._last_direction, None)
+        self._three_view_ran = self._standstill = False
+        fallback = (None, self._last_direction, None)
         if len(prev) < c.min_matches:
             return FrameStatus.TOO_FEW_MATCHES, *fallback
         est = estimate_motion(prev, cur, self.calibration.K, self.params)
@@ -268,7 +281,8 @@ class MonocularVO:
                       key=lambda e: msac_cost(prev, cur, self.calibration.K, e, c.ransac_threshold))
         sel = slice(None) if est is None else est.inliers
         R_rot, parallax = rotation_only(prev[sel], cur[sel], self.calibration.K)
-        if parallax < c.min_parallax:  # standing still or turning on the spot
+        if parallax < c.min_parallax:  # no translation seen: standing still (or turning on the spot)
+            self._standstill = True
             return FrameStatus.DEGENERATE, matrix_to_rotvec(R_rot), self._last_direction, None
         if est is None or est.n_inliers < c.min_inliers:
             if parallax < c.low_parallax:  # a near pure rotation, which no essential matrix fits

@@ -35,12 +35,15 @@ class ScaleSource(enum.IntEnum):
     PREDICTED: the camera-height filter's prediction alone: no road measurement
         (no road matches, a wall or a black frame) or one the filter rejected;
         the speed of the previous frames is kept.
+    STANDSTILL: the VO saw no parallax (the car stood still): a step of 0 m
+        (confidence 1), and the filter starts again from the next measurement.
     """
 
     GROUND_TRUTH = 0
     CONSTANT = 1
     ROAD = 2
     PREDICTED = 3
+    STANDSTILL = 4
 
 
 class ScaleProvider(abc.ABC):
@@ -180,7 +183,7 @@ class CameraHeightScale:
         self.road.process(image)
 
     def update(self, image: NDArray[np.uint8], prev: NDArray, cur: NDArray, rotvec: NDArray[np.float64],
-               direction: NDArray[np.float64], ok: bool) -> ScaleStep:
+               direction: NDArray[np.float64], ok: bool, standstill: bool = False) -> ScaleStep:
         """The step length of the pair (k-1, k).
 
         Parameters
@@ -191,8 +194,15 @@ class CameraHeightScale:
         direction : (3,) the VO's unit displacement direction in camera k (zero if unknown:
             straight ahead is assumed).
         ok : the VO's estimate is its own (status OK): its direction updates the normal.
+        standstill : the VO saw no parallax (the car stood still): the step is 0 m and the
+            filter forgets its speed (a filter that kept it would drive on at that speed, and
+            gate out the road's 0 m measurements, for hundreds of frames).
         """
         self._pairs += 1
+        if standstill:
+            self.road.process(image)  # the next pair's road tracks start from this frame, unprimed
+            self.speed, self.variance, self._rejected = None, math.inf, []
+            return ScaleStep(0.0, ScaleSource.STANDSTILL, 1.0)
         d = np.asarray(direction, dtype=np.float64)
         d = d / np.linalg.norm(d) if np.any(d) else np.array([0.0, 0.0, 1.0])
         R = rotvec_to_matrix(rotvec).T
@@ -202,7 +212,9 @@ class CameraHeightScale:
             self.variance += self.accel_sd ** 2
         decay = 1.0 - 1.0 / self.NORMAL_MEMORY
         if ok and self.speed is not None and self.speed >= self.MIN_STEP_FOR_NORMAL:
-            self._direction_sum = decay * self._direction_sum + d  # short baselines: noisy directions
+            # the sign folded: a car reversing moves parallel to the road too (signed directions
+            # would cancel in the sum and leave the normal to noise)
+            self._direction_sum = decay * self._direction_sum + (d if d[2] >= 0 else -d)
         p0, p1 = np.r_[np.reshape(prev, (-1, 2)), road_prev], np.r_[np.reshape(cur, (-1, 2)), road_cur]
         fit = fit_road(p0, p1, self.K, R, -d, self.height, self.normal, self.speed)
         if fit is not None and self._accept(fit.step, fit.step_sd, fit.step_sd < self.MODEL_REL_SD * fit.step):
