@@ -5,6 +5,7 @@ import itertools
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from vodrnn.datasets.kitti import read_pose_file, read_poses
 from vodrnn.evaluation.metrics import Alignment, evaluate
@@ -54,7 +55,7 @@ def oracle(gt_all, est_poses, est_frames, alignment):
         if f + 1 in pred:
             E = np.linalg.inv(np.linalg.inv(gt[f]) @ gt[f + 1]) @ (np.linalg.inv(pred[f]) @ pred[f + 1])
             rpe_t.append(np.linalg.norm(E[:3, 3]))
-            rpe_r.append(np.arccos(max(min(0.5 * (np.trace(E[:3, :3]) - 1), 1.0), -1.0)))
+            rpe_r.append(Rotation.from_matrix(E[:3, :3]).magnitude())  # evo's RPE angle (the log map)
     return {"t_rel_percent": 100 * np.mean(t_errs), "r_rel_deg_per_100m": np.degrees(np.mean(r_errs)) * 100,
             "ate_m": ate, "rpe_trans_m": np.mean(rpe_t), "rpe_rot_deg": np.degrees(np.mean(rpe_r)),
             "segments": len(t_errs)}

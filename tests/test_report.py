@@ -77,6 +77,10 @@ def test_report_files_and_verdicts(report):
     assert p07["good"]["rmse_rot_deg"] < p07["vo"]["rmse_rot_deg"] < p07["bad"]["rmse_rot_deg"]
     assert data["summary"]["good"]["parts_rot_improved"] == 2
     assert data["summary"]["bad"]["mean_rot_reduction_percent"] < 0
+    for name, s in data["summary"].items():  # the worst and best part beside the mean
+        reductions = [100 * (1 - p[name]["rmse_rot_deg"] / p["vo"]["rmse_rot_deg"]) for p in data["test_parts"].values()]
+        assert s["min_rot_reduction_percent"] == pytest.approx(min(reductions))
+        assert s["max_rot_reduction_percent"] == pytest.approx(max(reductions))
     assert data["skipped"] == {"drnn_moments": "needs feature moments", "drnn_other": "needs feature moments"}
     md, html = (folder / "report.md").read_text(), (folder / "index.html").read_text()
     for name in ("07_trajectory.png", "10_errors.png", "07_trajectory_all.png"):

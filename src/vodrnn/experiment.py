@@ -109,7 +109,7 @@ def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, prog
             folder, parts, records,
             {**{k: v for k, v in config.to_dict().items() if source.runs_vo or k != "vo"},  # no VO of ours ran
              "version": __version__, "code": describe(),
-             "scale_source": _scale_text(config) if source.runs_vo else "the other VO's own steps",
+             "scale_source": _scale_text(config) if source.runs_vo else "the step lengths of the input trajectories (how that VO found them is not recorded)",
              "run": {"source": source.description, "started": started, "reported": _now(),
                      "cluster": cluster or "local process pool", "workers": workers}},
             title=f"vodrnn experiment '{config.name}'",

@@ -271,13 +271,17 @@ def increment_only() -> list[str]:
 
 
 def describe_fit(fit_info: dict[str, Any]) -> str:
-    """Why a fit stopped, in words for people: ``converged: mu above 1e10 at epoch 1094``."""
+    """Why a fit stopped, in words for people: ``stopped at epoch 1094: no step lowered the objective (mu above 1e10)``.
+
+    Reaching trainbr's mu_max is its usual end: even the most damped step, a short gradient
+    step, no longer lowers the objective (a minimum, to the precision of the arithmetic).
+    """
     status, epochs = fit_info.get("status"), fit_info.get("epochs")
     message = str(fit_info.get("message", "fitted"))
     if status == 2:  # lmbr's mu_max, which DRNN keeps at its default
-        return f"converged: mu above 1e10 at epoch {epochs}"
+        return f"stopped at epoch {epochs}: no step lowered the objective (mu above 1e10)"
     if status == 1:
-        return f"converged: gradient below min_grad at epoch {epochs}"
+        return f"stopped at epoch {epochs}: gradient below min_grad"
     if status == 0 and message.startswith("maximum"):
         return f"ran all {epochs} epochs"
     return message

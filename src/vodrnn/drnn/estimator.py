@@ -1,8 +1,10 @@
 """The scikit-learn parameter protocol of the correctors: ``get_params(deep)`` and ``set_params``.
 
 A corrector's ``__init__`` takes its hyper-parameters by keyword and stores each under its own
-name; :meth:`HyperParameters.get_params` (each class's own, JSON-serialisable) lists them.  So
-``sklearn.base.clone`` and parameter searches work on them as on any estimator.
+name, normalised (sequences as tuples of numbers); :meth:`HyperParameters.get_params` (each
+class's own, JSON-serialisable) lists them, so that ``type(c)(**c.get_params())`` is an unfitted
+copy.  ``sklearn.base.clone`` itself refuses them: it checks that ``__init__`` stores every
+argument as the very object given, which the normalisation does not.
 """
 
 from __future__ import annotations

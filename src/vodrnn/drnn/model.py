@@ -7,7 +7,10 @@ are scaled to [-1, 1] from the training data as MATLAB's ``mapminmax`` does
 (``normalisation="minmax"``); ``"robust"`` maps the 1st..99th percentiles of each
 input to [-1, 1] and clips at +-2, so a few heavy-tailed moment outliers do not
 squash the bulk of the data.  Targets always use min-max scaling.  The residuals
-the optimiser sees are in the normalised target space, as in MATLAB.
+the optimiser sees are in the normalised target space, as in MATLAB's Neural Network
+Toolbox 6 (from R2010b MATLAB computes the error in the targets' own units unless
+``performParam.normalization = 'standard'``, which is what this is): each output weighs
+by its own range.
 
 Parameters are one vector (453 for 11-30-3): ``[W1 | b1]`` (H, D+1) row-major,
 then ``[W2 | b2]`` (O, H+1) row-major.
@@ -207,7 +210,9 @@ class Network:
         Hidden weight rows get norm ``0.7 H^(1/D)`` (twice that for logsig, whose
         active region is twice as wide as tanh's), biases spread over the same
         range so the sigmoids' active regions tile the input box; output weights
-        are uniform in [-0.5, 0.5].
+        are uniform in [-0.5, 0.5].  (MATLAB's ``initnw`` scales by the transfer
+        function's active input range, [-2, 2] for tansig, so its rows are twice as long,
+        and draws the linear output layer from [-1, 1]: only the starting point differs.)
         """
         magnitude = 0.7 * self.hidden ** (1.0 / self.n_in) * (2.0 if self.activation == "logsig" else 1.0)
         W = rng.uniform(-1.0, 1.0, (self.hidden, self.n_in))

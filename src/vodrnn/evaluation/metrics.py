@@ -208,7 +208,10 @@ def evaluate(gt_poses: ArrayLike, est_poses: ArrayLike, est_frames: ArrayLike | 
         "r_rel_deg_per_100m": float(np.degrees(np.mean(seg.r_err)) * 100.0) if len(seg.r_err) else float("nan"),
         "ate_m": float(np.sqrt(np.mean(np.sum((gt[:, :3, 3] - est_aligned[:, :3, 3]) ** 2, axis=1)))),
         "rpe_trans_m": float(np.mean(np.linalg.norm(rel_err[:, :3, 3], axis=1))) if len(pair) else float("nan"),
-        "rpe_rot_deg": float(np.degrees(np.mean(rotation_angle(rel_err[:, :3, :3])))) if len(pair) else float("nan"),
+        # the rotation vector's norm: the devkit's trace formula (kept for the segments) loses about
+        # 2e-4 deg to the rounding of pose files at the 0.1 deg of one frame's error
+        "rpe_rot_deg": float(np.degrees(np.mean(np.linalg.norm(matrix_to_rotvec(rel_err[:, :3, :3]), axis=1))))
+        if len(pair) else float("nan"),
         "rmse_rot_deg": float(np.degrees(np.sqrt(np.mean(rot_err**2)))),
         "rmse_trans_m": float(np.sqrt(np.mean(np.sum((gt[:, :3, 3] - est[:, :3, 3]) ** 2, axis=1)))),
         "distance_m": float(path_distances(gt[:, :3, 3])[-1]),

@@ -31,22 +31,33 @@ def _save(fig: plt.Figure, path: PathLike) -> None:
 def plot_trajectories(path: PathLike, gt: NDArray[np.float64],
                       estimates: Mapping[str, NDArray[np.float64]], title: str = "",
                       colours: Mapping[str, str] | None = None) -> None:
-    """Top view (x right, z forward) of the ground truth and named estimates, poses (N, 4, 4) [m].
+    """Top view (x right, z forward) and height profile of the ground truth and named estimates.
 
+    Poses (N, 4, 4) T_wc [m] in the frame of the first camera (y down).  Under the top view, the
+    height (-y) against the distance driven along the ground truth: a drift up or down, which
+    the top view cannot show, is often most of a monocular VO's position error.
     ``colours`` maps an estimate's name to a matplotlib colour (default: the colour cycle).
     """
     colours = colours or {}
-    fig, ax = plt.subplots(figsize=(6, 6))
+    fig, (ax, ax_h) = plt.subplots(2, 1, figsize=(6, 8.4), gridspec_kw={"height_ratios": [3, 1]})
+    driven = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(gt[:, :3, 3], axis=0), axis=1))]
     ax.plot(gt[:, 0, 3], gt[:, 2, 3], label="ground truth", **_GT_STYLE)
+    ax_h.plot(driven, -gt[:, 1, 3], **_GT_STYLE)
     for name, T in estimates.items():
         ax.plot(T[:, 0, 3], T[:, 2, 3], label=name, linewidth=1.4, color=colours.get(name))
+        n = min(len(T), len(driven))
+        ax_h.plot(driven[:n], -T[:n, 1, 3], linewidth=1.4, color=colours.get(name))
     ax.plot(gt[0, 0, 3], gt[0, 2, 3], "ko", markersize=4, label="start")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("z [m]")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=8)
     ax.set_title(title)
+    ax_h.set_xlabel("distance driven along the ground truth [m]")
+    ax_h.set_ylabel("height -y [m]")
+    for a in (ax, ax_h):
+        a.grid(alpha=0.3)
+    fig.tight_layout()
     _save(fig, path)
 
 

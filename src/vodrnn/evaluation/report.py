@@ -155,6 +155,8 @@ def summary(test_parts: dict[str, dict[str, Any]], correctors: list[str]) -> dic
         tra = [reduction_percent(p[BASELINE]["rmse_trans_m"], p[c]["rmse_trans_m"]) for p in test_parts.values()]
         inc = [reduction_percent(p[BASELINE][INCREMENT_KEY], p[c][INCREMENT_KEY]) for p in test_parts.values()]
         out[c] = {"mean_rot_reduction_percent": float(np.mean(rot)),
+                  "min_rot_reduction_percent": float(np.min(rot)),
+                  "max_rot_reduction_percent": float(np.max(rot)),
                   "mean_trans_reduction_percent": float(np.mean(tra)),
                   "mean_increment_reduction_percent": float(np.mean(inc)),
                   "parts_rot_improved": int(sum(r > 0 for r in rot)),
@@ -213,7 +215,7 @@ def _figures(folder: Path, part: PartResult, shown: list[str], colours: dict[str
                                "incremental orientation\nerror [deg], 25-frame mean", log=True)]
     plots.plot_errors_over_frames(folder / rel["errors"], panels, title=where,
                                   colours=[colours[n] for n in selected])
-    images = [("trajectory (top view)", rel["trajectory"]),
+    images = [("trajectory (top view and height)", rel["trajectory"]),
               ("position, orientation and incremental orientation errors", rel["errors"])]
     linked = []
     if len(part.trajectories) > len(selected):
@@ -227,7 +229,7 @@ def _figures(folder: Path, part: PartResult, shown: list[str], colours: dict[str
 # --- content ----------------------------------------------------------------------------------
 
 def _pct(value: float) -> str:
-    return f"{value:+.0f} %"
+    return f"{value:+.1f} %"
 
 
 #: reductions [%] smaller than this in magnitude are shown as no change (the report prints 0.1 % at best)
@@ -265,8 +267,9 @@ def _table_i(test_parts: dict[str, dict[str, Any]], corrector: str, paper: bool)
                  caption="RMSE of the rotation and of the position over the test part, no alignment; "
                          "Distance: the length of the test part [m]. Reduction: how much lower the "
                          "corrected RMSE is than the VO's (in the mean row: of the mean RMSEs)."
-                         + (" paper: Table I of Wagih, Osman et al. (its DRNN and VO on real KITTI)."
-                            if paper else ""))
+                         + (" paper: Table I of Wagih, Osman et al. (its DRNN and VO on real KITTI): "
+                            "another VO, so compare the reductions, not the RMSEs; its mean row is the "
+                            "mean of the paper's rows, computed here." if paper else ""))
 
 
 def _table_row(name: str, frames: str, numbers: list[float], paper_row: tuple | None, paper: bool,
@@ -300,19 +303,24 @@ def _summary_table(summ: dict[str, dict[str, float]]) -> Table:
     rows = []
     for c, s in summ.items():
         n = s["parts"]
+        worst, best = s["min_rot_reduction_percent"], s["max_rot_reduction_percent"]
         rows.append((Cell(c), Cell(corrector_label(c), "text"),
                      Cell(f"{s['mean_rot_reduction_percent']:+.1f} %", verdict(s["mean_rot_reduction_percent"])),
+                     Cell(f"{worst:+.1f} / {best:+.1f} %", verdict(worst)),
                      Cell(f"{s['mean_trans_reduction_percent']:+.1f} %",
                           verdict(s["mean_trans_reduction_percent"])),
                      Cell(f"{s['mean_increment_reduction_percent']:+.1f} %",
                           verdict(s["mean_increment_reduction_percent"])),
                      Cell(f"{s['parts_rot_improved']}/{n}"), Cell(f"{s['parts_trans_improved']}/{n}"),
                      Cell(f"{s['parts_increment_improved']}/{n}")))
-    return Table(("corrector", "what it is", "rotation RMSE reduction", "translation RMSE reduction",
-                  "per-frame error reduction", "parts better: rotation", "translation", "per-frame"),
+    return Table(("corrector", "what it is", "rotation RMSE reduction", "rotation: worst / best part",
+                  "translation RMSE reduction", "per-frame error reduction", "parts better: rotation",
+                  "translation", "per-frame"),
                  tuple(rows),
-                 caption="Reductions: mean over the test parts of how much lower the corrected figure is "
-                         "than the VO's. Per-frame error: mean incremental orientation error.")
+                 caption="Reductions: the mean over the test parts of how much lower the corrected figure is "
+                         "than the VO's (Table I's mean rows give the reduction of the mean RMSEs instead, "
+                         "which weighs the parts by their RMSE). Per-frame error: mean incremental "
+                         "orientation error.")
 
 
 def _cancelling_note(test_parts: dict[str, dict[str, Any]], corrector: str) -> list[Block]:
@@ -369,8 +377,10 @@ def _header(config: dict[str, Any], correctors: list[str], skipped: Mapping[str,
     blocks += [Paragraph(n) for n in notes]
     if correctors:
         blocks.append(Paragraph("Correctors: " + "; ".join(f"{c}: {corrector_label(c)}" for c in correctors)
-                                + ". Every corrector changes the VO's rotation increments only; the "
-                                  "translations are the VO's."))
+                                + ". Every corrector changes the VO's rotation increments only; each "
+                                  "step keeps the VO's translation in its own camera frame. Every RMSE "
+                                  "counts the part's first frame, where each trajectory starts at the "
+                                  "ground-truth pose (error 0)."))
     if skipped:
         by_reason: dict[str, list[str]] = {}
         for c, reason in skipped.items():
