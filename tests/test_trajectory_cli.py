@@ -76,7 +76,7 @@ def test_experiment_on_trajectories_skips_moment_correctors_and_removes_a_plante
     assert (out / "index.html").is_file() and (out / "report.md").is_file()
     report = (out / "report.md").read_text()
     assert "drnn" in report  # the report lists it as skipped
-    assert "VO detector" not in report and "VO scale: the other VO's own steps" in report  # none of ours ran
+    assert "VO detector" not in report and "VO scale: the step lengths of the input trajectories" in report  # none of ours ran
     # a rerun reuses the logs made from the trajectories
     stamp = (out / "logs" / "03.npz").stat().st_mtime_ns
     assert main(["experiment", "--trajectories", str(est_dir), "--gt", str(gt_dir),
