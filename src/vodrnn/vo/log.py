@@ -21,7 +21,8 @@ Per-pair arrays (M = N - 1 rows):
 ``status`` (M,) int
     A :class:`FrameStatus` code.
 ``time_ms`` (M, len(header["stages"]))
-    Wall time per pipeline stage [ms].
+    Wall time per pipeline stage [ms]: the one array that differs between two runs on the same
+    frames (every other array and the header are identical), so compare logs without it.
 ``scale_source`` (M,) int
     Where ``scale`` came from: a :class:`vodrnn.vo.scale.ScaleSource` code (0 ground
     truth, 1 constant, 2 the road and the camera height, 3 the camera-height
