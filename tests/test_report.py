@@ -72,7 +72,7 @@ def test_report_files_and_verdicts(report):
     assert set(data["test_parts"]) == {"07", "10"}
     p07 = data["test_parts"]["07"]
     assert set(p07) == {"vo", "good", "bad", "affine", "distance_m", "frames", "first_frame", "last_frame",
-                        "source"}
+                        "source", "uncorrected"}
     assert p07["frames"] == 200 and p07["last_frame"] == 1100 and p07["first_frame"] == 901
     assert p07["good"]["rmse_rot_deg"] < p07["vo"]["rmse_rot_deg"] < p07["bad"]["rmse_rot_deg"]
     assert data["summary"]["good"]["parts_rot_improved"] == 2

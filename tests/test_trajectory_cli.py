@@ -255,3 +255,18 @@ def test_a_model_trained_again_says_which_option_or_that_the_rows_changed(run_in
     assert progress_label("drnn3", params, np.zeros(5, dtype=np.int64)) == "drnn3"  # one part: no fold held out
     assert "drnn3.npz: trained with epochs 3 -> 4; training drnn3 again" in experiment(4, 0.6)
     assert "drnn3.npz: trained on other training rows; training drnn3 again" in experiment(4, 0.5)
+
+
+def test_the_report_counts_the_frames_that_the_other_vo_did_not_update(run_inputs):
+    tmp, gt_dir, est_dir = run_inputs
+    est = read_poses(est_dir / "03.txt")
+    held = [500, 510, 520, 530, 540]  # inside the test part (frames 480-800): the VO kept the previous pose
+    for k in held:
+        est[k] = est[k - 1]
+    write_poses(est_dir / "03.txt", est)
+    out = tmp / "run"
+    assert main(["experiment", "--trajectories", str(est_dir), "--gt", str(gt_dir),
+                 "--config", str(tmp / "cfg.toml"), "--out", str(out), "--workers", "1"]) == 0
+    part = json.loads((out / "results.json").read_text())["test_parts"]["03"]
+    assert part["uncorrected"] == len(held)
+    assert "left to the VO" in (out / "report.md").read_text()

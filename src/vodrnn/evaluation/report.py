@@ -80,6 +80,8 @@ class PartResult:
         others are corrected trajectories (all start at ``gt[0]``).
     source : where the sequence comes from, for people (e.g. "synthetic, rendered along
         KITTI 00 frames 3300:3750"); empty when it is the dataset's own.
+    uncorrected : frame pairs of the part that every corrector leaves as the VO had them
+        (the VO's status is not OK there, or its inputs are not finite).
     """
 
     name: str
@@ -87,6 +89,7 @@ class PartResult:
     gt: NDArray[np.float64]
     trajectories: dict[str, NDArray[np.float64]]
     source: str = ""
+    uncorrected: int = 0
 
 
 def increment_errors_deg(gt: NDArray[np.float64], est: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -105,7 +108,7 @@ def part_metrics(part: PartResult) -> dict[str, Any]:
 
     ``{"vo": {PART_KEYS..., INCREMENT_KEY}, "<corrector>": {...}, "distance_m": length of
     the part [m], "frames": count, "first_frame"/"last_frame": dataset frame numbers,
-    "source": ...}``.
+    "source": ..., "uncorrected": pairs the correctors leave alone}``.
 
     The part is evaluated as a sequence of its own: its devkit segments (t_rel, r_rel) start at
     its first frame and every 10 frames after it, where ``vodrnn eval`` of the same frames in a
@@ -119,7 +122,8 @@ def part_metrics(part: PartResult) -> dict[str, Any]:
         out[name] = {key: ev.metrics[key] for key in PART_KEYS}
         out[name][INCREMENT_KEY] = float(np.mean(increment_errors_deg(part.gt, traj)))
     out.update(distance_m=ev.metrics["distance_m"], frames=int(ev.metrics["frames"]),
-               first_frame=int(part.frames[0]), last_frame=int(part.frames[-1]), source=part.source)
+               first_frame=int(part.frames[0]), last_frame=int(part.frames[-1]), source=part.source,
+               uncorrected=int(part.uncorrected))
     return out
 
 
@@ -292,11 +296,14 @@ def _table_row(name: str, frames: str, numbers: list[float], paper_row: tuple | 
 
 def _parts_table(test_parts: dict[str, dict[str, Any]]) -> Table:
     rows = [(Cell(name), Cell(p.get("source") or "the dataset's own frames", "text"),
-             Cell(_frames_text(p)), Cell(str(p["frames"])), Cell(f"{p['distance_m']:.0f}"))
+             Cell(_frames_text(p)), Cell(str(p["frames"])), Cell(str(p.get("uncorrected", 0))),
+             Cell(f"{p['distance_m']:.0f}"))
             for name, p in test_parts.items()]
-    return Table(("Seq.", "source", "dataset frames", "frame count", "length [m]"), tuple(rows),
-                 caption="The test parts: frame numbers of the dataset's sequence; length driven along "
-                         "the ground truth (the Distance of Table I).")
+    return Table(("Seq.", "source", "dataset frames", "frame count", "left to the VO", "length [m]"), tuple(rows),
+                 caption="The test parts: frame numbers of the dataset's sequence; left to the VO: frame "
+                         "pairs where the VO's status is not OK (it failed, fell back or did not update), "
+                         "which every corrector leaves as the VO had them; length driven along the ground "
+                         "truth (the Distance of Table I).")
 
 
 def _summary_table(summ: dict[str, dict[str, float]]) -> Table:

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from vodrnn.drnn.correct import corrected_increments, part_pairs, part_trajectory
+from vodrnn.drnn.inputs import correctable
 from vodrnn.drnn.correctors import Corrector
 from vodrnn.errors import InputError
 from vodrnn.run.layout import RunFolder
@@ -37,7 +38,8 @@ def evaluate_parts(logs: Mapping[str, VOLog], gt: Source, split: Split,
         for name, model in models.items():
             trajectories[name] = part_trajectory(log, pairs, part_gt[0], corrected_increments(log, model))
         origin = gt.frames_origin(part.sequence, int(frames[0]), int(frames[-1]))
-        parts.append(PartResult(part.sequence, frames, part_gt, trajectories, source=origin))
+        parts.append(PartResult(part.sequence, frames, part_gt, trajectories, source=origin,
+                                uncorrected=int(np.sum(~correctable(log)[pairs]))))
     return parts
 
 
