@@ -83,6 +83,10 @@ def test_report_files_and_verdicts(report):
         assert s["max_rot_reduction_percent"] == pytest.approx(max(reductions))
     assert data["skipped"] == {"drnn_moments": "needs feature moments", "drnn_other": "needs feature moments"}
     md, html = (folder / "report.md").read_text(), (folder / "index.html").read_text()
+    devkit = md[md.index("## KITTI devkit errors"):md.index("## Figures")]  # the devkit table, per part
+    row = next(line for line in devkit.splitlines() if line.startswith("| 07 |"))
+    t, r = p07["vo"]["t_rel_percent"], p07["vo"]["r_rel_deg_per_100m"]  # None (JSON null): no segment fits
+    assert row.split(" | ")[2:4] == ["-" if t is None else f"{t:.2f}", "-" if r is None else f"{r:.3f}"]
     for name in ("07_trajectory.png", "10_errors.png", "07_trajectory_all.png"):
         assert (folder / "figures" / name).stat().st_size > 1000
         assert f"figures/{name}" in md and f"figures/{name}" in html

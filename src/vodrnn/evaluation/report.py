@@ -306,6 +306,26 @@ def _parts_table(test_parts: dict[str, dict[str, Any]]) -> Table:
                          "truth (the Distance of Table I).")
 
 
+def _devkit_table(test_parts: dict[str, dict[str, Any]], shown: list[str]) -> Table:
+    """The KITTI devkit's t_rel and r_rel of each test part, for the VO and the drawn correctors."""
+    names = [BASELINE, *shown]
+
+    def cells(p: Mapping[str, Any], name: str) -> list[Cell]:
+        t, r = p[name]["t_rel_percent"], p[name]["r_rel_deg_per_100m"]
+        return [Cell("-" if t != t else f"{t:.2f}"), Cell("-" if r != r else f"{r:.3f}")]
+
+    header = ["Seq.", "length [m]"] + [f"{n} {what}" for n in names for what in ("t_rel [%]", "r_rel [deg/100 m]")]
+    rows = [(Cell(name), Cell(f"{p['distance_m']:.0f}"), *[c for n in names for c in cells(p, n)])
+            for name, p in test_parts.items()]
+    return Table(tuple(header), tuple(rows),
+                 caption="The KITTI devkit's errors of each test part (every corrector's are in results.json): "
+                         "means over the segments of 100, 200, ..., 800 m that start every 10 frames from the "
+                         "part's first frame; a part shorter than 800 m has only its shorter segments, so its "
+                         "figures do not compare with a whole sequence's; - : no segment fits. vodrnn eval of "
+                         "the same frames in a 13-column file starts the segments at the dataset's frames 0, "
+                         "10, 20, ..., which changes the figures a little.")
+
+
 def _summary_table(summ: dict[str, dict[str, float]]) -> Table:
     rows = []
     for c, s in summ.items():
@@ -409,6 +429,7 @@ def _content(test_parts: dict, summ: dict, figures: dict, correctors: list[str],
     for c in correctors:
         blocks += [Heading(f"Table I: {c} against the plain VO"), Paragraph(f"{c}: {corrector_label(c)}."),
                    _table_i(test_parts, c, paper), *_cancelling_note(test_parts, c)]
+    blocks += [Heading("KITTI devkit errors"), _devkit_table(test_parts, shown)]
     blocks.append(Heading("Figures"))
     drawn = ", ".join(shown) if shown else "no corrector"
     best = len(shown) == 1 and shown[0] == best_corrector(summ)
