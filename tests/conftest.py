@@ -53,13 +53,9 @@ def real_snippet() -> Path:
     return shared_path("kitti", "real_snippet", what="the 51 real KITTI frames of 06")
 
 
-@pytest.fixture(scope="session")
-def kitti_snippet(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A KITTI-layout root holding sequence 06, for tests that need images but not real ones.
-
-    The real snippet of ../shared where present; otherwise its first frames rendered as
-    synthetic KITTI along the shipped ground truth of 06 (skipped, saying why, without EGL).
-    """
+def _snippet_or_rendered(tmp_path_factory: pytest.TempPathFactory, frames: int) -> Path:
+    """The real snippet of ../shared where present, else 06's first ``frames`` frames rendered as
+    synthetic KITTI along the shipped ground truth (skipped, saying why, without EGL)."""
     real = SHARED / "kitti" / "real_snippet"
     if real.is_dir():
         return real
@@ -73,8 +69,23 @@ def kitti_snippet(tmp_path_factory: pytest.TempPathFactory) -> Path:
         pytest.skip(f"{real} is absent and its synthetic stand-in cannot be rendered: {exc}")
     root = tmp_path_factory.mktemp("synthetic_snippet")
     calibration, size = kitti_camera("06")
-    write_sequence(root, "06", load_kitti_trajectory("06"), calibration, size, DEFAULT, seed=0, frames=range(8))
+    write_sequence(root, "06", load_kitti_trajectory("06"), calibration, size, DEFAULT, seed=0,
+                   frames=range(frames))
     return root
+
+
+@pytest.fixture(scope="session")
+def kitti_snippet(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A KITTI-layout root holding sequence 06, for tests that need images but not real ones:
+    the real snippet (51 frames) or its first 8 frames rendered (:func:`_snippet_or_rendered`)."""
+    return _snippet_or_rendered(tmp_path_factory, 8)
+
+
+@pytest.fixture(scope="session")
+def kitti_drive(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """As :func:`kitti_snippet`, with all 51 frames of the real snippet rendered where it is absent
+    (for tests that need a longer drive)."""
+    return _snippet_or_rendered(tmp_path_factory, 51)
 
 
 @pytest.fixture(scope="session")

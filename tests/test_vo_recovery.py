@@ -1,8 +1,9 @@
 """The VO recovers from what a drive can do: a turn whose end it did not see, reversing, standing still.
 
-Frames: the images of a KITTI sequence (``kitti_snippet``) turned about the camera centre by a
-homography ``K R^T K^-1`` (exact for any depth), so the true rotation is known; repeated
-frames for a standstill; the frames played backwards for a reversing car.
+Frames: the images of a KITTI sequence (``kitti_drive``: the real snippet, or 51 frames rendered
+where it is absent) turned about the camera centre by a homography ``K R^T K^-1`` (exact for any
+depth), so the true rotation is known; repeated frames for a standstill; the frames played
+backwards for a reversing car.
 """
 
 import cv2
@@ -18,8 +19,8 @@ from vodrnn.vo.scale import ScaleSource
 
 
 @pytest.fixture(scope="module")
-def seq(kitti_snippet):
-    return Sequence(kitti_snippet, "06")
+def seq(kitti_drive):
+    return Sequence(kitti_drive, "06")
 
 
 def _turned(seq, yaw_deg_per_frame, black=()):
@@ -71,7 +72,7 @@ def test_reversing_keeps_the_road_normal_and_the_steps(seq):
     # forward over frames 0-50, then the same frames backwards: a car reversing along its path
     # (the signed directions of travel, summed over the normal's memory of 50 pairs, cancelled
     # after about 25 pairs of reversing and tilted the normal: steps 23 % short)
-    n = min(len(seq), 51)
+    n = 51
     images = [seq.image(k) for k in range(n)]
     vo = MonocularVO(seq.calibration, VOConfig(scale="camera-height"))
     results = [r for r in (vo.step(im) for im in images + images[-2::-1]) if r is not None]
