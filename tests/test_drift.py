@@ -116,3 +116,23 @@ def test_affine_model_files_of_the_first_format_still_load(tmp_path):
                                              "n_out": 3, "loss": "linear"}, {"coef": coef})
     X = np.random.default_rng(4).normal(size=(5, 3))
     np.testing.assert_allclose(load_corrector(tmp_path / "old.npz").predict(X), X + [1e-3, 0, 0])
+
+
+def test_fold_groups_split_the_rows_around_a_held_out_block_and_keep_the_run_layer_segments():
+    from vodrnn.drnn.drift import fold_groups
+    from vodrnn.drnn.model import window_matrix
+
+    # one segment (groups=None), three block folds: fold 1 held out joins blocks 0 and 2 unless split
+    groups, folds = np.zeros(30, dtype=np.int64), np.repeat([0, 1, 2], 10)
+    seg = fold_groups(groups, folds)
+    train = folds != 1
+    assert len(np.unique(seg[train])) == 2  # rows 0-9 and 20-29 are two segments, not one
+    for labels, spans in ((seg[train], False), (groups[train], True)):  # with and without the split
+        W = window_matrix(labels, (7,)).toarray()  # windows of 7 over two blocks of 10 rows
+        assert np.any((W[:, :10] != 0).any(axis=1) & (W[:, 10:] != 0).any(axis=1)) == spans
+    # the run layer's groups already change wherever the folds do (stack offsets them per part):
+    # the same segments, so the same windows and contexts
+    groups = np.r_[np.zeros(8), np.ones(7), np.full(10, 2), np.full(5, 3)].astype(np.int64)
+    folds = np.r_[np.zeros(15), np.ones(15)].astype(np.int64)
+    seg = fold_groups(groups, folds)
+    assert np.array_equal(np.r_[False, seg[1:] != seg[:-1]], np.r_[False, groups[1:] != groups[:-1]])

@@ -163,11 +163,11 @@ class AffineCorrector(HyperParameters):
             f = np.asarray(folds) if folds is not None else block_folds(len(X))
             configs = [(ww, ctx) for ww in (WINDOW_WEIGHTS if self.windows else (0.0,))
                        for ctx in ({(), self.context} if self.context else {()})]
-            best = None
+            best, segments = None, drift.fold_groups(g, f)
             for ww, ctx in configs:
                 def fit_predict(train: NDArray[np.bool_], test: NDArray[np.bool_]) -> FloatArray:
-                    coef = self._solve(self._design(X[train], ctx, g[train]), Y[train], g[train], ww)
-                    return self._design(X[test], ctx, g[test]) @ coef
+                    coef = self._solve(self._design(X[train], ctx, segments[train]), Y[train], segments[train], ww)
+                    return self._design(X[test], ctx, segments[test]) @ coef
                 preds = drift.loso_predictions(fit_predict, f)
                 shrink, table = drift.validate_shrink(X[:, :3], Y, f, preds)
                 score = table["score"][drift.SHRINKS.index(shrink)] if table else 0.0  # one fold: none

@@ -98,6 +98,17 @@ def integrated_rmse(xi: ArrayLike, xi_gt: ArrayLike) -> float:
 FitPredict = Callable[[NDArray[np.bool_], NDArray[np.bool_]], FloatArray]
 
 
+def fold_groups(groups: ArrayLike, folds: ArrayLike) -> NDArray[np.int64]:
+    """(M,) segment labels that change wherever ``groups`` or ``folds`` changes.
+
+    The rows of a fold's training set that lie on both sides of its held-out block are then
+    two segments: no window sum or causal context runs across the rows held out.
+    """
+    g, f = np.asarray(groups, dtype=np.int64), np.asarray(folds, dtype=np.int64)
+    change = np.r_[False, (g[1:] != g[:-1]) | (f[1:] != f[:-1])]
+    return np.cumsum(change)
+
+
 def loso_predictions(fit_predict: FitPredict, folds: ArrayLike) -> dict[int, FloatArray]:
     """Held-out predictions per fold: ``fit_predict(train_mask, test_mask)`` for each fold label.
 

@@ -440,10 +440,12 @@ class DRNN(HyperParameters):
             fold_model = DRNN(**{**self.get_params(), "validate": False, "epochs": fold_epochs})
             started = [0]
 
+            segments = drift.fold_groups(labels, f)
+
             def fit_predict(train: NDArray[np.bool_], test: NDArray[np.bool_]) -> FloatArray:
                 o, started[0] = started[0] * fold_epochs, started[0] + 1
                 report = None if progress is None else (lambda d, t: progress(o + d, total))
-                return fold_model.fit(X[train], Y[train], labels[train], progress=report).predict(X[test])
+                return fold_model.fit(X[train], Y[train], segments[train], progress=report).predict(X[test])
             shrink, table = drift.validate_shrink(X[:, :3], Y, f, drift.loso_predictions(fit_predict, f))
             self.shrink_, validation = shrink, table
             offset = n_folds * fold_epochs
