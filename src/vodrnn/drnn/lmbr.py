@@ -30,7 +30,7 @@ norm of the data term's gradient ``|J^T e|`` falls below ``min_grad`` (trainbr's
 
 With ``regularise=False`` the same code is plain Levenberg-Marquardt on E_D
 (``alpha = 0, beta = 1`` throughout), as MATLAB's ``trainlm`` (whose ``mu`` starts at
-0.001: pass ``mu=1e-3`` for its exact start; :class:`~vodrnn.drnn.model.DRNN` does).
+0.001: pass ``mu=TRAINLM_MU`` for its exact start; :class:`~vodrnn.drnn.model.DRNN` does).
 
 The model enters only through two callables: ``residuals(x) -> e`` and
 ``normal_equations(x) -> (J^T J, J^T e, e)``.  :func:`from_jacobian` builds the
@@ -61,6 +61,8 @@ NormalEquations = Callable[[FloatArray], tuple[FloatArray, FloatArray, FloatArra
 Progress = Callable[[int, int], None]
 
 HISTORY_KEYS = ("E_D", "E_W", "alpha", "beta", "gamma", "mu")
+#: Initial LM damping of MATLAB's trainbr and of its trainlm.
+TRAINBR_MU, TRAINLM_MU = 0.005, 0.001
 
 
 @dataclass
@@ -155,7 +157,7 @@ def lmbr(
     *,
     epochs: int = 1500,
     regularise: bool = True,
-    mu: float = 0.005,
+    mu: float = TRAINBR_MU,
     mu_dec: float = 0.1,
     mu_inc: float = 10.0,
     mu_max: float = 1e10,

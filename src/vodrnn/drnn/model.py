@@ -39,7 +39,7 @@ from vodrnn.drnn import _store
 from vodrnn.drnn.checks import input_array, require_fitted, training_arrays
 from vodrnn.drnn.estimator import HyperParameters
 from vodrnn.drnn.gram import KronGram
-from vodrnn.drnn.lmbr import HISTORY_KEYS, LMBRResult, Progress, lmbr
+from vodrnn.drnn.lmbr import HISTORY_KEYS, TRAINBR_MU, TRAINLM_MU, LMBRResult, Progress, lmbr
 from vodrnn.errors import InputError
 
 FloatArray = NDArray[np.float64]
@@ -463,23 +463,25 @@ class DRNN(HyperParameters):
                                                                       self.window_weight, weights))
             report = None if progress is None else (lambda d, t, o=offset + done: progress(o + d, total))
             result = lmbr(objective.residuals, objective.normal_equations, w,
-                          epochs=epochs, regularise=self.regularise, mu=0.005 if self.regularise else 0.001,
+                          epochs=epochs, regularise=self.regularise, mu=TRAINBR_MU if self.regularise else TRAINLM_MU,
                           min_grad=self.min_grad, progress=report)
             w, done = result.x, done + result.njev
             histories.append(result.history)
             weights = drift.cauchy_weights(net.forward(w, Xn) - Yn)
         S = objective.S
-        self._set_result(result, len(Y), 0 if S is None else S.shape[0] - len(Y))
-        self.history_ = {k: np.concatenate([h[k] for h in histories]) for k in result.history}
+        self._set_result(result, {k: np.concatenate([h[k] for h in histories]) for k in result.history},
+                         len(Y), 0 if S is None else S.shape[0] - len(Y))
         self.fit_info_.update({"epochs": done, "irls_passes": passes, "shrink": self.shrink_,
                                "validation": validation})
         if self.robust:
             self.fit_info_["downweighted"] = int(np.sum(weights < 0.5))
         return self
 
-    def _set_result(self, result: LMBRResult, n_samples: int, n_windows: int) -> None:
+    def _set_result(self, result: LMBRResult, history: dict[str, FloatArray], n_samples: int,
+                    n_windows: int) -> None:
+        """Weights, history (every pass's epochs) and fit_info_ from the last LM-BR run."""
         self.weights_ = result.x
-        self.history_ = result.history
+        self.history_ = history
         self.fit_info_ = {"status": result.status, "message": result.message,
                           "epochs": result.njev, "gamma": result.gamma, "alpha": result.alpha,
                           "beta": result.beta, "E_D": result.E_D, "E_W": result.E_W,

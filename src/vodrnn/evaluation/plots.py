@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
 
-from vodrnn.evaluation.metrics import SEGMENT_LENGTHS, SegmentErrors  # noqa: E402
+from vodrnn.evaluation.metrics import SEGMENT_LENGTHS, SegmentErrors, path_distances  # noqa: E402
 from vodrnn.fileio import atomic_path  # noqa: E402
 
 PathLike = str | os.PathLike[str]
@@ -40,7 +40,7 @@ def plot_trajectories(path: PathLike, gt: NDArray[np.float64],
     """
     colours = colours or {}
     fig, (ax, ax_h) = plt.subplots(2, 1, figsize=(6, 8.4), gridspec_kw={"height_ratios": [3, 1]})
-    driven = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(gt[:, :3, 3], axis=0), axis=1))]
+    driven = path_distances(gt[:, :3, 3])
     ax.plot(gt[:, 0, 3], gt[:, 2, 3], label="ground truth", **_GT_STYLE)
     ax_h.plot(driven, -gt[:, 1, 3], **_GT_STYLE)
     for name, T in estimates.items():

@@ -301,7 +301,7 @@ def _parts_table(test_parts: dict[str, dict[str, Any]]) -> Table:
             for name, p in test_parts.items()]
     return Table(("Seq.", "source", "dataset frames", "frame count", "left to the VO", "length [m]"), tuple(rows),
                  caption="The test parts: frame numbers of the dataset's sequence; left to the VO: frame "
-                         "pairs where the VO's status is not OK (it failed, fell back or did not update), "
+                         "pairs where the VO's status is not OK (it failed, fell back or did not update) or its inputs are not finite, "
                          "which every corrector leaves as the VO had them; length driven along the ground "
                          "truth (the Distance of Table I).")
 
@@ -312,7 +312,7 @@ def _devkit_table(test_parts: dict[str, dict[str, Any]], shown: list[str]) -> Ta
 
     def cells(p: Mapping[str, Any], name: str) -> list[Cell]:
         t, r = p[name]["t_rel_percent"], p[name]["r_rel_deg_per_100m"]
-        return [Cell("-" if t != t else f"{t:.2f}"), Cell("-" if r != r else f"{r:.3f}")]
+        return [Cell(f"{t:.2f}" if np.isfinite(t) else "-"), Cell(f"{r:.3f}" if np.isfinite(r) else "-")]
 
     header = ["Seq.", "length [m]"] + [f"{n} {what}" for n in names for what in ("t_rel [%]", "r_rel [deg/100 m]")]
     rows = [(Cell(name), Cell(f"{p['distance_m']:.0f}"), *[c for n in names for c in cells(p, n)])

@@ -8,8 +8,8 @@ from typing import Any
 import numpy as np
 
 from vodrnn.drnn.correct import corrected_increments, part_pairs, part_trajectory
-from vodrnn.drnn.inputs import correctable
 from vodrnn.drnn.correctors import Corrector
+from vodrnn.drnn.inputs import correctable
 from vodrnn.errors import InputError
 from vodrnn.run.layout import RunFolder
 from vodrnn.run.sources import Source
