@@ -14,7 +14,7 @@ from vodrnn.vo.config import VOConfig
 from vodrnn.vo.ground import DOWN, fit_road
 from vodrnn.vo.log import VOLog
 from vodrnn.vo.pipeline import MonocularVO
-from vodrnn.vo.scale import CameraHeightScale, ConstantScale, ScaleSource
+from vodrnn.vo.scale import CameraHeightScale, ConstantScale, ScaleSource, fill_start
 
 K = np.array([[707.0912, 0.0, 601.8873], [0.0, 707.0912, 183.1104], [0.0, 0.0, 1.0]])
 
@@ -216,6 +216,49 @@ def test_filter_recovers_from_a_bad_start():
         steps.append(f.update(blank, prev, cur, rv, d, True))
     assert steps[0].source == ScaleSource.PREDICTED
     assert steps[-1].source == ScaleSource.ROAD and steps[-1].scale == pytest.approx(1.2, rel=0.02)
+
+
+def test_first_step_on_a_camera_pitched_against_the_road():
+    # the camera looks 1 deg down more than its axis says: the down axis as the road normal made
+    # the first step ~8 % long (10-16 % on the real snippet); the direction of travel fixes the pitch
+    f, blank, rv, d = started_filter()
+    prev, cur, _, _ = road_pair(1.2, tilted(1.0))
+    first = f.update(blank, prev, cur, rv, d, True)
+    assert first.source == ScaleSource.ROAD and first.scale == pytest.approx(1.2, rel=0.02)
+
+
+def test_a_road_that_does_not_move_does_not_start_the_filter():
+    # a car ahead at our speed covers the lane: its texture measures ~0 m; the VO saw parallax
+    f, blank, rv, d = started_filter()
+    for k in range(3):
+        prev, cur, _, _ = road_pair(0.005, tilted(1.0), seed=k)
+        still = f.update(blank, prev, cur, rv, d, True)
+        assert still.source == ScaleSource.PREDICTED and still.scale == 0.0 and still.confidence == 0.0
+    prev, cur, _, _ = road_pair(1.2, tilted(1.0), seed=5)  # the road appears: taken at once
+    road = f.update(blank, prev, cur, rv, d, True)
+    assert road.source == ScaleSource.ROAD and road.scale == pytest.approx(1.2, rel=0.02)
+
+
+def test_fill_start_gives_the_first_pairs_the_first_measured_step():
+    P, R, S = ScaleSource.PREDICTED, ScaleSource.ROAD, ScaleSource.STANDSTILL
+    steps, sources = np.array([0.0, 0.0, 1.1, 1.2, 0.0]), np.array([P, P, R, R, P])
+    fill_start(steps, sources)
+    assert steps.tolist() == [1.1, 1.1, 1.1, 1.2, 0.0] and sources.tolist() == [P, P, R, R, P]
+    after_standstill = np.array([0.0, 0.0, 0.9])  # a car starting from rest: its 0 m may be right
+    fill_start(after_standstill, np.array([S, P, R]))
+    assert after_standstill.tolist() == [0.0, 0.0, 0.9]
+    never = np.zeros(3)  # no road measured at all: nothing to fill from
+    fill_start(never, np.array([P, P, P]))
+    assert never.tolist() == [0.0, 0.0, 0.0]
+
+
+def test_a_run_started_while_driving_has_no_zero_first_step(seq):
+    # frames 10-30 of the real snippet: the first pair has too little road for a fit
+    vo = MonocularVO(seq.calibration, VOConfig(scale="camera-height"))
+    log = vo.run_stream((seq.image(i) for i in range(10, 30)), range(10, 30), "06", {"test": 1})
+    gt = np.linalg.norm(relative_poses(seq.poses[10:30])[:, :3, 3], axis=1)
+    assert log.scale_source[0] == ScaleSource.PREDICTED and log.scale_confidence[0] == 0.0
+    assert np.all(np.abs(log.scale / gt - 1) < 0.05)  # was 0 m, then +16 %, +11 %
 
 
 def test_filter_catches_up_with_a_braking_it_lost():

@@ -89,7 +89,8 @@ from vodrnn.vo.features import make_tracker
 from vodrnn.vo.log import FrameStatus, VOLog
 from vodrnn.vo.motion import (MotionEstimate, estimate_motion, motion_moments, msac_cost, refine_from_prior,
                               rotation_explains_better, rotation_only, usac_params)
-from vodrnn.vo.scale import CameraHeightScale, ConstantScale, GroundTruthScale, ScaleProvider, ScaleSource
+from vodrnn.vo.scale import (CameraHeightScale, ConstantScale, GroundTruthScale, ScaleProvider, ScaleSource,
+                             fill_start)
 from vodrnn.vo.threeview import associate, pose_from_structure, three_view_cost, triangulate, with_pair_inliers
 
 #: Pipeline stages timed per frame (columns of VOLog.time_ms); "read" is image decoding in run(),
@@ -404,6 +405,8 @@ class MonocularVO:
             if progress is not None:
                 progress(i + 1, len(frames))
         frame_idx = np.asarray(frames, dtype=np.int64)
+        if self.scale_filter is not None:
+            fill_start(steps, step_source)
         if scale is not None:
             steps = scale.scales(frame_idx)
             known = isinstance(scale, GroundTruthScale)

@@ -34,7 +34,10 @@ class ScaleSource(enum.IntEnum):
     ROAD: the camera-height filter, updated by this pair's road measurement.
     PREDICTED: the camera-height filter's prediction alone: no road measurement
         (no road matches, a wall or a black frame) or one the filter rejected;
-        the speed of the previous frames is kept.
+        the speed of the previous frames is kept.  Before the filter's first
+        measurement there is no speed: the online step is 0 m (confidence 0), and
+        a whole run's log gives those first pairs the first measured step
+        (:func:`fill_start`).
     STANDSTILL: the VO saw no parallax (the car stood still): a step of 0 m
         (confidence 1), and the filter starts again from the next measurement.
     """
@@ -154,6 +157,12 @@ class CameraHeightScale:
     GATE_SD = 3.0
     #: Relative sd of the first measurement (a single pair, possibly a bad one).
     START_REL_SD = 0.3
+    #: The filter does not start from a shorter measured step [m] (0.2 m/s at 10 Hz): the VO saw
+    #: parallax (a standstill is :attr:`ScaleSource.STANDSTILL`), so a road that does not move is an
+    #: object moving with the car (a car ahead, the bonnet: 0.000-0.006 m on the real snippet), and
+    #: starting from it would gate out the real road when it appears.  A car pulling away from a
+    #: standstill (synthetic 07 frames 718-731: 0.02-0.08 m a frame) starts the filter.
+    START_MIN_STEP = 0.02
     #: Rejected precise measurements in a row, on one line within MODEL_REL_SD + accel_sd, that restart the filter.
     RESTART_AFTER = 6
     #: Memory of the road normal's running mean [pairs].
@@ -215,11 +224,21 @@ class CameraHeightScale:
             # the sign folded: a car reversing moves parallel to the road too (signed directions
             # would cancel in the sum and leave the normal to noise)
             self._direction_sum = decay * self._direction_sum + (d if d[2] >= 0 else -d)
+        # Before any direction of travel is known, the prior normal is made perpendicular to this
+        # pair's: the camera is pitched on the car (KITTI's by about 1 deg), and the down axis
+        # alone made every first step 10-16 % long on the real snippet.
+        first = ok and not np.any(self._direction_sum)
+        prior = self.normal
+        if first and _within_tilt(_perpendicular(self.normal, d)):
+            prior = _perpendicular(self.normal, d)
         p0, p1 = np.r_[np.reshape(prev, (-1, 2)), road_prev], np.r_[np.reshape(cur, (-1, 2)), road_cur]
-        fit = fit_road(p0, p1, self.K, R, -d, self.height, self.normal, self.speed)
+        fit = fit_road(p0, p1, self.K, R, -d, self.height, prior, self.speed)
         if fit is not None and self._accept(fit.step, fit.step_sd, fit.step_sd < self.MODEL_REL_SD * fit.step):
-            if fit.normal is not None and fit.step >= self.MIN_STEP_FOR_NORMAL:
-                self._normal_sum = decay * self._normal_sum + fit.n_inliers * fit.normal
+            if fit.step >= self.MIN_STEP_FOR_NORMAL:
+                if first:
+                    self._direction_sum = d if d[2] >= 0 else -d
+                if fit.normal is not None:
+                    self._normal_sum = decay * self._normal_sum + fit.n_inliers * fit.normal
             self._update_normal()
             return ScaleStep(self.speed, ScaleSource.ROAD, confidence(math.sqrt(self.variance), self.speed))
         if self.speed is None:  # nothing measured yet: no motion
@@ -229,11 +248,8 @@ class CameraHeightScale:
     def _update_normal(self) -> None:
         """The running mean of the free normals, perpendicular to the mean direction of travel."""
         n = self._normal_sum if np.any(self._normal_sum) else DOWN
-        if np.any(self._direction_sum):
-            d = self._direction_sum / np.linalg.norm(self._direction_sum)
-            n = n - (n @ d) * d
-        n = n / np.linalg.norm(n)
-        if np.degrees(np.arccos(np.clip(n @ DOWN, -1.0, 1.0))) <= MAX_TILT_DEG:
+        n = _perpendicular(n, self._direction_sum) if np.any(self._direction_sum) else n / np.linalg.norm(n)
+        if _within_tilt(n):
             self.normal = n
 
     def _accept(self, step: float, step_sd: float, precise: bool) -> bool:
@@ -244,7 +260,9 @@ class CameraHeightScale:
         """
         r = step_sd ** 2 + (self.MODEL_REL_SD * step) ** 2
         if self.speed is None:  # one pair may be wrong: the next ones may correct it at once
-            self.speed, self.variance = max(step, 0.0), r + (self.START_REL_SD * step) ** 2
+            if step < self.START_MIN_STEP:  # the VO saw parallax: a "road" that does not move is not the road
+                return False
+            self.speed, self.variance = step, r + (self.START_REL_SD * step) ** 2
             return True
         innovation = step - self.speed
         if innovation ** 2 > self.GATE_SD ** 2 * (self.variance + r):
@@ -274,3 +292,30 @@ class CameraHeightScale:
         if rms > self.MODEL_REL_SD * float(np.mean(step)) + self.accel_sd:
             return None
         return max(float(intercept), 0.0)
+
+
+def fill_start(steps: NDArray[np.float64], sources: NDArray[np.int64]) -> None:
+    """Give the pairs before a run's first road measurement that measurement's step [m], in place.
+
+    ``steps`` (M,) [m] and ``sources`` (M,) :class:`ScaleSource` codes of a whole run.  The
+    camera-height filter knows no speed before its first measurement and gives those pairs
+    0 m (``PREDICTED``, confidence 0), which a run started while driving gets wrong by the
+    whole step; looking ahead, the first measured step is the better guess.  Only a leading
+    run of ``PREDICTED`` pairs is filled (not pairs after a standstill, where the car starts
+    from 0 m); their source and confidence stay as they were.
+    """
+    measured = np.flatnonzero(sources == ScaleSource.ROAD)
+    if len(measured) and np.all(sources[:measured[0]] == ScaleSource.PREDICTED):
+        steps[:measured[0]] = steps[measured[0]]
+
+
+def _perpendicular(normal: NDArray[np.float64], direction: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The unit vector of ``normal`` (3,) made perpendicular to ``direction`` (3,)."""
+    d = direction / np.linalg.norm(direction)
+    n = normal - (normal @ d) * d
+    return n / np.linalg.norm(n)
+
+
+def _within_tilt(normal: NDArray[np.float64]) -> bool:
+    """Whether a unit ``normal`` (3,) lies within :data:`~vodrnn.vo.ground.MAX_TILT_DEG` of the down axis."""
+    return bool(np.degrees(np.arccos(np.clip(normal @ DOWN, -1.0, 1.0))) <= MAX_TILT_DEG)
