@@ -239,6 +239,24 @@ def test_a_road_that_does_not_move_does_not_start_the_filter():
     assert road.source == ScaleSource.ROAD and road.scale == pytest.approx(1.2, rel=0.02)
 
 
+def test_directions_of_pairs_without_road_do_not_tilt_the_normal():
+    # a car ahead covers the lane: its road measurements are rejected, and its features bias the
+    # VO's direction of travel, which must not enter the road normal (the steps after it ran 4 % long)
+    normal = tilted(1.0)
+    f, blank, rv, d = started_filter()
+    for k in range(10):
+        prev, cur, _, _ = road_pair(1.2, normal, seed=k)
+        f.update(blank, prev, cur, rv, d, True)
+    before = f.normal.copy()
+    biased = rotvec_to_matrix(np.array([np.radians(3.0), 0.0, 0.0])) @ d  # 3 deg of pitch
+    for k in range(CameraHeightScale.RESTART_AFTER - 1):  # (as many in a row would restart the filter)
+        prev, cur, _, _ = road_pair(2.5, normal, seed=20 + k)  # far off the speed: rejected
+        assert f.update(blank, prev, cur, rv, biased, True).source == ScaleSource.PREDICTED
+    prev, cur, _, _ = road_pair(1.2, normal, seed=40)
+    assert f.update(blank, prev, cur, rv, d, True).source == ScaleSource.ROAD
+    assert np.degrees(np.arccos(min(f.normal @ before, 1.0))) < 0.05
+
+
 def test_fill_start_gives_the_first_pairs_the_first_measured_step():
     P, R, S = ScaleSource.PREDICTED, ScaleSource.ROAD, ScaleSource.STANDSTILL
     steps, sources = np.array([0.0, 0.0, 1.1, 1.2, 0.0]), np.array([P, P, R, R, P])

@@ -220,10 +220,6 @@ class CameraHeightScale:
         if self.speed is not None:
             self.variance += self.accel_sd ** 2
         decay = 1.0 - 1.0 / self.NORMAL_MEMORY
-        if ok and self.speed is not None and self.speed >= self.MIN_STEP_FOR_NORMAL:
-            # the sign folded: a car reversing moves parallel to the road too (signed directions
-            # would cancel in the sum and leave the normal to noise)
-            self._direction_sum = decay * self._direction_sum + (d if d[2] >= 0 else -d)
         # Before any direction of travel is known, the prior normal is made perpendicular to this
         # pair's: the camera is pitched on the car (KITTI's by about 1 deg), and the down axis
         # alone made every first step 10-16 % long on the real snippet.
@@ -234,11 +230,14 @@ class CameraHeightScale:
         p0, p1 = np.r_[np.reshape(prev, (-1, 2)), road_prev], np.r_[np.reshape(cur, (-1, 2)), road_cur]
         fit = fit_road(p0, p1, self.K, R, -d, self.height, prior, self.speed)
         if fit is not None and self._accept(fit.step, fit.step_sd, fit.step_sd < self.MODEL_REL_SD * fit.step):
-            if fit.step >= self.MIN_STEP_FOR_NORMAL:
-                if first:
-                    self._direction_sum = d if d[2] >= 0 else -d
-                if fit.normal is not None:
-                    self._normal_sum = decay * self._normal_sum + fit.n_inliers * fit.normal
+            if ok and self.speed >= self.MIN_STEP_FOR_NORMAL:
+                # Only where the road confirmed the motion: features on a car ahead that covers the
+                # lane bias the VO's direction (the steps after one came out 4 % long, not 2 %).
+                # The sign folded: a car reversing moves parallel to the road too (signed
+                # directions would cancel in the sum and leave the normal to noise).
+                self._direction_sum = decay * self._direction_sum + (d if d[2] >= 0 else -d)
+            if fit.normal is not None and fit.step >= self.MIN_STEP_FOR_NORMAL:
+                self._normal_sum = decay * self._normal_sum + fit.n_inliers * fit.normal
             self._update_normal()
             return ScaleStep(self.speed, ScaleSource.ROAD, confidence(math.sqrt(self.variance), self.speed))
         if self.speed is None:  # nothing measured yet: no motion
