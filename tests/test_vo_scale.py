@@ -82,6 +82,15 @@ def started_filter():
     return f, blank, np.array([0.001, 0.02, 0.0005]), d / np.linalg.norm(d)
 
 
+def driven_filter(step, pairs, normal):
+    """:func:`started_filter` after ``pairs`` pairs of road at ``step`` [m] a frame."""
+    f, blank, rv, d = started_filter()
+    for k in range(pairs):
+        prev, cur, _, _ = road_pair(step, normal, seed=k)
+        f.update(blank, prev, cur, rv, d, True)
+    return f, blank, rv, d
+
+
 def test_filter_keeps_the_speed_without_road_and_rejects_a_jump():
     normal = tilted(1.0)
     f, blank, rv, d = started_filter()
@@ -243,10 +252,7 @@ def test_directions_of_pairs_without_road_do_not_tilt_the_normal():
     # a car ahead covers the lane: its road measurements are rejected, and its features bias the
     # VO's direction of travel, which must not enter the road normal (the steps after it ran 4 % long)
     normal = tilted(1.0)
-    f, blank, rv, d = started_filter()
-    for k in range(10):
-        prev, cur, _, _ = road_pair(1.2, normal, seed=k)
-        f.update(blank, prev, cur, rv, d, True)
+    f, blank, rv, d = driven_filter(1.2, 10, normal)
     before = f.normal.copy()
     biased = rotvec_to_matrix(np.array([np.radians(3.0), 0.0, 0.0])) @ d  # 3 deg of pitch
     for k in range(CameraHeightScale.RESTART_AFTER - 1):  # (as many in a row would restart the filter)
@@ -282,10 +288,7 @@ def test_a_run_started_while_driving_has_no_zero_first_step(seq):
 def test_filter_catches_up_with_a_braking_it_lost():
     # synthetic 08 frames 395-410: the filter held 0.84 m for 15 frames while the car braked to 0.55 m
     normal = tilted(1.0)
-    f, blank, rv, d = started_filter()
-    for k in range(8):
-        prev, cur, _, _ = road_pair(1.0, normal, seed=k)
-        f.update(blank, prev, cur, rv, d, True)
+    f, blank, rv, d = driven_filter(1.0, 8, normal)
     truth = 0.75 - 0.03 * np.arange(14)  # braking at 3 m/s^2, 0.25 m below the filter from the start
     steps = []
     for k, step in enumerate(truth):
