@@ -2,6 +2,7 @@
 
 import shutil
 
+import cv2
 import numpy as np
 import pytest
 
@@ -14,6 +15,7 @@ from vodrnn.vo.config import VOConfig
 from vodrnn.vo.ground import DOWN, fit_road
 from vodrnn.vo.log import VOLog
 from vodrnn.vo.pipeline import MonocularVO
+from vodrnn.vo.road import road_region
 from vodrnn.vo.scale import CameraHeightScale, ConstantScale, ScaleSource, fill_start
 
 K = np.array([[707.0912, 0.0, 601.8873], [0.0, 707.0912, 183.1104], [0.0, 0.0, 1.0]])
@@ -229,7 +231,7 @@ def test_filter_recovers_from_a_bad_start():
 
 def test_first_step_on_a_camera_pitched_against_the_road():
     # the camera looks 1 deg down more than its axis says: the down axis as the road normal made
-    # the first step ~8 % long (10-16 % on the real snippet); the direction of travel fixes the pitch
+    # the first step 11 % long (10-16 % on the real snippet); the direction of travel fixes the pitch
     f, blank, rv, d = started_filter()
     prev, cur, _, _ = road_pair(1.2, tilted(1.0))
     first = f.update(blank, prev, cur, rv, d, True)
@@ -243,6 +245,7 @@ def test_a_road_that_does_not_move_does_not_start_the_filter():
         prev, cur, _, _ = road_pair(0.005, tilted(1.0), seed=k)
         still = f.update(blank, prev, cur, rv, d, True)
         assert still.source == ScaleSource.PREDICTED and still.scale == 0.0 and still.confidence == 0.0
+    assert f.road_still_at_start  # the car may have stood: a whole run's log does not fill these pairs
     prev, cur, _, _ = road_pair(1.2, tilted(1.0), seed=5)  # the road appears: taken at once
     road = f.update(blank, prev, cur, rv, d, True)
     assert road.source == ScaleSource.ROAD and road.scale == pytest.approx(1.2, rel=0.02)
@@ -265,15 +268,60 @@ def test_directions_of_pairs_without_road_do_not_tilt_the_normal():
 
 def test_fill_start_gives_the_first_pairs_the_first_measured_step():
     P, R, S = ScaleSource.PREDICTED, ScaleSource.ROAD, ScaleSource.STANDSTILL
-    steps, sources = np.array([0.0, 0.0, 1.1, 1.2, 0.0]), np.array([P, P, R, R, P])
-    fill_start(steps, sources)
-    assert steps.tolist() == [1.1, 1.1, 1.1, 1.2, 0.0] and sources.tolist() == [P, P, R, R, P]
+    steps, sources = np.array([0.0, 0.0, 0.0, 1.1, 1.2, 0.0]), np.array([P, P, P, R, R, P])
+    fill_start(steps, sources, np.array([False, True, True, True, True, True]))  # pair 0: VO failed
+    assert steps.tolist() == [0.0, 1.1, 1.1, 1.1, 1.2, 0.0] and sources.tolist() == [P, P, P, R, R, P]
     after_standstill = np.array([0.0, 0.0, 0.9])  # a car starting from rest: its 0 m may be right
-    fill_start(after_standstill, np.array([S, P, R]))
+    fill_start(after_standstill, np.array([S, P, R]), np.ones(3, bool))
     assert after_standstill.tolist() == [0.0, 0.0, 0.9]
     never = np.zeros(3)  # no road measured at all: nothing to fill from
-    fill_start(never, np.array([P, P, P]))
+    fill_start(never, np.array([P, P, P]), np.ones(3, bool))
     assert never.tolist() == [0.0, 0.0, 0.0]
+
+
+def covered(image, texture, box, zoom=1.0):
+    """``image`` with the lane of ``box`` (and 40 rows above it) covered by ``texture`` zoomed
+    by ``zoom`` about the image centre: a car ahead (zoom 1: at our speed; > 1: we close in)."""
+    h, w = image.shape
+    H = np.array([[zoom, 0, w / 2 * (1 - zoom)], [0, zoom, h / 2 * (1 - zoom)], [0, 0, 1]])
+    tex = cv2.warpPerspective(texture, H, (w, h), borderMode=cv2.BORDER_REFLECT)
+    x0, y0, x1, _ = box
+    xa, xb = max(int(x0 + 0.15 * (x1 - x0) - 150), 0), int(x0 + 0.85 * (x1 - x0) + 150)
+    out = image.copy()
+    out[y0 - 40:, xa:xb] = tex[y0 - 40:, xa:xb]
+    return out
+
+
+def test_no_start_from_a_car_ahead_we_close_in_on(seq):
+    # its texture zooms by 1 % a frame: the road fit read 0.035-0.136 m on a plane tilted far beyond
+    # a road's, the filter started there and gated out the real road (pairs 20-49 87 % short)
+    images = [seq.image(k) for k in range(len(seq))]
+    texture = cv2.GaussianBlur(np.random.default_rng(0).integers(0, 255, images[0].shape).astype(np.uint8),
+                               (5, 5), 0)
+    box = road_region(seq.calibration.K, images[0].shape[::-1], 1.65)
+    frames = [covered(im, texture, box, 1.01 ** k) if k < 20 else im for k, im in enumerate(images)]
+    vo = MonocularVO(seq.calibration, VOConfig(scale="camera-height"))
+    log = vo.run_stream(iter(frames), range(len(frames)), "06", {"test": 1})
+    gt = np.linalg.norm(relative_poses(seq.poses)[:, :3, 3], axis=1)
+    assert np.flatnonzero(log.scale_source == ScaleSource.ROAD)[0] == 20
+    assert np.all(np.abs(log.scale[20:] / gt[20:] - 1) < 0.05)
+
+
+def test_a_standing_start_with_cross_traffic_is_not_filled(seq):
+    # the car stands at frame 0 while a truck crosses the upper image (the VO sees parallax, so no
+    # STANDSTILL) and the road measures ~0 m: the log must not give those pairs the first driving step
+    truck = cv2.GaussianBlur(np.random.default_rng(1).integers(0, 255, (165, 4000)).astype(np.uint8), (3, 3), 0)
+    standing = []
+    for k in range(10):
+        im = seq.image(0).copy()
+        im[60:225] = truck[:, 15 * k:15 * k + im.shape[1]]
+        standing.append(im)
+    frames = standing + [seq.image(k) for k in range(1, 21)]
+    vo = MonocularVO(seq.calibration, VOConfig(scale="camera-height"))
+    log = vo.run_stream(iter(frames), range(len(frames)), "06", {"test": 1})
+    assert vo.scale_filter.road_still_at_start
+    assert np.all(log.scale[:9] == 0.0)  # was 1.19 m each: 10.75 m of travel while standing
+    assert log.scale_source[10] == ScaleSource.ROAD
 
 
 def test_a_run_started_while_driving_has_no_zero_first_step(seq):

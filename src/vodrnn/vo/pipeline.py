@@ -405,8 +405,8 @@ class MonocularVO:
             if progress is not None:
                 progress(i + 1, len(frames))
         frame_idx = np.asarray(frames, dtype=np.int64)
-        if self.scale_filter is not None:
-            fill_start(steps, step_source)
+        if self.scale_filter is not None and not self.scale_filter.road_still_at_start:
+            fill_start(steps, step_source, np.any(direction != 0, axis=1))
         if scale is not None:
             steps = scale.scales(frame_idx)
             known = isinstance(scale, GroundTruthScale)

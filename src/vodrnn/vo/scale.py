@@ -136,13 +136,24 @@ class CameraHeightScale:
     one rejected measurement does not restart it, or a parked car filling the lower
     image for a frame or two would take over the speed.
 
+    The filter starts from a measurement only if it is at least :data:`START_MIN_STEP` and
+    its free plane looks like a road (within :data:`~vodrnn.vo.ground.MAX_TILT_DEG` of the
+    down axis): a car ahead that covers the lane measures ~0 m when it keeps our speed and
+    a plane tilted far beyond a road's when we close in on it, and a filter started there
+    would gate out the real road when it appears.
+
     The road matches are the VO's own plus those of a :class:`~vodrnn.vo.road.RoadTracker`
     (the VO's strong corners are rare on asphalt).  The road normal used by the fit
-    (a tilt of 1 deg changes the step by ~8 %) is the running mean (weighted by
+    (a tilt of 1 deg changes the step by ~8-13 %) is the running mean (weighted by
     inliers, memory :data:`NORMAL_MEMORY` pairs) of the free fits, started at the
     camera's down axis, made perpendicular to the running mean of the VO's
-    directions of travel: a car moves parallel to the road, and those directions
-    fix the pitch far better than one frame's road points do.
+    directions of travel of the pairs whose road measurement was accepted: a car moves
+    parallel to the road, and those directions fix the pitch far better than one frame's
+    road points do.  Before the first accepted pair the down axis is made perpendicular to
+    the pair's own direction (the camera is pitched on the car: KITTI's by about 1 deg),
+    so the first steps are only as good as the first pairs' directions: about 13 % of
+    step per degree of pitch error (on the real snippet the default KLT VO's first steps
+    are within 4 %; ORB's first pairs, up to 1.25 deg off, gave up to 16 %).
 
     Parameters
     ----------
@@ -158,10 +169,11 @@ class CameraHeightScale:
     #: Relative sd of the first measurement (a single pair, possibly a bad one).
     START_REL_SD = 0.3
     #: The filter does not start from a shorter measured step [m] (0.2 m/s at 10 Hz): the VO saw
-    #: parallax (a standstill is :attr:`ScaleSource.STANDSTILL`), so a road that does not move is an
-    #: object moving with the car (a car ahead, the bonnet: 0.000-0.006 m on the real snippet), and
-    #: starting from it would gate out the real road when it appears.  A car pulling away from a
-    #: standstill (synthetic 07 frames 718-731: 0.02-0.08 m a frame) starts the filter.
+    #: parallax, so a road that does not move is either an object moving with the car (a car
+    #: ahead or the bonnet over the lane: a texture pasted over the real snippet's lane measured
+    #: 0.000-0.006 m) or a car standing while others cross its view; starting from it would gate
+    #: out the real road when the car drives.  A car pulling away from a standstill (synthetic 07
+    #: frames 718-731: 0.02-0.08 m a frame) starts the filter.
     START_MIN_STEP = 0.02
     #: Rejected precise measurements in a row, on one line within MODEL_REL_SD + accel_sd, that restart the filter.
     RESTART_AFTER = 6
@@ -186,6 +198,10 @@ class CameraHeightScale:
         self.variance = math.inf  # its variance [m^2]
         self._pairs = 0  # pairs seen (the time axis of the restart rule)
         self._rejected: list[tuple[int, float]] = []  # the last rejected precise measurements (pair, step [m])
+        self._started = False  # the filter has had a speed in this sequence
+        #: A road fit measured the road still (under START_MIN_STEP) before the filter's first
+        #: start: the car may have stood, so :func:`fill_start` must not fill the pairs before it.
+        self.road_still_at_start = False
 
     def start(self, image: NDArray[np.uint8]) -> None:
         """Take the first frame of the sequence (8-bit grayscale)."""
@@ -202,7 +218,9 @@ class CameraHeightScale:
         rotvec : (3,) the VO's rotation increment (camera k in camera k-1) [rad].
         direction : (3,) the VO's unit displacement direction in camera k (zero if unknown:
             straight ahead is assumed).
-        ok : the VO's estimate is its own (status OK): its direction updates the normal.
+        ok : the VO's estimate is its own (status OK): its direction may set the road normal
+            (if the road measurement is accepted and the speed is at least
+            :data:`MIN_STEP_FOR_NORMAL`).
         standstill : the VO saw no parallax (the car stood still): the step is 0 m and the
             filter forgets its speed (a filter that kept it would drive on at that speed, and
             gate out the road's 0 m measurements, for hundreds of frames).
@@ -222,13 +240,17 @@ class CameraHeightScale:
         decay = 1.0 - 1.0 / self.NORMAL_MEMORY
         # Before any direction of travel is known, the prior normal is made perpendicular to this
         # pair's: the camera is pitched on the car (KITTI's by about 1 deg), and the down axis
-        # alone made every first step 10-16 % long on the real snippet.
+        # alone made every first step 10-22 % long on the real snippet.
         first = ok and not np.any(self._direction_sum)
-        prior = self.normal
-        if first and _within_tilt(_perpendicular(self.normal, d)):
-            prior = _perpendicular(self.normal, d)
+        level = _perpendicular(self.normal, d) if first else None
+        prior = level if level is not None and _within_tilt(level) else self.normal
         p0, p1 = np.r_[np.reshape(prev, (-1, 2)), road_prev], np.r_[np.reshape(cur, (-1, 2)), road_cur]
         fit = fit_road(p0, p1, self.K, R, -d, self.height, prior, self.speed)
+        if fit is not None and self.speed is None and (fit.step < self.START_MIN_STEP or fit.normal is None):
+            # no start from a road that does not move (START_MIN_STEP) or from a plane that is not
+            # a road's (a car ahead we close in on)
+            self.road_still_at_start |= fit.step < self.START_MIN_STEP and not self._started
+            fit = None
         if fit is not None and self._accept(fit.step, fit.step_sd, fit.step_sd < self.MODEL_REL_SD * fit.step):
             if ok and self.speed >= self.MIN_STEP_FOR_NORMAL:
                 # Only where the road confirmed the motion: features on a car ahead that covers the
@@ -247,9 +269,9 @@ class CameraHeightScale:
     def _update_normal(self) -> None:
         """The running mean of the free normals, perpendicular to the mean direction of travel."""
         n = self._normal_sum if np.any(self._normal_sum) else DOWN
-        n = _perpendicular(n, self._direction_sum) if np.any(self._direction_sum) else n / np.linalg.norm(n)
-        if _within_tilt(n):
-            self.normal = n
+        level = _perpendicular(n, self._direction_sum) if np.any(self._direction_sum) else n / np.linalg.norm(n)
+        if level is not None and _within_tilt(level):
+            self.normal = level
 
     def _accept(self, step: float, step_sd: float, precise: bool) -> bool:
         """Kalman update of the speed with one measurement [m]; False if it is gated out.
@@ -259,9 +281,7 @@ class CameraHeightScale:
         """
         r = step_sd ** 2 + (self.MODEL_REL_SD * step) ** 2
         if self.speed is None:  # one pair may be wrong: the next ones may correct it at once
-            if step < self.START_MIN_STEP:  # the VO saw parallax: a "road" that does not move is not the road
-                return False
-            self.speed, self.variance = step, r + (self.START_REL_SD * step) ** 2
+            self.speed, self.variance, self._started = step, r + (self.START_REL_SD * step) ** 2, True
             return True
         innovation = step - self.speed
         if innovation ** 2 > self.GATE_SD ** 2 * (self.variance + r):
@@ -293,26 +313,31 @@ class CameraHeightScale:
         return max(float(intercept), 0.0)
 
 
-def fill_start(steps: NDArray[np.float64], sources: NDArray[np.int64]) -> None:
+def fill_start(steps: NDArray[np.float64], sources: NDArray[np.int64], moving: NDArray[np.bool_]) -> None:
     """Give the pairs before a run's first road measurement that measurement's step [m], in place.
 
-    ``steps`` (M,) [m] and ``sources`` (M,) :class:`ScaleSource` codes of a whole run.  The
-    camera-height filter knows no speed before its first measurement and gives those pairs
-    0 m (``PREDICTED``, confidence 0), which a run started while driving gets wrong by the
-    whole step; looking ahead, the first measured step is the better guess.  Only a leading
-    run of ``PREDICTED`` pairs is filled (not pairs after a standstill, where the car starts
-    from 0 m); their source and confidence stay as they were.
+    ``steps`` (M,) [m] and ``sources`` (M,) :class:`ScaleSource` codes of a whole run;
+    ``moving`` (M,) the pairs with a direction of travel (a VO failure has none, and no step).
+    The camera-height filter knows no speed before its first measurement and gives those
+    pairs 0 m (``PREDICTED``, confidence 0), which a run started while driving gets wrong by
+    the whole step; looking ahead, the first measured step is the better guess.  Only a
+    leading run of ``PREDICTED`` pairs is filled (not pairs after a standstill, where the car
+    starts from 0 m); their source and confidence stay as they were.  The caller must not
+    fill where the road was seen still before the first measurement
+    (:attr:`CameraHeightScale.road_still_at_start`: the car may have stood).
     """
     measured = np.flatnonzero(sources == ScaleSource.ROAD)
     if len(measured) and np.all(sources[:measured[0]] == ScaleSource.PREDICTED):
-        steps[:measured[0]] = steps[measured[0]]
+        lead = np.flatnonzero(moving[:measured[0]])
+        steps[lead] = steps[measured[0]]
 
 
-def _perpendicular(normal: NDArray[np.float64], direction: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The unit vector of ``normal`` (3,) made perpendicular to ``direction`` (3,)."""
+def _perpendicular(normal: NDArray[np.float64], direction: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    """The unit vector of ``normal`` (3,) made perpendicular to ``direction`` (3,); None if they are parallel."""
     d = direction / np.linalg.norm(direction)
     n = normal - (normal @ d) * d
-    return n / np.linalg.norm(n)
+    length = float(np.linalg.norm(n))
+    return n / length if length > 1e-9 else None
 
 
 def _within_tilt(normal: NDArray[np.float64]) -> bool:
