@@ -81,6 +81,11 @@ def rays(points: NDArray, K: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.c_[(p[:, 0] - K[0, 2]) / K[0, 0], (p[:, 1] - K[1, 2]) / K[1, 1], np.ones(len(p))]
 
 
+def within_tilt(normal: NDArray[np.float64]) -> bool:
+    """Whether a unit plane ``normal`` (3,) lies within :data:`MAX_TILT_DEG` of the camera's down axis."""
+    return bool(np.degrees(np.arccos(np.clip(normal @ DOWN, -1.0, 1.0))) <= MAX_TILT_DEG)
+
+
 def road_corridor(ray: NDArray[np.float64], normal: NDArray[np.float64], height: float) -> NDArray[np.bool_]:
     """(M,) True where a ray (z = 1) meets the plane n . X = height inside the road corridor ahead."""
     nr = ray @ normal
@@ -187,7 +192,7 @@ def fit_road(prev: NDArray, cur: NDArray, K: NDArray[np.float64], R: NDArray[np.
     w, *_ = np.linalg.lstsq(A * sw[:, None], y * sw, rcond=None)
     norm_w = float(np.linalg.norm(w))
     free = w / norm_w if norm_w > 0 and np.isfinite(norm_w) else None
-    if free is not None and np.degrees(np.arccos(np.clip(free @ DOWN, -1.0, 1.0))) > MAX_TILT_DEG:
+    if free is not None and not within_tilt(free):
         free = None
     return RoadFit(step=height * lam, step_sd=step_sd, normal=free, n_candidates=n_candidates,
                    n_inliers=n_inliers, sigma_px=sigma)

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from vodrnn.datasets import CAMERA_HEIGHT_M
 from vodrnn.geometry import relative_poses, rotvec_to_matrix
-from vodrnn.vo.ground import DOWN, MAX_TILT_DEG, fit_road, road_homography
+from vodrnn.vo.ground import DOWN, fit_road, road_homography, within_tilt
 from vodrnn.vo.road import RoadTracker
 
 
@@ -243,7 +243,7 @@ class CameraHeightScale:
         # alone made every first step 10-22 % long on the real snippet.
         first = ok and not np.any(self._direction_sum)
         level = _perpendicular(self.normal, d) if first else None
-        prior = level if level is not None and _within_tilt(level) else self.normal
+        prior = level if level is not None and within_tilt(level) else self.normal
         p0, p1 = np.r_[np.reshape(prev, (-1, 2)), road_prev], np.r_[np.reshape(cur, (-1, 2)), road_cur]
         fit = fit_road(p0, p1, self.K, R, -d, self.height, prior, self.speed)
         if fit is not None and self.speed is None and (fit.step < self.START_MIN_STEP or fit.normal is None):
@@ -270,7 +270,7 @@ class CameraHeightScale:
         """The running mean of the free normals, perpendicular to the mean direction of travel."""
         n = self._normal_sum if np.any(self._normal_sum) else DOWN
         level = _perpendicular(n, self._direction_sum) if np.any(self._direction_sum) else n / np.linalg.norm(n)
-        if level is not None and _within_tilt(level):
+        if level is not None and within_tilt(level):
             self.normal = level
 
     def _accept(self, step: float, step_sd: float, precise: bool) -> bool:
@@ -338,8 +338,3 @@ def _perpendicular(normal: NDArray[np.float64], direction: NDArray[np.float64]) 
     n = normal - (normal @ d) * d
     length = float(np.linalg.norm(n))
     return n / length if length > 1e-9 else None
-
-
-def _within_tilt(normal: NDArray[np.float64]) -> bool:
-    """Whether a unit ``normal`` (3,) lies within :data:`~vodrnn.vo.ground.MAX_TILT_DEG` of the down axis."""
-    return bool(np.degrees(np.arccos(np.clip(normal @ DOWN, -1.0, 1.0))) <= MAX_TILT_DEG)
