@@ -1,6 +1,8 @@
 """``vodrnn eval``: bad output paths fail with one line before any work; the table has units."""
 
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -62,7 +64,7 @@ def test_json_and_plots_in_new_folders(pair, tmp_path):
     data = json.loads(json_path.read_text())
     assert data["alignment"] == "none" and set(data["sequences"]) == {"04"}
     assert data["sequences"]["04"]["t_rel_percent"] == pytest.approx(2.0, abs=0.05)
-    assert data["mean"]["frames"] == 271
+    assert data["mean"]["frames"] == 271 and isinstance(data["sequences"]["04"]["frames"], int)
     assert (plots / "04_trajectory.png").stat().st_size > 1000 and (plots / "04_segments.png").exists()
 
 
@@ -106,7 +108,7 @@ def test_an_estimate_that_does_not_move_cannot_be_scaled(tmp_path, shipped_poses
     write_poses(tmp_path / "est.txt", np.tile(np.eye(4), (100, 1, 1)))
     args = ["eval", "--gt", str(tmp_path / "gt.txt"), "--est", str(tmp_path / "est.txt")]
     assert main(args + ["--align", align]) == 2
-    _one_line_error(capsys, f"alignment {align}: the estimate does not move")
+    _one_line_error(capsys, f"{tmp_path / 'est.txt'}: alignment {align}: the estimate does not move")
     assert main(args + ["--align", "6dof"]) == 0  # a rotation and translation can still be fitted
 
 
@@ -160,3 +162,20 @@ def test_tum_estimates_are_dated_by_times_txt(tmp_path, shipped_poses_dir, capsy
     assert outs[0] == outs[1] and outs[0].startswith("04 ")
     assert main(["eval", "--gt", str(tmp_path / "gt"), "--est", str(tmp_path / "tum")]) == 2
     _one_line_error(capsys, "04.tum: a TUM trajectory needs the sequence's times.txt", "--times ROOT")
+    # one TUM file under another name: the error says how to name its sequence, and --seqs works
+    (tmp_path / "tum" / "04.tum").rename(tmp_path / "kf.tum")
+    one = ["eval", "--gt", str(tmp_path / "gt" / "04.txt"), "--est", str(tmp_path / "kf.tum"),
+           "--times", str(tmp_path / "root")]
+    assert main(one) == 2
+    _one_line_error(capsys, "sequences/kf/times.txt: not found", "--seqs NN")
+    assert main(one + ["--seqs", "04"]) == 0
+    assert capsys.readouterr().out.splitlines()[2].split()[1:] == outs[0].split()[1:]
+
+
+def test_a_reader_that_leaves_early_ends_the_table_quietly(pair):
+    """``vodrnn eval ... | head -1``: the pipe closes before the table is written; no traceback."""
+    proc = subprocess.Popen([sys.executable, "-m", "vodrnn", *pair], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    proc.stdout.close()  # the reader is gone before the child writes anything
+    err = proc.stderr.read().decode()
+    assert proc.wait() == 141 and err == ""

@@ -81,11 +81,18 @@ def evaluate_files(gt: PathLike, est: PathLike, seqs: list[str] | None = None,
     results, gt_frames = {}, {}
     for name, (g, e) in pair_files(gt, est, seqs).items():
         gt_poses = read_poses(g)  # every frame: a ground truth that skips frames is refused
-        est_file = read_trajectory(e, None if times is None else Path(times) / "sequences" / name / "times.txt")
+        times_file = None if times is None else Path(times) / "sequences" / name / "times.txt"
+        if times_file is not None and e.suffix == ".tum" and not times_file.is_file():
+            raise InputError(f"{times_file}: not found (it dates {e}, taken as sequence {name!r}: "
+                             "--seqs NN names the sequence of a single file)")
+        est_file = read_trajectory(e, times_file)
         est_file.check_within(len(gt_poses), g)
         if len(est_file.frames) < 2:
             raise InputError(f"{e}: at least two poses are needed")
-        results[name] = evaluate(gt_poses, est_file.poses, est_file.frames, alignment)
+        try:
+            results[name] = evaluate(gt_poses, est_file.poses, est_file.frames, alignment)
+        except InputError as exc:  # e.g. an estimate that does not move under a scale alignment
+            raise InputError(f"{e}: {exc}") from None
         gt_frames[name] = len(gt_poses)
     return FileEvaluation(alignment=alignment, sequences=results, gt_frames=gt_frames)
 
@@ -165,8 +172,8 @@ def write_plots(folder: PathLike, result: FileEvaluation) -> list[Path]:
     written = []
     for name, ev in result.sequences.items():
         traj, seg = folder / f"{name}_trajectory.png", folder / f"{name}_segments.png"
-        plots.plot_trajectories(traj, ev.gt, {"estimate": ev.est},
-                                title=f"sequence {name} ({result.alignment.value} alignment)")
-        plots.plot_segment_errors(seg, {"estimate": ev.segments}, title=f"sequence {name}")
+        title = f"sequence {name} (alignment: {result.alignment.value})"
+        plots.plot_trajectories(traj, ev.gt, {"estimate": ev.est}, title=title)
+        plots.plot_segment_errors(seg, {"estimate": ev.segments}, title=title)
         written += [traj, seg]
     return written

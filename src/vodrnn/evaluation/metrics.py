@@ -1,8 +1,11 @@
 """Trajectory metrics: KITTI devkit segment errors, ATE, RPE and the paper's RMSEs.
 
 Pure functions on arrays, no I/O.  The semantics follow the KITTI odometry devkit
-and the widely used kitti-odom-eval toolbox, so that figures agree with published
-ones to floating-point precision:
+and the widely used kitti-odom-eval toolbox, in double precision: the figures agree
+with the double-precision tools (kitti-odom-eval, evo) to rounding and with the
+devkit's C++ program, which computes in single precision, to about 1e-5 relative
+(a float path distance ends a few segments one frame later; ``acos`` in float is
+coarse near 0):
 
 1. Both trajectories are expressed relative to the first *estimated* frame
    (``T_0^-1 T_k`` for the estimate and for the ground truth at that frame).
@@ -14,7 +17,9 @@ ones to floating-point precision:
    last frame has no estimate are skipped.  ``t_rel`` is the mean of |t_E| / length,
    ``r_rel`` the mean of angle(E) / length.
 4. ATE: RMSE of the position differences; RPE: mean over consecutive frame pairs
-   of the translation norm and angle of ``(T_gt,k^-1 T_gt,k+1)^-1 (T_est,k^-1 T_est,k+1)``.
+   of the translation norm and angle of ``(T_gt,k^-1 T_gt,k+1)^-1 (T_est,k^-1 T_est,k+1)``,
+   the angle from the rotation vector (kitti-odom-eval's trace formula gives about 1 %
+   less at ORB-SLAM2's 0.06 deg a frame: it loses that much to the rounding of pose files).
 
 General matrix inverses are used (as the devkit does), not the rigid-body shortcut:
 published files are rounded to 9 digits, and small rotation errors computed through
@@ -215,7 +220,7 @@ def evaluate(gt_poses: ArrayLike, est_poses: ArrayLike, est_frames: ArrayLike | 
         "rmse_rot_deg": float(np.degrees(np.sqrt(np.mean(rot_err**2)))),
         "rmse_trans_m": float(np.sqrt(np.mean(np.sum((gt[:, :3, 3] - est[:, :3, 3]) ** 2, axis=1)))),
         "distance_m": float(path_distances(gt[:, :3, 3])[-1]),
-        "frames": float(len(frames)),
+        "frames": len(frames),
     }
     return Evaluation(metrics=metrics, frames=frames, gt=gt, est=est_aligned, segments=seg)
 
@@ -235,7 +240,9 @@ def mean_metrics(per_sequence: dict[str, dict[str, float]]) -> dict[str, float]:
     out: dict[str, float] = {}
     for key in METRIC_KEYS:
         values = np.array([m[key] for m in per_sequence.values()], dtype=np.float64)
-        if key in ("distance_m", "frames"):
+        if key == "frames":
+            out[key] = int(values.sum())
+        elif key == "distance_m":
             out[key] = float(values.sum())
         else:
             finite = values[np.isfinite(values)]

@@ -62,7 +62,10 @@ def plot_trajectories(path: PathLike, gt: NDArray[np.float64],
 
 
 def plot_segment_errors(path: PathLike, segments: Mapping[str, SegmentErrors], title: str = "") -> None:
-    """Devkit errors against segment length: translation [%] and rotation [deg/100 m]."""
+    """Devkit errors against segment length: translation [%] and rotation [deg/100 m].
+
+    Each curve's legend gives its number of segments; the error axes start at 0.
+    """
     fig, (ax_t, ax_r) = plt.subplots(1, 2, figsize=(10, 3.8))
     lengths = np.array(SEGMENT_LENGTHS)
     for name, seg in segments.items():
@@ -70,13 +73,18 @@ def plot_segment_errors(path: PathLike, segments: Mapping[str, SegmentErrors], t
              for L in lengths]
         r = [100 * np.degrees(np.mean(seg.r_err[seg.length_m == L])) if np.any(seg.length_m == L)
              else np.nan for L in lengths]
-        ax_t.plot(lengths, t, "o-", label=name)
-        ax_r.plot(lengths, r, "o-", label=name)
+        label = f"{name} ({len(seg.t_err)} segments)"
+        ax_t.plot(lengths, t, "o-", label=label)
+        ax_r.plot(lengths, r, "o-", label=label)
     ax_t.set_xlabel("segment length [m]")
     ax_t.set_ylabel("translation error [%]")
     ax_r.set_xlabel("segment length [m]")
     ax_r.set_ylabel("rotation error [deg/100 m]")
     for ax in (ax_t, ax_r):
+        top = max((np.nanmax(line.get_ydata()) for line in ax.lines if np.any(np.isfinite(line.get_ydata()))),
+                  default=np.nan)
+        if np.isfinite(top) and top > 0:
+            ax.set_ylim(0, 1.1 * top)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.suptitle(title)
