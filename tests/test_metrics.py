@@ -12,6 +12,24 @@ from vodrnn.evaluation.metrics import Alignment, evaluate
 from vodrnn.geometry import umeyama
 
 
+def plain_segments(gt, pred):
+    """``calcSequenceErrors`` of the devkit with loops: (length, speed, t_err, r_err) per segment
+    of ground truth ``gt`` (indexable by frame) and estimate ``pred`` (dict frame -> pose)."""
+    dist = [0.0]
+    for i in range(1, len(gt)):
+        dist.append(dist[-1] + np.linalg.norm(gt[i][:3, 3] - gt[i - 1][:3, 3]))
+    segs = []
+    for first in range(0, len(gt), 10):
+        for length in range(100, 900, 100):
+            last = bisect.bisect_right(dist, dist[first] + length)
+            if last >= len(dist) or first not in pred or last not in pred:
+                continue
+            E = np.linalg.inv(np.linalg.inv(pred[first]) @ pred[last]) @ (np.linalg.inv(gt[first]) @ gt[last])
+            r = np.arccos(max(min(0.5 * (np.trace(E[:3, :3]) - 1), 1.0), -1.0))
+            segs.append((length, length / (0.1 * (last - first + 1)), np.linalg.norm(E[:3, 3]) / length, r / length))
+    return segs
+
+
 def oracle(gt_all, est_poses, est_frames, alignment):
     """The kitti-odom-eval semantics written out frame by frame with dicts (slow and plain)."""
     pred = {int(f): T for f, T in zip(est_frames, est_poses)}
@@ -37,18 +55,8 @@ def oracle(gt_all, est_poses, est_frames, alignment):
             T = pred[f].copy()
             T[:3, 3] *= s
             pred[f] = A @ T if alignment in ("6dof", "7dof") else T
-    dist = [0.0]
-    for i in range(1, len(gt)):
-        dist.append(dist[-1] + np.linalg.norm(gt[i][:3, 3] - gt[i - 1][:3, 3]))
-    t_errs, r_errs = [], []
-    for first in range(0, len(gt), 10):
-        for length in range(100, 900, 100):
-            last = bisect.bisect_right(dist, dist[first] + length)
-            if last >= len(dist) or first not in pred or last not in pred:
-                continue
-            E = np.linalg.inv(np.linalg.inv(pred[first]) @ pred[last]) @ (np.linalg.inv(gt[first]) @ gt[last])
-            t_errs.append(np.linalg.norm(E[:3, 3]) / length)
-            r_errs.append(np.arccos(max(min(0.5 * (np.trace(E[:3, :3]) - 1), 1.0), -1.0)) / length)
+    segs = plain_segments(gt, pred)
+    t_errs, r_errs = [e[2] for e in segs], [e[3] for e in segs]
     ate = np.sqrt(np.mean([np.sum((gt[f][:3, 3] - pred[f][:3, 3]) ** 2) for f in keys]))
     rpe_t, rpe_r = [], []
     for f in keys:
@@ -113,6 +121,47 @@ def test_agrees_with_plain_devkit_statement_without_shared(shipped_poses_dir):
                        for key, value in ref.items() if key in ours and ours[key] != pytest.approx(value, rel=1e-9)]
     assert not mismatches, "\n".join(mismatches)
     assert 1 < evaluate(gt, drifting[frames], frames).metrics["t_rel_percent"] < 50  # it does drift
+
+
+def devkit_curves(gt_all, est_poses, est_frames):
+    """``saveErrorPlots`` of the devkit with loops: the (centre, mean t_err [%], mean r_err
+    [deg/100 m], count) rows of its tl/rl and ts/rs files."""
+    errs = plain_segments(gt_all, {int(f): T for f, T in zip(est_frames, est_poses)})
+    curves = {}
+    for by, centres, half, col in (("length", range(100, 900, 100), 1.0, 0), ("speed", range(2, 25, 2), 2.0, 1)):
+        rows = []
+        for c in centres:
+            inside = [e for e in errs if abs(e[col] - c) < half]
+            if len(inside) > 2.5:
+                rows.append((c, 100 * np.mean([e[2] for e in inside]),
+                             100 * np.degrees(np.mean([e[3] for e in inside])), len(inside)))
+        curves[by] = np.array(rows)
+    return curves
+
+
+def test_error_curves_by_length_and_speed_follow_the_devkit(shipped_poses_dir):
+    """The devkit's plotted curves (its speed per segment, overlapping 4 m/s bins, at least 3
+    segments a point) on a drifting estimate with a gap, on a sequence whose speed varies."""
+    from vodrnn.evaluation.metrics import binned_errors
+    from vodrnn.geometry import integrate, matrix_to_rotvec, relative_poses
+
+    gt = read_poses(shipped_poses_dir / "05.txt")
+    rel = relative_poses(gt)
+    steps = np.einsum("kji,kj->ki", rel[:, :3, :3], rel[:, :3, 3])
+    drifting = integrate(matrix_to_rotvec(rel[:, :3, :3]) * 1.01 + [2e-4, -3e-4, 1e-4], steps,
+                         1.02 * np.linalg.norm(steps, axis=1), gt[0])
+    frames = np.setdiff1d(np.arange(len(gt)), np.arange(700, 900))
+    segments = evaluate(gt, drifting[frames], frames).segments
+    ref = devkit_curves(gt, drifting[frames], frames)
+    for by in ("length", "speed"):
+        b = binned_errors(segments, by)
+        ours = np.column_stack([b.centre, b.t_rel_percent, b.r_rel_deg_per_100m, b.count])
+        assert ours.shape == ref[by].shape and ours == pytest.approx(ref[by], rel=1e-9), by
+    assert len(ref["speed"]) >= 4  # several speeds: the bins are really exercised
+    # The speed bins overlap: a segment counts in one or two of them, so the counts add up to more.
+    assert binned_errors(segments, "speed").count.sum() > len(segments.t_err)
+    with pytest.raises(ValueError, match="length' or 'speed"):
+        binned_errors(segments, "time")
 
 
 @pytest.mark.parametrize("folder", ["dfvo_example_0", "dfvo_example_1"])

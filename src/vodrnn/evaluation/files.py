@@ -165,7 +165,8 @@ def write_json(path: PathLike, result: FileEvaluation) -> None:
 
 
 def write_plots(folder: PathLike, result: FileEvaluation) -> list[Path]:
-    """Per sequence: ``NN_trajectory.png`` (top view) and ``NN_segments.png``; returns the paths."""
+    """Per sequence: ``NN_trajectory.png`` (top view and height) and ``NN_segments.png`` (the
+    devkit's errors against segment length and speed); returns the paths."""
     from vodrnn.evaluation import plots  # matplotlib costs 0.5 s to import: only when plotting
 
     folder = Path(folder)

@@ -47,6 +47,14 @@ FloatArray = NDArray[np.float64]
 SEGMENT_LENGTHS = (100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0)
 #: A segment starts every this many frames.
 SEGMENT_STEP = 10
+#: The devkit's frame period [s] (KITTI's 10 Hz), from which it computes a segment's speed.
+FRAME_PERIOD_S = 0.1
+#: Centres [m/s] of the devkit's speed bins; a segment counts in every bin within
+#: :data:`SPEED_HALF_WIDTH_MPS` of its speed.
+SPEED_BINS_MPS = tuple(float(v) for v in range(2, 25, 2))
+SPEED_HALF_WIDTH_MPS = 2.0
+#: The devkit plots a length or speed only where at least this many segments fall in it.
+MIN_SEGMENTS_PER_BIN = 3
 
 
 @dataclass(frozen=True)
@@ -56,13 +64,16 @@ class SegmentErrors:
     Attributes
     ----------
     first_frame : (S,) int, length_m : (S,) segment length [m],
-    t_err : (S,) translation error per metre [m/m], r_err : (S,) rotation error per metre [rad/m].
+    t_err : (S,) translation error per metre [m/m], r_err : (S,) rotation error per metre [rad/m],
+    speed_mps : (S,) the devkit's speed [m/s]: the nominal length over the time of the frames
+        first to last inclusive at :data:`FRAME_PERIOD_S`, whatever the file's own timestamps.
     """
 
     first_frame: NDArray[np.int64]
     length_m: FloatArray
     t_err: FloatArray
     r_err: FloatArray
+    speed_mps: FloatArray
 
 
 @dataclass(frozen=True)
@@ -151,7 +162,47 @@ def segment_errors(gt_full: FloatArray, est_full: FloatArray, present: NDArray[n
     E = np.linalg.inv(d_est) @ d_gt
     return SegmentErrors(first_frame=f.astype(np.int64), length_m=L,
                          t_err=np.linalg.norm(E[:, :3, 3], axis=1) / L,
-                         r_err=rotation_angle(E[:, :3, :3]) / L)
+                         r_err=rotation_angle(E[:, :3, :3]) / L,
+                         speed_mps=L / (FRAME_PERIOD_S * (l - f + 1)))
+
+
+@dataclass(frozen=True)
+class BinnedErrors:
+    """Mean segment errors per length or speed bin, as the devkit writes them for its plots.
+
+    Attributes
+    ----------
+    centre : (B,) bin centres [m] or [m/s], only bins holding at least
+        :data:`MIN_SEGMENTS_PER_BIN` segments, ascending.
+    t_rel_percent : (B,) mean translation error [%]; r_rel_deg_per_100m : (B,) mean rotation
+        error [deg/100 m]; count : (B,) segments in each bin.
+    """
+
+    centre: FloatArray
+    t_rel_percent: FloatArray
+    r_rel_deg_per_100m: FloatArray
+    count: NDArray[np.int64]
+
+
+def binned_errors(segments: SegmentErrors, by: str) -> BinnedErrors:
+    """The devkit's error curves: by ``"length"`` (segments within 1 m of each of
+    :data:`SEGMENT_LENGTHS`) or by ``"speed"`` (within :data:`SPEED_HALF_WIDTH_MPS` of each of
+    :data:`SPEED_BINS_MPS`; bins overlap, so one segment may count twice), keeping the bins with
+    at least :data:`MIN_SEGMENTS_PER_BIN` segments (``saveErrorPlots`` of the devkit)."""
+    if by == "length":
+        centres, values, half = np.array(SEGMENT_LENGTHS), segments.length_m, 1.0
+    elif by == "speed":
+        centres, values, half = np.array(SPEED_BINS_MPS), segments.speed_mps, SPEED_HALF_WIDTH_MPS
+    else:
+        raise ValueError(f"by must be 'length' or 'speed', not {by!r}")
+    member = np.abs(values[None, :] - centres[:, None]) < half
+    count = member.sum(axis=1)
+    keep = count >= MIN_SEGMENTS_PER_BIN
+    member, count = member[keep], count[keep]
+    return BinnedErrors(centre=centres[keep].astype(np.float64),
+                        t_rel_percent=100.0 * (member @ segments.t_err) / count,
+                        r_rel_deg_per_100m=100.0 * np.degrees(member @ segments.r_err) / count,
+                        count=count.astype(np.int64))
 
 
 def orientation_errors(gt: FloatArray, est: FloatArray) -> FloatArray:

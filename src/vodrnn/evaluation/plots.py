@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
 
-from vodrnn.evaluation.metrics import SEGMENT_LENGTHS, SegmentErrors, path_distances  # noqa: E402
+from vodrnn.evaluation.metrics import SegmentErrors, binned_errors, path_distances  # noqa: E402
 from vodrnn.fileio import atomic_path  # noqa: E402
 
 PathLike = str | os.PathLike[str]
@@ -62,32 +62,33 @@ def plot_trajectories(path: PathLike, gt: NDArray[np.float64],
 
 
 def plot_segment_errors(path: PathLike, segments: Mapping[str, SegmentErrors], title: str = "") -> None:
-    """Devkit errors against segment length: translation [%] and rotation [deg/100 m].
+    """The devkit's four error plots: translation [%] and rotation [deg/100 m] against segment
+    length (top) and against speed [km/h] (bottom).
 
-    Each curve's legend gives its number of segments; the error axes start at 0.
+    The points are :func:`binned_errors`'s (a bin needs at least 3 segments, as in the devkit);
+    each curve's legend gives its number of segments; the error axes start at 0.
     """
-    fig, (ax_t, ax_r) = plt.subplots(1, 2, figsize=(10, 3.8))
-    lengths = np.array(SEGMENT_LENGTHS)
-    for name, seg in segments.items():
-        t = [100 * np.mean(seg.t_err[seg.length_m == L]) if np.any(seg.length_m == L) else np.nan
-             for L in lengths]
-        r = [100 * np.degrees(np.mean(seg.r_err[seg.length_m == L])) if np.any(seg.length_m == L)
-             else np.nan for L in lengths]
-        label = f"{name} ({len(seg.t_err)} segments)"
-        ax_t.plot(lengths, t, "o-", label=label)
-        ax_r.plot(lengths, r, "o-", label=label)
-    ax_t.set_xlabel("segment length [m]")
-    ax_t.set_ylabel("translation error [%]")
-    ax_r.set_xlabel("segment length [m]")
-    ax_r.set_ylabel("rotation error [deg/100 m]")
-    for ax in (ax_t, ax_r):
-        top = max((np.nanmax(line.get_ydata()) for line in ax.lines if np.any(np.isfinite(line.get_ydata()))),
-                  default=np.nan)
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7.4))
+    for row, by in enumerate(("length", "speed")):
+        for name, seg in segments.items():
+            b = binned_errors(seg, by)
+            x = b.centre if by == "length" else 3.6 * b.centre
+            label = f"{name} ({len(seg.t_err)} segments)"
+            axes[row, 0].plot(x, b.t_rel_percent, "o-", label=label)
+            axes[row, 1].plot(x, b.r_rel_deg_per_100m, "o-", label=label)
+        for ax in axes[row]:
+            ax.set_xlabel("segment length [m]" if by == "length" else "speed [km/h]")
+    for ax_t, ax_r in axes:
+        ax_t.set_ylabel("translation error [%]")
+        ax_r.set_ylabel("rotation error [deg/100 m]")
+    for ax in axes.ravel():
+        top = max((np.max(line.get_ydata()) for line in ax.lines if len(line.get_ydata())), default=np.nan)
         if np.isfinite(top) and top > 0:
             ax.set_ylim(0, 1.1 * top)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.suptitle(title)
+    fig.tight_layout()
     _save(fig, path)
 
 
