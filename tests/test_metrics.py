@@ -120,7 +120,11 @@ def test_agrees_with_plain_devkit_statement_without_shared(shipped_poses_dir):
         mismatches += [f"alignment {alignment}: {key} = {float(ours[key])!r}, devkit {float(value)!r}"
                        for key, value in ref.items() if key in ours and ours[key] != pytest.approx(value, rel=1e-9)]
     assert not mismatches, "\n".join(mismatches)
-    assert 1 < evaluate(gt, drifting[frames], frames).metrics["t_rel_percent"] < 50  # it does drift
+    m = evaluate(gt, drifting[frames], frames).metrics
+    assert 1 < m["t_rel_percent"] < 50  # it does drift
+    # The distance is the path driven from the first to the last evaluated frame, the gap included.
+    driven = np.sum(np.linalg.norm(np.diff(gt[3:, :3, 3], axis=0), axis=1))
+    assert m["distance_m"] == pytest.approx(driven, rel=1e-9) and m["frames"] == len(frames)
 
 
 def devkit_curves(gt_all, est_poses, est_frames):

@@ -231,7 +231,8 @@ def evaluate(gt_poses: ArrayLike, est_poses: ArrayLike, est_frames: ArrayLike | 
     Evaluation
         ``metrics`` holds t_rel_percent [%], r_rel_deg_per_100m [deg/100 m], ate_m,
         rpe_trans_m [m], rpe_rot_deg [deg], rmse_rot_deg [deg], rmse_trans_m [m],
-        distance_m (GT path over the evaluated frames) and frames (count).
+        distance_m (GT path from the first to the last evaluated frame, through
+        every frame between, also those without an estimate) and frames (count).
     """
     gt_all, est = check_poses(gt_poses, "gt_poses"), check_poses(est_poses, "est_poses")
     if est_frames is not None and not np.all(np.asarray(est_frames) == np.round(np.asarray(est_frames))):
@@ -270,7 +271,7 @@ def evaluate(gt_poses: ArrayLike, est_poses: ArrayLike, est_frames: ArrayLike | 
         if len(pair) else float("nan"),
         "rmse_rot_deg": float(np.degrees(np.sqrt(np.mean(rot_err**2)))),
         "rmse_trans_m": float(np.sqrt(np.mean(np.sum((gt[:, :3, 3] - est[:, :3, 3]) ** 2, axis=1)))),
-        "distance_m": float(path_distances(gt[:, :3, 3])[-1]),
+        "distance_m": float(path_distances(gt_full[frames[0]:frames[-1] + 1, :3, 3])[-1]),
         "frames": len(frames),
     }
     return Evaluation(metrics=metrics, frames=frames, gt=gt, est=est_aligned, segments=seg)
