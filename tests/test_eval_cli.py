@@ -31,6 +31,20 @@ def test_table_has_units(pair, capsys):
     assert out[2].startswith("04") and out[3].startswith("mean") and out[3].split()[-1] == "271"
 
 
+def test_an_estimate_up_to_scale_is_pointed_out_unless_aligned(tmp_path, pair, capsys):
+    gt_dir = pair[2]
+    est = read_poses(f"{gt_dir}/04.txt")
+    small = tmp_path / "small"
+    write_poses(small / "04.txt", est * np.array([1, 1, 1, 0.3, 1, 1, 1, 0.3, 1, 1, 1, 0.3, 1, 1, 1, 1]).reshape(4, 4))
+    assert main(["eval", "--gt", gt_dir, "--est", str(small)]) == 0
+    out = capsys.readouterr().out
+    assert "warning: 04: the estimate's path is 0.30 times the ground truth's" in out and "--align scale" in out
+    assert main(["eval", "--gt", gt_dir, "--est", str(small), "--align", "scale"]) == 0
+    assert "warning" not in capsys.readouterr().out
+    assert main(pair) == 0  # 2 % long: a metric VO's error, no warning
+    assert "warning" not in capsys.readouterr().out
+
+
 def _one_line_error(capsys, *needles):
     captured = capsys.readouterr()
     assert captured.out == ""  # no table before the error

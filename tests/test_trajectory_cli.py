@@ -93,6 +93,18 @@ def test_experiment_on_trajectories_skips_moment_correctors_and_removes_a_plante
     assert "affine_poses/ removed: corrected by the affine model that this training replaces" in capsys.readouterr().err
 
 
+def test_a_trajectory_up_to_scale_is_pointed_out(run_inputs):
+    from vodrnn.run.trajectory_source import TrajectorySource
+
+    tmp, gt_dir, est_dir = run_inputs
+    assert TrajectorySource(est_dir, gt_dir).warnings == ()
+    poses = read_poses(est_dir / "03.txt")
+    poses[:, :3, 3] *= 3.0
+    write_poses(est_dir / "03.txt", poses)
+    (line,) = TrajectorySource(est_dir, gt_dir).warnings
+    assert line.startswith("warning: est/03.txt: its path is 3.00 times the ground truth's")
+
+
 def test_train_and_correct_one_step_each(run_inputs, capsys):
     tmp, gt_dir, est_dir = run_inputs
     model = tmp / "affine.npz"
@@ -132,6 +144,20 @@ def test_train_and_correct_one_step_each(run_inputs, capsys):
     np.testing.assert_array_equal(written.frames, frames)
     assert main(["correct", "--est", str(keys), "--model", str(model), "--out", str(tmp / "fixed"),
                  "--gt", str(gt_dir), "--times", str(tmp / "root")]) == 0  # the same sequences again: fine
+    assert json.loads((tmp / "fixed" / "vodrnn_correct.json").read_text())["sequences"] == ["03"]
+    # the VO's own files are never replaced: not in place, nor in a folder vodrnn correct did not write
+    before = (keys / "03.tum").read_text()
+    assert main(["correct", "--est", str(keys), "--model", str(model), "--out", str(keys),
+                 "--gt", str(gt_dir), "--times", str(tmp / "root")]) == 2
+    assert "keys: is the --est folder" in _error_line(capsys)
+    own = tmp / "own"
+    own.mkdir()
+    (own / "03.txt").write_text("my notes\n")
+    assert main(["correct", "--est", str(keys), "--model", str(model), "--out", str(own),
+                 "--gt", str(gt_dir), "--times", str(tmp / "root")]) == 2
+    assert "own: holds 03.txt, which vodrnn correct did not write" in _error_line(capsys)
+    assert (keys / "03.tum").read_text() == before and (own / "03.txt").read_text() == "my notes\n"
+    assert sorted(p.name for p in keys.iterdir()) == ["03.tum"] and sorted(p.name for p in own.iterdir()) == ["03.txt"]
     (tmp / "fixed" / "07.txt").write_text("")  # an earlier run's sequence this one does not write
     assert main(["correct", "--est", str(keys), "--model", str(model), "--out", str(tmp / "fixed"),
                  "--gt", str(gt_dir), "--times", str(tmp / "root")]) == 2

@@ -21,12 +21,14 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from vodrnn import __version__
 from vodrnn.datasets.kitti import read_poses, write_poses
 from vodrnn.datasets.trajectory_files import Trajectory, read_sequence, sequence_names
 from vodrnn.drnn.correct import predict_runs
 from vodrnn.drnn.correctors import Corrector
 from vodrnn.drnn.inputs import TrainingSet, gt_increments, segment_labels, stack
 from vodrnn.errors import InputError
+from vodrnn.fileio import write_json_atomic
 from vodrnn.geometry import check_poses, integrate, matrix_to_rotvec, relative_poses
 from vodrnn.splits import Part, Split
 
@@ -35,6 +37,9 @@ FloatArray = NDArray[np.float64]
 
 #: A relative pose whose rotation angle [rad] and step [m] are both below this is "held".
 HELD_TOLERANCE = 1e-9
+#: The record :func:`correct_folder` leaves beside the trajectories it wrote (what made them);
+#: a folder's ``NN.txt`` files are overwritten only where it is present.
+CORRECT_RECORD = "vodrnn_correct.json"
 
 
 def motion(poses: FloatArray) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
@@ -121,7 +126,10 @@ def correct_folder(est_dir: PathLike, corrector: Corrector, out_dir: PathLike, g
     KITTI format when the frames are 0, 1, ... and in the 13-column format (frame index
     first) otherwise.
     Each corrected trajectory starts at the VO's first pose or, with ``gt_dir``, at the
-    ground-truth pose of its first frame (``gt_dir/NN.txt``).
+    ground-truth pose of its first frame (``gt_dir/NN.txt``).  ``out_dir`` gets
+    :data:`CORRECT_RECORD` beside them; it may not be ``est_dir``, nor hold trajectories of
+    its own unless an earlier ``correct_folder`` wrote them, nor other sequences than this
+    run's (:class:`~vodrnn.errors.InputError`, before anything is written).
     """
     check_corrector(corrector, f"{corrector.name} model")
     est_dir = Path(est_dir)
@@ -131,10 +139,7 @@ def correct_folder(est_dir: PathLike, corrector: Corrector, out_dir: PathLike, g
     if not names:
         raise InputError(f"{est_dir}: no trajectories (NN.txt or NN.tum)")
     out_dir = Path(out_dir)
-    stale = [n for n in sequence_names(out_dir) if n not in names] if out_dir.is_dir() else []
-    if stale:  # they would sit beside this run's output as if this model had made them
-        raise InputError(f"{out_dir}: holds {', '.join(f'{n}.txt' for n in stale)} of an earlier run, which "
-                         f"this one does not write; give a new or empty --out folder")
+    _check_output_folder(est_dir, out_dir, names)
     times = None if times_root is None else Path(times_root) / "sequences"
     work = []
     for name in names:
@@ -152,4 +157,31 @@ def correct_folder(est_dir: PathLike, corrector: Corrector, out_dir: PathLike, g
         path = out_dir / f"{name}.txt"
         write_poses(path, poses, frames)
         written.append(path)
+    write_json_atomic(out_dir / CORRECT_RECORD, {
+        "written_by": f"vodrnn {__version__} correct", "corrector": corrector.name,
+        "est": str(est_dir.resolve()), "gt": None if gt_dir is None else str(Path(gt_dir).resolve()),
+        "sequences": names})
     return written
+
+
+def _check_output_folder(est_dir: Path, out_dir: Path, names: list[str]) -> None:
+    """Refuse an output folder where the corrected files would replace the VO's own, or files that
+    ``vodrnn correct`` did not write, or would sit beside an earlier run's other sequences."""
+    if not out_dir.is_dir():
+        return
+    if out_dir.resolve() == est_dir.resolve():
+        raise InputError(f"{out_dir}: is the --est folder: the corrected trajectories would replace the VO's "
+                         f"own; give another --out folder")
+    present = sequence_names(out_dir)
+    if present and not (out_dir / CORRECT_RECORD).is_file():
+        raise InputError(f"{out_dir}: holds {', '.join(_files(out_dir, present))}, which vodrnn correct did not "
+                         f"write (no {CORRECT_RECORD}); give a new or empty --out folder")
+    stale = [n for n in present if n not in names]
+    if stale:  # they would sit beside this run's output as if this model had made them
+        raise InputError(f"{out_dir}: holds {', '.join(f'{n}.txt' for n in stale)} of an earlier run, which "
+                         f"this one does not write; give a new or empty --out folder")
+
+
+def _files(folder: Path, names: list[str]) -> list[str]:
+    """The trajectory file names of ``names`` in ``folder`` (NN.txt or NN.tum)."""
+    return [p.name for n in names for p in (folder / f"{n}.txt", folder / f"{n}.tum") if p.exists()]

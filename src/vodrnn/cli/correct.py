@@ -16,7 +16,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     where.add_argument("--est", metavar="EST_DIR",
                        help="folder of another VO's trajectories NN.txt (KITTI) or NN.tum (TUM, with --times)")
     p.add_argument("--out", metavar="DIR", help="with --est: folder for the corrected NN.txt (KITTI: 12 columns, or 13 with the "
-                   "frame index where the input skips frames)")
+                   "frame index where the input skips frames or does not start at frame 0) and "
+                   "vodrnn_correct.json; not EST_DIR")
     p.add_argument("--times", metavar="ROOT", help="KITTI root whose sequences/NN/times.txt date TUM files")
     p.add_argument("--model", required=True, help="model file written by 'vodrnn train'")
     p.add_argument("--gt", metavar="POSES_DIR",

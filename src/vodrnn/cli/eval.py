@@ -24,7 +24,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "paper's) are never aligned")
     p.add_argument("--times", metavar="ROOT", help="KITTI root whose sequences/NN/times.txt date TUM estimates")
     p.add_argument("--json", metavar="FILE", help="write the figures as JSON")
-    p.add_argument("--plots", metavar="DIR", help="write per sequence a trajectory PNG and the devkit's error plots (against segment length and speed)")
+    p.add_argument("--plots", metavar="DIR", help="write per sequence a trajectory PNG and the devkit's error plots "
+                   "(against segment length and speed)")
     p.set_defaults(func=run)
 
 

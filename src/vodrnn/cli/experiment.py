@@ -48,15 +48,18 @@ def run(args: argparse.Namespace) -> int:
     if args.times is not None and args.trajectories is None:
         raise InputError("--times goes with --trajectories (it dates TUM trajectories)")
     config = load_config(args.config)
+    notice, notes = notice_printer("experiment"), []
     if args.trajectories is not None:
         from vodrnn.run.trajectory_source import TrajectorySource
 
         source = TrajectorySource(args.trajectories, args.gt, split_sequences(config.split), args.times)
+        notes = list(source.warnings)
+        for line in notes:
+            notice(line)
     else:
         source = KittiSource(args.dataset, split_sequences(config.split))
     with stage_bars() as progress:
-        results = run_experiment(source, config, args.out, progress, args.workers, notice_printer("experiment"),
-                                 args.cluster)
+        results = run_experiment(source, config, args.out, progress, args.workers, notice, args.cluster, notes)
     print(format_table(results))
     print(f"report: {Path(args.out).resolve() / 'index.html'}")
     return 0

@@ -20,3 +20,8 @@ class Alignment(str, enum.Enum):
     SCALE_7DOF = "scale_7dof"
     SE3 = "6dof"
     SIM3 = "7dof"
+
+    @property
+    def scales(self) -> bool:
+        """Whether the alignment scales the estimate."""
+        return self in (Alignment.SCALE, Alignment.SCALE_7DOF, Alignment.SIM3)

@@ -11,7 +11,8 @@ import numpy as np
 from vodrnn.datasets.kitti import read_poses
 from vodrnn.datasets.trajectory_files import read_trajectory, sequence_file, sequence_names
 from vodrnn.errors import InputError
-from vodrnn.evaluation.metrics import Alignment, Evaluation, evaluate, mean_metrics, pooled_segments
+from vodrnn.evaluation.metrics import (Alignment, Evaluation, evaluate, mean_metrics, pooled_segments,
+                                       scale_mismatch)
 from vodrnn.fileio import write_json_atomic
 
 PathLike = str | os.PathLike[str]
@@ -145,6 +146,11 @@ def _notes(result: FileEvaluation, table: dict) -> list[str]:
             else:
                 notes.append(f"note: {name}: the estimate has {m['frames']:.0f} of the {n_gt} frames; its figures "
                              "are of those")
+        ratio = None if result.alignment.scales else scale_mismatch(ev.gt[:, :3, 3], ev.est[:, :3, 3])
+        if ratio is not None:
+            notes.append(f"warning: {name}: the estimate's path is {ratio:.2f} times the ground truth's over the "
+                         "same frames (a trajectory known only up to scale?): its translation figures are "
+                         "unaligned; --align scale (or scale_7dof, 7dof) scales it")
         if not np.isfinite(m["t_rel_percent"]):
             notes.append(f"note: {name}: no devkit segment (100-800 m of path from a frame 0, 10, 20, ... "
                          f"to a frame, both with an estimate; path {m['distance_m']:.0f} m): t_rel, r_rel undefined")

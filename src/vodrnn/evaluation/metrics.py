@@ -106,6 +106,22 @@ def path_distances(positions: ArrayLike) -> FloatArray:
     return np.concatenate([[0.0], np.cumsum(steps)])
 
 
+#: An estimate whose path is more than this factor longer or shorter than the ground truth's is
+#: likely known only up to scale (a monocular VO without metric scale): the tools say so.
+SCALE_MISMATCH_FACTOR = 1.25
+
+
+def scale_mismatch(gt_positions: ArrayLike, est_positions: ArrayLike) -> float | None:
+    """The estimate's path length over the ground truth's, both (N, 3) [m] at the same frames,
+    where it lies outside [1/F, F] (F = :data:`SCALE_MISMATCH_FACTOR`); None where it lies inside
+    or the ground truth does not move."""
+    gt_path = path_distances(gt_positions)[-1]
+    if not gt_path > 0:
+        return None
+    ratio = float(path_distances(est_positions)[-1] / gt_path)
+    return ratio if not 1.0 / SCALE_MISMATCH_FACTOR <= ratio <= SCALE_MISMATCH_FACTOR else None
+
+
 def _rebase(T: FloatArray, origin: FloatArray) -> FloatArray:
     return np.linalg.inv(origin) @ T
 

@@ -405,7 +405,8 @@ def _header(config: dict[str, Any], correctors: list[str], skipped: Mapping[str,
     if correctors:
         blocks.append(Paragraph("Correctors: " + "; ".join(f"{c}: {corrector_label(c)}" for c in correctors)
                                 + ". Every corrector changes the VO's rotation increments only; each "
-                                  "step keeps the VO's translation in its own camera frame. Every RMSE "
+                                  "step keeps the VO's translation in the frame of the camera it arrives "
+                                  "at. Every RMSE "
                                   "counts the part's first frame, where each trajectory starts at the "
                                   "ground-truth pose (error 0)."))
     if skipped:

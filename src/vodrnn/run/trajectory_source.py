@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vodrnn.errors import InputError
+from vodrnn.evaluation.metrics import scale_mismatch
 from vodrnn.run.cache import file_digest
 from vodrnn.vo.log import MOMENT_NAMES, FrameStatus, VOLog
 
@@ -109,7 +110,7 @@ class TrajectorySource:
         self._poses: dict[str, FloatArray] = {}
         self._gt: dict[str, FloatArray] = {}
         self._files: dict[str, Path] = {}
-        problems, filled = [], {}
+        problems, filled, warnings = [], {}, []
         for seq in sequences:
             try:
                 gt_poses = read_poses(self.gt / f"{seq}.txt")
@@ -125,11 +126,18 @@ class TrajectorySource:
             self._gt[seq] = gt_poses
             self._files[seq] = next(self.est / f"{seq}{ext}" for ext in (".txt", ".tum")
                                     if (self.est / f"{seq}{ext}").is_file())
+            ratio = scale_mismatch(gt_poses[:, :3, 3], self._poses[seq][:, :3, 3])
+            if ratio is not None:
+                warnings.append(f"warning: {self.est.name}/{self._files[seq].name}: its path is {ratio:.2f} "
+                                "times the ground truth's (a trajectory known only up to scale?): the translation figures take its steps "
+                                "as metres; the rotation figures do not depend on them")
         if problems:  # every file's problem, but one line: the first two and how many more
             more = f"; and {len(problems) - 2} more trajectories" if len(problems) > 3 else ""
             raise InputError("; ".join(problems if not more else problems[:2]) + more)
         if filled:
             self.description += f" (frames between their poses interpolated: {', '.join(filled.values())})"
+        #: One line for every trajectory whose path length is far from its ground truth's.
+        self.warnings = tuple(warnings)
 
     def sequences(self) -> tuple[str, ...]:
         return tuple(self._poses)
