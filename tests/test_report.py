@@ -97,6 +97,16 @@ def test_report_files_and_verdicts(report):
     assert "<th class='text'>what it is</th>" in html and "<th>rotation RMSE reduction</th>" in html  # text left
 
 
+def test_report_of_affine_maps_alone_mentions_no_network_epochs(tmp_path, parts):
+    import dataclasses
+
+    only_affine = [dataclasses.replace(p, trajectories={k: p.trajectories[k] for k in ("vo", "affine")})
+                   for p in parts]
+    write_report(tmp_path, only_affine, training={"affine": {"epochs": 1}}, config=CONFIG, title="t")
+    md = (tmp_path / "report.md").read_text()
+    assert "split 'paper'" in md and "epochs" not in md
+
+
 def test_report_says_what_each_part_and_corrector_is(report):
     folder, _ = report
     md = (folder / "report.md").read_text()

@@ -91,6 +91,16 @@ def test_experiment_on_trajectories_skips_moment_correctors_and_removes_a_plante
                  "--config", str(tmp / "cfg.toml"), "--out", str(out), "--workers", "1"]) == 0
     assert not (out / "affine_poses").exists()
     assert "affine_poses/ removed: corrected by the affine model that this training replaces" in capsys.readouterr().err
+    # another VO's changed trajectory is read again, and the notice says only that (no VO option of ours)
+    poses = read_poses(est_dir / "03.txt")
+    poses[5:, :3, 3] += [0.0, 0.0, 0.01]
+    write_poses(est_dir / "03.txt", poses)
+    assert main(["experiment", "--trajectories", str(est_dir), "--gt", str(gt_dir),
+                 "--config", str(tmp / "cfg.toml"), "--out", str(out), "--workers", "1"]) == 0
+    err = capsys.readouterr().err
+    (line,) = [line for line in err.splitlines() if "03.npz" in line]
+    assert "made with source.trajectory" in line and line.endswith("; reading the trajectory of 03 again")
+    assert "vo." not in line and "running the VO" not in err and "read 03" in err and "vo 03" not in err
 
 
 def test_a_trajectory_up_to_scale_is_pointed_out(run_inputs):
@@ -108,6 +118,10 @@ def test_a_trajectory_up_to_scale_is_pointed_out(run_inputs):
 def test_train_and_correct_one_step_each(run_inputs, capsys):
     tmp, gt_dir, est_dir = run_inputs
     model = tmp / "affine.npz"
+    assert main(["train", "--est", str(est_dir), "--gt", str(gt_dir), "--split", str(tmp / "two.toml"),
+                 "--corrector", "affine", "--epochs", "7", "--seed", "3", "--model", str(model)]) == 2
+    assert "--epochs and --seed: corrector 'affine' has no such option" in _error_line(capsys)
+    assert not model.exists()
     assert main(["train", "--est", str(est_dir), "--gt", str(gt_dir), "--split", str(tmp / "two.toml"),
                  "--corrector", "affine", "--model", str(model)]) == 0
     corrector = load_corrector(model)

@@ -25,7 +25,8 @@ if TYPE_CHECKING:
 __all__ = ["ExperimentConfig", "StageProgress", "load_config", "run_experiment", "split_sequences"]
 
 PathLike = str | os.PathLike[str]
-#: ``progress(stage, item, done, total)``: stage is "vo", "train" or "report".
+#: ``progress(stage, item, done, total)``: stage is "vo" ("read" for another VO's trajectories),
+#: "train" or "report".
 StageProgress = Callable[[str, str, int, int], None]
 
 
@@ -97,7 +98,7 @@ def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, prog
     # another run holds stops this one at once
     with folder.lock(), cluster_session(cluster, workers):  # one Ray start-up for every stage
         logs = run_vo(source, {seq: None for seq in sequences}, config.vo, folder, workers,
-                      _stage(progress, "vo"), notice, cluster)
+                      _stage(progress, "vo" if source.runs_vo else "read"), notice, cluster)
         data = training_set(logs, source, config.split)
         models, records = train_correctors(folder, names, config.training.to_dict(), data, workers,
                                            _stage(progress, "train"), notice, cluster)

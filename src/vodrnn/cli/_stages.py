@@ -8,7 +8,7 @@ from typing import Protocol, TextIO
 
 from vodrnn.cli._progress import ItemProgress
 
-_UNITS = {"render": "frame", "vo": "frame", "train": "epoch", "report": "step"}
+_UNITS = {"render": "frame", "vo": "frame", "read": "frame", "train": "epoch", "report": "step"}
 
 
 class StageCallback(Protocol):

@@ -22,8 +22,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--gt", required=True, metavar="POSES_DIR", help="folder of ground-truth NN.txt")
     p.add_argument("--split", default="paper", help="'paper' or a TOML/JSON split file")
     p.add_argument("--corrector", default="drnn", help="registry name (drnn, drnn3, affine, ...; default drnn)")
-    p.add_argument("--epochs", type=positive_int, default=1500, help="maximum LM epochs (DRNNs)")
-    p.add_argument("--seed", type=non_negative_int, default=0, help="initialisation seed (DRNNs)")
+    p.add_argument("--epochs", type=positive_int, help="maximum LM epochs (the networks; default 1500)")
+    p.add_argument("--seed", type=non_negative_int, help="initialisation seed (the networks; default 0)")
     p.add_argument("--model", required=True, metavar="FILE", help="output model file (.npz)")
     p.set_defaults(func=run)
 
@@ -50,8 +50,14 @@ def run(args: argparse.Namespace) -> int:
     if not Path(args.gt).is_dir():
         raise InputError(f"{args.gt}: ground-truth folder not found (--gt needs a folder of NN.txt)")
     split = get_split(args.split)
-    options = TrainingOptions(epochs=args.epochs, seed=args.seed)
     corrector = make_corrector(args.corrector)
+    given = {k: v for k, v in (("epochs", args.epochs), ("seed", args.seed)) if v is not None}
+    unused = [f"--{k}" for k in given if k not in corrector.get_params()]
+    if unused:
+        raise InputError(f"{' and '.join(unused)}: corrector {args.corrector!r} has no such option (an affine map "
+                         "is fitted by least squares, reweighted or not, not by LM epochs from a random start); "
+                         "leave it out")
+    options = TrainingOptions(**given)
     with contextlib.ExitStack() as held:
         if args.est is not None:
             from vodrnn.run.trajectory_source import TrajectorySource, trajectory_logs

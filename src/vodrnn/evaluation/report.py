@@ -384,6 +384,14 @@ def _relative_paths(value: Any, folder: Path) -> Any:
     return value
 
 
+def _is_network(name: str) -> bool:
+    """Whether corrector ``name`` is trained by LM-BR epochs (the affine maps are not; a name
+    outside the registry may be)."""
+    from vodrnn.drnn.correctors import CORRECTORS, make_corrector
+
+    return name not in CORRECTORS or "epochs" in make_corrector(name).get_params()
+
+
 def _header(config: dict[str, Any], correctors: list[str], skipped: Mapping[str, str],
             notes: list[str], with_index: bool) -> list[Block]:
     split = config.get("split")
@@ -395,7 +403,8 @@ def _header(config: dict[str, Any], correctors: list[str], skipped: Mapping[str,
              f"split '{split_name}'" if split_name else "",
              f"VO detector {vo['detector']}" if vo.get("detector") else "",
              f"VO scale: {scale}" if scale else "",
-             f"networks trained for at most {training['epochs']} epochs" if training.get("epochs") else "",
+             f"networks trained for at most {training['epochs']} epochs"
+             if training.get("epochs") and any(_is_network(c) for c in correctors) else "",
              config.get("code") or (f"vodrnn {config['version']}" if config.get("version") else "")]
     links = [("results.json", "results.json"), ("report.md", "report.md")]
     if with_index:

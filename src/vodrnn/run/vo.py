@@ -35,22 +35,23 @@ def vo_worker(job: VOJob, report: Callable[[int, int], None] | None) -> VOLog:
 
 
 def _cached(folder: RunFolder, seq: str, key: str, described: dict[str, Any],
-            notice: Notice | None) -> VOLog | None:
+            notice: Notice | None, redo: str) -> VOLog | None:
     """The log of ``seq`` in ``folder`` if its fingerprint is ``key``, else None (with a notice
-    naming what differs from ``described``, the fingerprinted ``{"source": ..., "vo": ...}``)."""
+    naming what differs from ``described``, the fingerprinted ``{"source": ..., "vo": ...}``,
+    and ending in ``redo``, what is done instead)."""
     path = folder.log(seq)
     if not path.exists():
         return None
     try:
         log = VOLog.load(path)
     except InputError as exc:
-        tell(notice, f"{exc}; running the VO on {seq} again")
+        tell(notice, f"{exc}; {redo}")
         return None
     if log.header.get("fingerprint") != key:
         changed = changes_text({"source": log.header.get("source"), "vo": log.header.get("config")}, described)
         why = stale_reason(log.header.get("code"), f"made with {changed}" if changed else
                            "made from other images, frames or VO options")
-        tell(notice, f"{path}: {why}; running the VO on {seq} again")
+        tell(notice, f"{path}: {why}; {redo}")
         return None
     return log
 
@@ -86,11 +87,14 @@ def run_vo(source: Source, requests: Mapping[str, FrameRange | None], config: VO
     """
     spans = {seq: (frames or FrameRange()).resolve(source.n_frames(seq), f"{source.description}, sequence {seq}")
              for seq, frames in requests.items()}
-    settings = config.to_dict()
+    settings = config.to_dict() if source.runs_vo else {}  # another VO's trajectories: no option of ours
     described = {seq: {"source": source.identity(seq, span), "vo": settings} for seq, span in spans.items()}
     keys = {seq: fingerprint(described[seq]) for seq in spans}
+    redo = {seq: f"running the VO on {seq} again" if source.runs_vo else f"reading the trajectory of {seq} again"
+            for seq in spans}
     with folder.lock():  # another run writing these logs would mix its files with ours
-        logs: dict[str, Any] = {seq: _cached(folder, seq, keys[seq], described[seq], notice) for seq in spans}
+        logs: dict[str, Any] = {seq: _cached(folder, seq, keys[seq], described[seq], notice, redo[seq])
+                                for seq in spans}
         todo = sorted((seq for seq, log in logs.items() if log is None), key=lambda s: -len(spans[s]))
         jobs = {seq: source.vo_job(seq, spans[seq], settings) for seq in todo}  # longest first: load balance
         def keep(seq: str, log: VOLog) -> None:  # on disk as soon as it is done: a stopped run resumes
