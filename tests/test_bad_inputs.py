@@ -130,6 +130,7 @@ def test_bad_synth_camera(tmp_path, capsys, options, message):
     ("-5:10", "--frames: need 0 <= A < B"),
     ("7:3", "--frames: need 0 <= A < B"),
     ("10:20", "frames 10:20 ask for frames outside the 6 there are (frames 0:6)"),
+    ("3:4", "frames 3:4 hold 1 frame; at least 2 needed"),
 ])
 def test_bad_frames(tmp_path, capsys, frames, message):
     root = make_dataset(tmp_path / "kitti")

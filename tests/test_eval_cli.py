@@ -45,6 +45,15 @@ def test_an_estimate_up_to_scale_is_pointed_out_unless_aligned(tmp_path, pair, c
     assert "warning" not in capsys.readouterr().out
 
 
+def test_misnamed_trajectories_are_named_in_the_error(tmp_path, pair, capsys):
+    est = tmp_path / "pred"
+    for seq in ("00", "01", "02", "03"):
+        write_poses(est / f"{seq}_pred.txt", read_poses(f"{pair[2]}/04.txt"))
+    assert main(["eval", "--gt", pair[2], "--est", str(est)]) == 2
+    _one_line_error(capsys, "pred: no trajectories (NN.txt or NN.tum); it holds 00_pred.txt, 01_pred.txt, "
+                    "02_pred.txt and 1 more: name each trajectory after its sequence (00.txt or 00.tum)")
+
+
 def _one_line_error(capsys, *needles):
     captured = capsys.readouterr()
     assert captured.out == ""  # no table before the error

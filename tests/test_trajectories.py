@@ -118,6 +118,10 @@ def test_training_set_rows_folds_and_missing_files(tmp_path):
     (tmp_path / "est" / "01.txt").unlink()
     with pytest.raises(InputError, match=r"01\.txt: trajectory of sequence 01 not found"):
         training_set(tmp_path / "est", tmp_path / "gt", split)
+    (tmp_path / "est" / "01.txt").mkdir()
+    with pytest.raises(InputError, match=r"01\.txt: is a folder, not a trajectory file of sequence 01"):
+        training_set(tmp_path / "est", tmp_path / "gt", split)
+    (tmp_path / "est" / "01.txt").rmdir()
     write_poses(tmp_path / "est" / "01.txt", _drive(20, rng))
     with pytest.raises(InputError, match=r"01\.txt: no pose for frame\(s\) 20, 21"):
         training_set(tmp_path / "est", tmp_path / "gt", split)

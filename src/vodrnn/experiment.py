@@ -115,7 +115,8 @@ def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, prog
                      "cluster": cluster or "local process pool", "workers": workers}},
             title=f"vodrnn experiment '{config.name}'",
             notes=(notes or []) + [f"Source: {source.description}.",
-                                   ("" if source.runs_vo else "The other VO's own rotation increments and steps; ")
+                                   ("" if source.runs_vo else
+                                    "The rotation increments and steps that the other VO's trajectories give; ")
                                    + f"{len(data)} training frames."], skipped=skipped)
         if report is not None:
             report("figures", 1, 1)

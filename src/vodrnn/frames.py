@@ -58,7 +58,10 @@ class FrameRange:
         frames fall outside the sequence.
         """
         stop = n_frames if self.stop is None else self.stop
-        if stop > n_frames or stop - self.start < minimum:
+        if stop > n_frames or self.start >= n_frames:
             raise InputError(f"{where}: frames {self} ask for frames outside the {n_frames} there are "
-                             f"(frames 0:{n_frames}); at least {minimum} needed")
+                             f"(frames 0:{n_frames})")
+        if stop - self.start < minimum:
+            raise InputError(f"{where}: frames {self} hold {stop - self.start} frame"
+                             f"{'' if stop - self.start == 1 else 's'}; at least {minimum} needed")
         return range(self.start, stop)

@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from vodrnn import __version__
 from vodrnn.datasets.kitti import read_poses, write_poses
-from vodrnn.datasets.trajectory_files import Trajectory, read_sequence, sequence_names
+from vodrnn.datasets.trajectory_files import Trajectory, no_trajectories, read_sequence, sequence_names
 from vodrnn.drnn.correct import predict_runs
 from vodrnn.drnn.correctors import Corrector
 from vodrnn.drnn.inputs import TrainingSet, gt_increments, segment_labels, stack
@@ -137,7 +137,7 @@ def correct_folder(est_dir: PathLike, corrector: Corrector, out_dir: PathLike, g
         raise InputError(f"{est_dir}: --est folder not found")
     names = sequence_names(est_dir)
     if not names:
-        raise InputError(f"{est_dir}: no trajectories (NN.txt or NN.tum)")
+        raise no_trajectories(est_dir)
     out_dir = Path(out_dir)
     _check_output_folder(est_dir, out_dir, names)
     times = None if times_root is None else Path(times_root) / "sequences"

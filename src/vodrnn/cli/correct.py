@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
 
         check_corrector(corrector, str(args.model))
         written = correct_folder(args.est, corrector, args.out, args.gt, args.times)
-        print(f"wrote {len(written)} corrected trajectories to {Path(args.out)}")
+        print(f"wrote {_count(len(written), 'corrected trajectory', 'corrected trajectories')} to {Path(args.out)}")
         return 0
     folder = RunFolder(args.runs)
     logs = load_logs(folder)
@@ -57,5 +57,9 @@ def run(args: argparse.Namespace) -> int:
     has_moments = all(log.header.get("moments", True) for log in logs.values())
     with progress_bar(f"correct {corrector.name}", unit="sequence") as progress:
         written = correct_logs(folder, logs, corrector, gt, has_moments, progress=progress)
-    print(f"wrote {len(written)} trajectories to {written[0].parent}")
+    print(f"wrote {_count(len(written), 'trajectory', 'trajectories')} to {written[0].parent}")
     return 0
+
+
+def _count(n: int, one: str, many: str) -> str:
+    return f"{n} {one if n == 1 else many}"

@@ -172,9 +172,13 @@ def _associate(path: PathLike, linenos: list[int], stamps: FloatArray,
 def sequence_file(directory: PathLike, sequence: str) -> Path:
     """The trajectory file of ``sequence`` in ``directory``: ``NN.txt`` or ``NN.tum``, exactly one."""
     directory = Path(directory)
-    found = [directory / name for name in (f"{sequence}.txt", f"{sequence}.tum") if (directory / name).is_file()]
+    candidates = [directory / f"{sequence}.txt", directory / f"{sequence}.tum"]
+    found = [path for path in candidates if path.is_file()]
     if not found:
-        raise InputError(f"{directory / (sequence + '.txt')}: trajectory of sequence {sequence} not found")
+        folder = next((path for path in candidates if path.is_dir()), None)
+        if folder is not None:
+            raise InputError(f"{folder}: is a folder, not a trajectory file of sequence {sequence}")
+        raise InputError(f"{candidates[0]}: trajectory of sequence {sequence} not found")
     if len(found) > 1:
         raise InputError(f"{found[0]}: {found[1].name} is there too; keep one trajectory of sequence {sequence}")
     return found[0]
@@ -184,6 +188,17 @@ def read_sequence(directory: PathLike, sequence: str, times_dir: PathLike | None
     """``directory/NN.txt`` (or ``NN.tum``), TUM timestamps from ``times_dir/NN/times.txt``."""
     times = None if times_dir is None else Path(times_dir) / sequence / "times.txt"
     return read_trajectory(sequence_file(directory, sequence), times)
+
+
+def no_trajectories(directory: Path) -> InputError:
+    """The error for a folder without ``NN.txt`` or ``NN.tum`` files, naming files that look like
+    misnamed trajectories (``00_pred.txt``)."""
+    others = sorted(p.name for p in directory.iterdir() if p.suffix in (".txt", ".tum") and p.is_file())
+    hint = ""
+    if others:
+        listed = ", ".join(others[:3]) + (f" and {len(others) - 3} more" if len(others) > 3 else "")
+        hint = f"; it holds {listed}: name each trajectory after its sequence (00.txt or 00.tum)"
+    return InputError(f"{directory}: no trajectories (NN.txt or NN.tum){hint}")
 
 
 def sequence_names(directory: Path) -> list[str]:

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from vodrnn.datasets.kitti import read_poses
-from vodrnn.datasets.trajectory_files import read_trajectory, sequence_file, sequence_names
+from vodrnn.datasets.trajectory_files import no_trajectories, read_trajectory, sequence_file, sequence_names
 from vodrnn.errors import InputError
 from vodrnn.evaluation.metrics import (Alignment, Evaluation, evaluate, mean_metrics, pooled_segments,
                                        scale_mismatch)
@@ -60,7 +60,7 @@ def pair_files(gt: PathLike, est: PathLike, seqs: list[str] | None = None) -> di
         return {seqs[0] if seqs else est.stem: (gt, est)}
     names = seqs or sequence_names(est)  # digit names only: not a README.txt
     if not names:
-        raise InputError(f"{est}: no trajectories (NN.txt or NN.tum)")
+        raise no_trajectories(est)
     pairs = {}
     for name in names:
         g = gt / f"{name}.txt"

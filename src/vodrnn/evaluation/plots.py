@@ -85,6 +85,11 @@ def plot_segment_errors(path: PathLike, segments: Mapping[str, SegmentErrors], t
         top = max((np.max(line.get_ydata()) for line in ax.lines if len(line.get_ydata())), default=np.nan)
         if np.isfinite(top) and top > 0:
             ax.set_ylim(0, 1.1 * top)
+        if not np.isfinite(top):  # say so rather than show empty axes
+            ax.text(0.5, 0.5, "no bin with 3 or more devkit segments\n(segments are 100-800 m of path)",
+                    transform=ax.transAxes, ha="center", va="center", color="0.4")
+            ax.set_xticks([])
+            ax.set_yticks([])
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.suptitle(title)

@@ -95,7 +95,7 @@ class TrajectorySource:
     def __init__(self, est: PathLike, gt: PathLike, sequences: Iterable[str] | None = None,
                  times: PathLike | None = None) -> None:
         from vodrnn.datasets.kitti import read_poses
-        from vodrnn.datasets.trajectory_files import read_sequence, sequence_names
+        from vodrnn.datasets.trajectory_files import no_trajectories, read_sequence, sequence_names
 
         self.est, self.gt = Path(est), Path(gt)
         for folder, what in ((self.est, "--trajectories"), (self.gt, "--gt")):
@@ -104,7 +104,7 @@ class TrajectorySource:
         if sequences is None:
             sequences = sequence_names(self.est)
             if not sequences:
-                raise InputError(f"{self.est}: no trajectories (NN.txt or NN.tum)")
+                raise no_trajectories(self.est)
         self.description = f"the trajectories of another VO in {self.est.name}/"
         times_dir = None if times is None else Path(times) / "sequences"
         self._poses: dict[str, FloatArray] = {}
