@@ -12,6 +12,7 @@ from scipy.spatial.transform import Rotation
 
 from vodrnn.cli import main
 from vodrnn.datasets.kitti import read_pose_file, read_poses, write_poses
+from vodrnn.datasets.trajectory_files import read_trajectory
 from vodrnn.drnn.correctors import load_corrector
 from vodrnn.geometry import integrate, matrix_to_rotvec, relative_poses
 from vodrnn.run.train import progress_label
@@ -154,10 +155,14 @@ def test_train_and_correct_one_step_each(run_inputs, capsys):
                                          for k, qk in zip(frames, q)))
     assert main(["correct", "--est", str(keys), "--model", str(model), "--out", str(tmp / "fixed_keys"),
                  "--gt", str(gt_dir), "--times", str(tmp / "root")]) == 0
-    written = read_pose_file(tmp / "fixed_keys" / "03.txt")
+    assert sorted(p.name for p in (tmp / "fixed_keys").iterdir()) == ["03.tum", "vodrnn_correct.json"]
+    written = read_trajectory(tmp / "fixed_keys" / "03.tum", times_dir / "times.txt")  # TUM in, TUM out
     np.testing.assert_array_equal(written.frames, frames)
+    assert [line.split()[0] for line in (tmp / "fixed_keys" / "03.tum").read_text().splitlines()] == \
+        [line.split()[0] for line in (keys / "03.tum").read_text().splitlines()]  # at the input's own stamps
     assert main(["correct", "--est", str(keys), "--model", str(model), "--out", str(tmp / "fixed"),
                  "--gt", str(gt_dir), "--times", str(tmp / "root")]) == 0  # the same sequences again: fine
+    assert not (tmp / "fixed" / "03.txt").exists() and (tmp / "fixed" / "03.tum").is_file()  # one of them
     assert json.loads((tmp / "fixed" / "vodrnn_correct.json").read_text())["sequences"] == ["03"]
     # the VO's own files are never replaced: not in place, nor in a folder vodrnn correct did not write
     before = (keys / "03.tum").read_text()

@@ -23,7 +23,8 @@ from numpy.typing import NDArray
 
 from vodrnn import __version__
 from vodrnn.datasets.kitti import read_poses, write_poses
-from vodrnn.datasets.trajectory_files import Trajectory, no_trajectories, read_sequence, sequence_names
+from vodrnn.datasets.trajectory_files import (Trajectory, no_trajectories, read_sequence, sequence_names,
+                                              write_tum)
 from vodrnn.drnn.correct import predict_runs
 from vodrnn.drnn.correctors import Corrector
 from vodrnn.drnn.inputs import TrainingSet, gt_increments, segment_labels, stack
@@ -118,13 +119,14 @@ def training_set(est_dir: PathLike, gt_dir: PathLike, split: Split,
 
 def correct_folder(est_dir: PathLike, corrector: Corrector, out_dir: PathLike, gt_dir: PathLike | None = None,
                    times_root: PathLike | None = None) -> list[Path]:
-    """Correct every trajectory ``est_dir/NN.txt`` (or ``NN.tum``) into ``out_dir/NN.txt``; returns the paths.
+    """Correct every trajectory ``est_dir/NN.txt`` (or ``NN.tum``) into ``out_dir/NN.txt``
+    (``NN.tum``); returns the paths.
 
     Every trajectory is read and checked before anything is written.  Frames missing between
     two of its poses (keyframes) are interpolated for the correction
-    (:meth:`Trajectory.covering`); the output has one pose per input frame, in the 12-column
-    KITTI format when the frames are 0, 1, ... and in the 13-column format (frame index
-    first) otherwise.
+    (:meth:`Trajectory.covering`); the output has one pose per input pose, in the input's
+    format: TUM at the input's own timestamps, or KITTI, 12 columns when the frames are
+    0, 1, ... and 13 (frame index first) otherwise.
     Each corrected trajectory starts at the VO's first pose or, with ``gt_dir``, at the
     ground-truth pose of its first frame (``gt_dir/NN.txt``).  ``out_dir`` gets
     :data:`CORRECT_RECORD` beside them; it may not be ``est_dir``, nor hold trajectories of
@@ -151,11 +153,16 @@ def correct_folder(est_dir: PathLike, corrector: Corrector, out_dir: PathLike, g
             trajectory.check_within(len(gt_poses), Path(gt_dir) / f"{name}.txt")
             start = gt_poses[trajectory.frames[0]]
         corrected = correct_trajectory(poses, corrector, start)[trajectory.frames - trajectory.frames[0]]
-        work.append((name, trajectory.frames, corrected))
+        work.append((name, trajectory, corrected))
     written = []
-    for name, frames, poses in work:
-        path = out_dir / f"{name}.txt"
-        write_poses(path, poses, frames)
+    for name, trajectory, poses in work:
+        tum = trajectory.stamps is not None
+        path = out_dir / f"{name}{'.tum' if tum else '.txt'}"
+        out_dir.joinpath(f"{name}{'.txt' if tum else '.tum'}").unlink(missing_ok=True)  # an earlier run's
+        if tum:
+            write_tum(path, trajectory.stamps, poses)
+        else:
+            write_poses(path, poses, trajectory.frames)
         written.append(path)
     write_json_atomic(out_dir / CORRECT_RECORD, {
         "written_by": f"vodrnn {__version__} correct", "corrector": corrector.name,

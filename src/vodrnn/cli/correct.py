@@ -9,15 +9,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("correct", help="write corrected trajectories of a run folder or of any VO",
                               description="Write OUT/<corrector>_poses/NN.txt for every "
                               "OUT/logs/NN.npz, the same frames as OUT/vo_poses/NN.txt; or, with --est, "
-                              "DIR/NN.txt for every trajectory EST_DIR/NN.txt of another VO (its "
+                              "DIR/NN.txt (NN.tum) for every trajectory EST_DIR/NN.txt (NN.tum) of another VO (its "
                               "translation steps kept, its rotation increments corrected).")
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--runs", metavar="OUT", help="run folder holding logs/NN.npz")
     where.add_argument("--est", metavar="EST_DIR",
                        help="folder of another VO's trajectories NN.txt (KITTI) or NN.tum (TUM, with --times)")
-    p.add_argument("--out", metavar="DIR", help="with --est: folder for the corrected NN.txt (KITTI: 12 columns, or 13 with the "
-                   "frame index where the input skips frames or does not start at frame 0) and "
-                   "vodrnn_correct.json; not EST_DIR")
+    p.add_argument("--out", metavar="DIR", help="with --est: folder for the corrected trajectories in their input's format (NN.tum at "
+                   "the input's timestamps; NN.txt: 12 columns, or 13 with the frame index where the input "
+                   "skips frames or does not start at frame 0) and vodrnn_correct.json; not EST_DIR")
     p.add_argument("--times", metavar="ROOT", help="KITTI root whose sequences/NN/times.txt date TUM files")
     p.add_argument("--model", required=True, help="model file written by 'vodrnn train'")
     p.add_argument("--gt", metavar="POSES_DIR",

@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 
 from vodrnn.datasets.kitti import _data_lines, _parse_floats, _pose_lines, read_times
 from vodrnn.errors import InputError, located
+from vodrnn.fileio import write_text_atomic
 from vodrnn.geometry import ROTATION_TOLERANCE
 
 PathLike = str | os.PathLike[str]
@@ -53,11 +54,13 @@ class Trajectory:
     poses : (N, 4, 4) T_wc [m].
     frames : (N,) increasing dataset frame indices.
     path : the file read.
+    stamps : (N,) the TUM file's own timestamps [s], None for a KITTI file.
     """
 
     poses: FloatArray
     frames: NDArray[np.int64]
     path: Path
+    stamps: FloatArray | None = None
 
     def covering(self, first: int, stop: int) -> FloatArray:
         """Poses (stop - first, 4, 4) of frames ``first .. stop-1``.
@@ -141,7 +144,19 @@ def read_trajectory(path: PathLike, times: PathLike | FloatArray | None = None,
     poses = np.tile(np.eye(4), (len(V), 1, 1))
     poses[:, :3, :3] = Rotation.from_quat(V[:, 4:]).as_matrix()
     poses[:, :3, 3] = V[:, 1:4]
-    return Trajectory(poses, _associate(path, linenos, V[:, 0], times, tolerance), Path(path))
+    return Trajectory(poses, _associate(path, linenos, V[:, 0], times, tolerance), Path(path), V[:, 0].copy())
+
+
+def write_tum(path: PathLike, stamps: FloatArray, poses: FloatArray) -> None:
+    """Write poses (N, 4, 4) T_wc [m] at timestamps (N,) [s] as a TUM file
+    (``timestamp tx ty tz qx qy qz qw``, quaternion scalar last), atomically."""
+    from scipy.spatial.transform import Rotation
+
+    poses = np.asarray(poses, dtype=np.float64)
+    q = Rotation.from_matrix(poses[:, :3, :3]).as_quat()
+    rows = np.column_stack([poses[:, :3, 3], q])
+    write_text_atomic(path, "".join(f"{t:.6f} " + " ".join(f"{v:.9e}" for v in row) + "\n"
+                                    for t, row in zip(stamps, rows)))
 
 
 def _associate(path: PathLike, linenos: list[int], stamps: FloatArray,
