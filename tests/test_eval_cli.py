@@ -1,6 +1,7 @@
 """``vodrnn eval``: bad output paths fail with one line before any work; the table has units."""
 
 import json
+import os
 import subprocess
 import sys
 
@@ -195,10 +196,15 @@ def test_tum_estimates_are_dated_by_times_txt(tmp_path, shipped_poses_dir, capsy
     assert capsys.readouterr().out.splitlines()[2].split()[1:] == outs[0].split()[1:]
 
 
-def test_a_reader_that_leaves_early_ends_the_table_quietly(pair):
-    """``vodrnn eval ... | head -1``: the pipe closes before the table is written; no traceback."""
+@pytest.mark.parametrize("unbuffered", ["", "1"])
+def test_a_reader_that_leaves_early_ends_the_table_quietly(pair, unbuffered):
+    """``vodrnn eval ... | head -1``: the pipe closes before the table is written; no traceback,
+    whether stdout is buffered (the table then fails at the last flush) or not."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
+    if unbuffered:
+        env["PYTHONUNBUFFERED"] = unbuffered
     proc = subprocess.Popen([sys.executable, "-m", "vodrnn", *pair], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE)
+                            stderr=subprocess.PIPE, env=env)
     proc.stdout.close()  # the reader is gone before the child writes anything
     err = proc.stderr.read().decode()
     assert proc.wait() == 141 and err == ""

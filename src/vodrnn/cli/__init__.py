@@ -96,7 +96,9 @@ def main(argv: list[str] | None = None) -> int:
         return exc.code if isinstance(exc.code, int) else 2
     try:
         with sigterm_as_interrupt():
-            return int(args.func(args) or 0)
+            code = int(args.func(args) or 0)
+            sys.stdout.flush()  # a reader that left shows here (BrokenPipeError), not at exit
+            return code
     except InputError as exc:
         print(f"vodrnn {args.command}: error: {exc}", file=sys.stderr)
         return 2
