@@ -108,6 +108,33 @@ def test_bad_nuisance_file(tmp_path, capsys):
     assert main(["synth", "--kitti-trajectory", "04", "--seq", "04", "--out", str(tmp_path / "o"),
                  "--nuisance", str(tmp_path / "n.toml")]) == 2
     one_line_error(capsys, "n.toml: focal_scale must be > 0 and blur_taps >= 1")
+    (tmp_path / "n.toml").write_text("moving_cars_per_km = 1e9\n")  # would fill the memory with cars
+    assert main(["synth", "--kitti-trajectory", "04", "--seq", "04", "--out", str(tmp_path / "o"),
+                 "--nuisance", str(tmp_path / "n.toml")]) == 2
+    one_line_error(capsys, "n.toml: moving_cars_per_km 1e+09 is above 400")
+    assert not (tmp_path / "o").exists()
+
+
+def test_synth_says_where_the_camera_leaves_the_kitti_poses(tmp_path, capsys):
+    """KITTI 08's ground truth rises 15 m in 90 frames, which no car drives: the rendered camera
+    stays below it, and synth says so for a shipped trajectory as for a pose file."""
+    small = ["--size", "64x32", "--intrinsics", "60,60,32,16", "--nuisance", "none"]
+    assert main(["synth", "--kitti-trajectory", "08", "--seq", "08", "--out", str(tmp_path / "o"),
+                 "--frames", "95:96", *small]) == 0
+    err = capsys.readouterr().err
+    assert "rendered along the path a car can drive under the poses: up to 14.15 m from them at pose 95" in err
+    assert main(["synth", "--kitti-trajectory", "04", "--seq", "04", "--out", str(tmp_path / "o"),
+                 "--frames", "0:1", *small]) == 0
+    assert "rendered along the path" not in capsys.readouterr().err
+
+
+def test_synth_refuses_a_file_where_it_writes_a_folder(tmp_path, capsys):
+    (tmp_path / "o").mkdir()
+    (tmp_path / "o" / "poses").write_text("")
+    assert main(["synth", "--kitti-trajectory", "04", "--seq", "04", "--out", str(tmp_path / "o"),
+                 "--frames", "0:2"]) == 2
+    one_line_error(capsys, "o/poses: is a file, where vodrnn synth writes a folder")
+    assert sorted(p.name for p in (tmp_path / "o").iterdir()) == ["poses"]
 
 
 @pytest.mark.parametrize("options, message", [
@@ -116,6 +143,9 @@ def test_bad_nuisance_file(tmp_path, capsys):
     (["--size", "nanx300"], "--size 'nanx300': expected WxH"),
     (["--intrinsics", "inf,700,600,180"], "--intrinsics 'inf,700,600,180': expected FX,FY,CX,CY"),
     (["--seq", "../x"], "--seq '../x': a sequence name is letters, digits, _ or -"),
+    # a frame far off the principal point, or a very short focal length: the distortion runs away
+    (["--size", "4096x4096"], "margin for the lens distortion at its corners: a scene of"),
+    (["--intrinsics", "10,10,600,180"], "above the renderer's 8192; give a smaller image (--size) or a longer"),
 ])
 def test_bad_synth_camera(tmp_path, capsys, options, message):
     assert main(["synth", "--kitti-trajectory", "04", "--seq", "04", "--out", str(tmp_path / "o"), *options]) == 2

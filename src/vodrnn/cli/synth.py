@@ -17,7 +17,7 @@ if TYPE_CHECKING:
 
 #: Largest image side [px] the renderer is asked for (its scene image adds a margin on each side).
 MAX_IMAGE_SIDE = 4096
-#: A rendered camera this far [m] from a given pose file's position is said so.
+#: A rendered camera this far [m] from the given poses' position is said so.
 DEPARTURE_NOTICE_M = 0.1
 
 
@@ -54,7 +54,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "images 000000.png.., times from 0, poses relative to pose A (synth.json keeps A)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="world and noise seed (default 0)")
     p.add_argument("--nuisance", default="default", metavar="default|none|FILE",
-                   help="imaging nuisances: realistic 'default', clean 'none', or a TOML file")
+                   help="imaging nuisances: realistic 'default', clean 'none', or a TOML file of parameters "
+                        "over base = 'none' (the default) or 'default' (keys and units: README)")
     p.add_argument("--size", metavar="WxH",
                    help="override the image size [px]; the intrinsics stay the sequence's (a crop from "
                         "the top left), so give --intrinsics too for a scaled camera")
@@ -90,8 +91,7 @@ def run(args: argparse.Namespace) -> int:
     cx, cy = calibration.K[0, 2], calibration.K[1, 2]
     if not (0 < cx < size[0] and 0 < cy < size[1]):
         raise InputError(f"principal point ({cx:g}, {cy:g}) px is outside the {size[0]}x{size[1]} image")
-    if args.poses:
-        _say_departure(poses, frames, args.seq, notice_printer("synth"))
+    _say_departure(poses, frames, args.seq, notice_printer("synth"))
     require_renderer()
     with progress_bar(f"synth {args.seq}") as progress:
         out = write_sequence(args.out, args.seq, poses, calibration, size, nuisances, args.seed, frames,

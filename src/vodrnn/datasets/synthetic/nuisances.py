@@ -58,6 +58,11 @@ from vodrnn.geometry import rotvec_to_matrix
 from vodrnn.tables import from_table, to_table
 
 
+#: Most oncoming cars a kilometre: bumper to bumper (about 5 m a car) in both lanes. More would
+#: only fill memory with meshes.
+MAX_MOVING_CARS_PER_KM = 400.0
+
+
 @dataclass(frozen=True)
 class Nuisances:
     """Imaging nuisance parameters (see the module docstring for the physics of each)."""
@@ -90,6 +95,9 @@ class Nuisances:
             negative.append("gt_rotation_noise_deg")
         if negative:
             raise ValueError(f"{', '.join(negative)} must be >= 0")
+        if self.moving_cars_per_km > MAX_MOVING_CARS_PER_KM:
+            raise ValueError(f"moving_cars_per_km {self.moving_cars_per_km:g} is above {MAX_MOVING_CARS_PER_KM:g} "
+                             "(a standing queue in every lane of a two-lane road)")
 
     def true_intrinsics(self, K: NDArray[np.float64]) -> NDArray[np.float64]:
         """The rendering (true) camera matrix from the nominal ``K`` (3, 3) [px]."""

@@ -193,6 +193,34 @@ class TrueCamera:
     k2: float = 0.0
 
 
+#: Largest side [px] of the scene image (the frame and its margin on each side) the renderer
+#: draws: within the texture and framebuffer limits of every OpenGL 3.3 implementation.
+MAX_SCENE_SIDE = 8192
+
+
+def scene_margin(camera: TrueCamera) -> int:
+    """How far [px] beyond the frame the lens distortion (at the frame's corners) and the blur
+    may look: the margin of the scene image on each side."""
+    corners = np.array([[0, 0], [camera.width, camera.height], [0, camera.height], [camera.width, 0]])
+    x = (corners - camera.K[:2, 2]) / np.diag(camera.K)[:2]
+    r2 = np.sum(x ** 2, axis=1)
+    shift = np.max(np.abs(camera.k1 * r2 + camera.k2 * r2 ** 2) * np.sqrt(r2)) * camera.K[0, 0]
+    return int(np.ceil(shift)) + 8
+
+
+def check_camera(camera: TrueCamera) -> None:
+    """InputError when the scene image of ``camera`` would exceed :data:`MAX_SCENE_SIDE`: a
+    field of view so wide (a short focal length, a frame far off the principal point) that the
+    radial distortion polynomial runs away at the corners."""
+    pad = scene_margin(camera)
+    side = max(camera.width, camera.height) + 2 * pad
+    if side > MAX_SCENE_SIDE:
+        raise InputError(f"a {camera.width}x{camera.height} px image with focal length {camera.K[0, 0]:g} px "
+                         f"needs a {pad} px margin for the lens distortion at its corners: a scene of {side} px, "
+                         f"above the renderer's {MAX_SCENE_SIDE}; give a smaller image (--size) or a longer "
+                         "focal length (--intrinsics)")
+
+
 @dataclass(frozen=True)
 class Exposure:
     """Per-frame exposure: camera velocities in the camera frame [m/s, rad/s], exposure time [s],
@@ -302,13 +330,10 @@ class Renderer:
         # A triangle wound counter-clockwise seen from its visible side is clockwise in the window,
         # whose rows run down the image (see gl_projection).
         ctx.front_face, ctx.cull_face = "cw", "back"
-        # Margin: how far beyond the frame the distortion and blur may look.
-        corners = np.array([[0, 0], [camera.width, camera.height], [0, camera.height], [camera.width, 0]])
-        x = (corners - camera.K[:2, 2]) / np.diag(camera.K)[:2]
-        r2 = np.sum(x ** 2, axis=1)
-        shift = np.max(np.abs(camera.k1 * r2 + camera.k2 * r2 ** 2) * np.sqrt(r2)) * camera.K[0, 0]
-        self.pad = int(np.ceil(shift)) + 8
+        check_camera(camera)
+        self.pad = scene_margin(camera)
         self.scene_size = (camera.width + 2 * self.pad, camera.height + 2 * self.pad)
+        corners = np.array([[0, 0], [camera.width, camera.height], [0, camera.height], [camera.width, 0]])
         Kp = camera.K.copy()
         Kp[:2, 2] += self.pad
         self.projection = gl_projection(Kp, *self.scene_size, near, far)

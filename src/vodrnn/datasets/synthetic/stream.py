@@ -22,6 +22,13 @@ from vodrnn.geometry import inverse_pose, matrix_to_rotvec
 FRAME_INTERVAL = 0.1
 
 
+def true_camera(calibration: Calibration, image_size: tuple[int, int], nuisances: Nuisances) -> TrueCamera:
+    """The camera that forms the images: the nominal ``calibration`` changed by ``nuisances``
+    (focal scale, principal-point offset, radial distortion), ``image_size`` (w, h) [px]."""
+    w, h = image_size
+    return TrueCamera(nuisances.true_intrinsics(calibration.K), w, h, nuisances.radial_k1, nuisances.radial_k2)
+
+
 class StreetRenderer:
     """The street world along a trajectory and the camera that drives it.
 
@@ -49,9 +56,7 @@ class StreetRenderer:
         self.times = FRAME_INTERVAL * np.arange(len(self.poses))
         self.path = road_path(self.poses, camera_height)
         self.world = World(self.path, seed, self.times, nuisances.moving_cars_per_km)
-        w, h = image_size
-        self.camera = TrueCamera(nuisances.true_intrinsics(calibration.K), w, h,
-                                 nuisances.radial_k1, nuisances.radial_k2)
+        self.camera = true_camera(calibration, image_size, nuisances)
         self.renderer = Renderer(self.camera, make_textures(seed),
                                  max_taps=nuisances.blur_taps if nuisances.exposure_time_s > 0 else 1,
                                  noise=nuisances.noise_read_dn > 0 or nuisances.noise_shot > 0,

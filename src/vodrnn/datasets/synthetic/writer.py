@@ -31,7 +31,8 @@ from vodrnn import __version__
 from vodrnn.datasets.kitti import Calibration, write_calib, write_poses
 from vodrnn.datasets.synthetic.nuisances import DEFAULT, Nuisances
 from vodrnn.datasets.synthetic.path import CAMERA_HEIGHT
-from vodrnn.datasets.synthetic.stream import FRAME_INTERVAL, render_sequence
+from vodrnn.datasets.synthetic.renderer import check_camera
+from vodrnn.datasets.synthetic.stream import FRAME_INTERVAL, render_sequence, true_camera
 from vodrnn.datasets.synthetic.world import world_parameters
 from vodrnn.errors import InputError
 from vodrnn.fileio import atomic_path, write_json_atomic, write_text_atomic
@@ -112,8 +113,12 @@ def write_sequence(root: str | os.PathLike[str], seq: str, poses: NDArray[np.flo
     frames = range(len(poses)) if frames is None else frames
     if len(frames) == 0:
         raise InputError("no frames to render (empty --frames range)")
+    check_camera(true_camera(calibration, image_size, nuisances))
     seq_dir = root / "sequences" / seq
     image_dir = seq_dir / "image_0"
+    for folder in (root, root / "sequences", seq_dir, image_dir, root / "poses"):
+        if folder.exists() and not folder.is_dir():
+            raise InputError(f"{folder}: is a file, where vodrnn synth writes a folder; give another --out")
     _check_own(seq_dir, root / "poses" / f"{seq}.txt")
     try:
         image_dir.mkdir(parents=True, exist_ok=True)
