@@ -191,6 +191,25 @@ def test_mixed_image_sizes_name_the_file(tmp_path, capsys):
     one_line_error(capsys, "000003.png: image of 80x48 px, but 000000.png and the ones before are 64x48 px")
 
 
+def test_a_standstill_is_not_a_lost_frame():
+    from vodrnn.run.vo import lost_frames_notice
+    from vodrnn.vo.log import MOMENT_NAMES, FrameStatus, VOLog
+    from vodrnn.vo.scale import ScaleSource
+
+    def log(step_m, source):
+        m = len(step_m)
+        zeros = np.zeros(m, dtype=np.int64)
+        return VOLog(header={}, frames=np.arange(m + 1), rotvec=np.zeros((m, 3)),
+                     direction=np.tile([0, 0, 1.0], (m, 1)), scale=np.asarray(step_m, dtype=float), moments=np.zeros((m, len(MOMENT_NAMES))),
+                     n_keypoints=zeros, n_matches=zeros, n_inliers=zeros,
+                     status=np.full(m, FrameStatus.DEGENERATE), scale_source=np.full(m, source))
+
+    assert lost_frames_notice("00", log([0.0] * 10, ScaleSource.GROUND_TRUTH)) is None  # the car stood
+    assert lost_frames_notice("00", log([0.0] * 10, ScaleSource.STANDSTILL)) is None  # camera height saw it
+    assert "the VO lost 10 of 10 frame pairs" in lost_frames_notice("00", log([1.0] * 10, ScaleSource.GROUND_TRUTH))
+    assert "the VO lost 6 of 10" in lost_frames_notice("00", log([0.0] * 4 + [1.0] * 6, ScaleSource.GROUND_TRUTH))
+
+
 def test_all_black_sequence_warns_how_many_frames_were_lost(tmp_path, capsys):
     root = make_dataset(tmp_path / "kitti", sizes=[(64, 48)] * 8)
     assert main(["vo", "--dataset", str(root), "--seq", "06", "--workers", "1", "--out", str(tmp_path / "o")]) == 0

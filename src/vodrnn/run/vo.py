@@ -12,6 +12,8 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from typing import Any
 
+import numpy as np
+
 from vodrnn.datasets.kitti import write_poses
 from vodrnn.errors import InputError
 from vodrnn.frames import FrameRange
@@ -56,9 +58,22 @@ def _cached(folder: RunFolder, seq: str, key: str, described: dict[str, Any],
     return log
 
 
+#: A ground-truth step below this [m] is a standstill.
+STANDING_STEP_M = 0.01
+
+
 def lost_frames_notice(seq: str, log: VOLog) -> str | None:
-    """A warning when most frame pairs of ``log`` lost the VO (legal, but mostly failed), else None."""
-    lost = int((~log.ok).sum())
+    """A warning when the VO lost most frame pairs of ``log`` (legal, but mostly failed), else None.
+
+    Pairs where the car stood (a step of 0 by the camera-height scale's standstill, or a
+    ground-truth step under :data:`STANDING_STEP_M`) are not lost: the VO sees no parallax
+    there and keeps the rotation it measured."""
+    from vodrnn.vo.scale import ScaleSource
+
+    source = np.asarray(log.scale_source)
+    standing = (source == ScaleSource.STANDSTILL) | ((source == ScaleSource.GROUND_TRUTH)
+                                                      & (np.asarray(log.scale) < STANDING_STEP_M))
+    lost = int((~log.ok & ~standing).sum())
     if len(log) and lost > LOST_WARNING * len(log):
         return (f"warning: {seq}: the VO lost {lost} of {len(log)} frame pairs (too few matches or a "
                 "degenerate motion: black, textureless or duplicate images?); their motion is the "
