@@ -53,6 +53,11 @@ def test_misnamed_trajectories_are_named_in_the_error(tmp_path, pair, capsys):
     assert main(["eval", "--gt", pair[2], "--est", str(est)]) == 2
     _one_line_error(capsys, "pred: no trajectories (NN.txt or NN.tum); it holds 00_pred.txt, 01_pred.txt, "
                     "02_pred.txt and 1 more: name each trajectory after its sequence (00.txt or 00.tum)")
+    write_poses(est / "04.txt", read_poses(f"{pair[2]}/04.txt"))  # beside them, one that is read
+    assert main(["eval", "--gt", pair[2], "--est", str(est)]) == 0
+    out = capsys.readouterr().out
+    assert out.splitlines()[2].startswith("04 ") and "note: not read from the estimate folder: 00_pred.txt, " \
+        "01_pred.txt, 02_pred.txt, 03_pred.txt (a folder's trajectories are NN.txt or NN.tum" in out
 
 
 def _one_line_error(capsys, *needles):

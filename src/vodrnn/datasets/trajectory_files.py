@@ -205,10 +205,17 @@ def read_sequence(directory: PathLike, sequence: str, times_dir: PathLike | None
     return read_trajectory(sequence_file(directory, sequence), times)
 
 
+def unnamed_files(directory: Path) -> list[str]:
+    """The ``.txt`` and ``.tum`` files of ``directory`` that :func:`sequence_names` does not read
+    (their stems are not digits: ``00_pred.txt``, ``s640.txt``, a ``README.txt``), sorted."""
+    return sorted(p.name for p in directory.iterdir()
+                  if p.suffix in (".txt", ".tum") and not p.stem.isdigit() and p.is_file())
+
+
 def no_trajectories(directory: Path) -> InputError:
     """The error for a folder without ``NN.txt`` or ``NN.tum`` files, naming files that look like
     misnamed trajectories (``00_pred.txt``)."""
-    others = sorted(p.name for p in directory.iterdir() if p.suffix in (".txt", ".tum") and p.is_file())
+    others = unnamed_files(directory)
     hint = ""
     if others:
         listed = ", ".join(others[:3]) + (f" and {len(others) - 3} more" if len(others) > 3 else "")

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from vodrnn.datasets.kitti import read_poses
-from vodrnn.datasets.trajectory_files import no_trajectories, read_trajectory, sequence_file, sequence_names
+from vodrnn.datasets.trajectory_files import (no_trajectories, read_trajectory, sequence_file, sequence_names,
+                                              unnamed_files)
 from vodrnn.errors import InputError
 from vodrnn.evaluation.metrics import (Alignment, Evaluation, evaluate, mean_metrics, pooled_segments,
                                        scale_mismatch)
@@ -26,6 +27,8 @@ class FileEvaluation:
     sequences: dict[str, Evaluation]
     #: frames of each sequence's ground truth (an estimate may cover fewer: its figures are of those)
     gt_frames: dict[str, int] = field(default_factory=dict)
+    #: files of the estimate folder not read (not named NN.txt or NN.tum)
+    skipped: tuple[str, ...] = ()
 
     def to_dict(self) -> dict:
         """``{"alignment": ..., "sequences": {"09": {metrics, "segments": n}}, "mean": {metrics},
@@ -95,7 +98,8 @@ def evaluate_files(gt: PathLike, est: PathLike, seqs: list[str] | None = None,
         except InputError as exc:  # e.g. an estimate that does not move under a scale alignment
             raise InputError(f"{e}: {exc}") from None
         gt_frames[name] = len(gt_poses)
-    return FileEvaluation(alignment=alignment, sequences=results, gt_frames=gt_frames)
+    skipped = tuple(unnamed_files(Path(est))) if Path(est).is_dir() and not seqs else ()
+    return FileEvaluation(alignment=alignment, sequences=results, gt_frames=gt_frames, skipped=skipped)
 
 
 #: Columns of the terminal table: metric key, heading with its unit.
@@ -135,6 +139,9 @@ def format_table(result: FileEvaluation) -> str:
 def _notes(result: FileEvaluation, table: dict) -> list[str]:
     """Why a figure is NaN, what a mean leaves out, and estimates that cover part of their sequence."""
     notes = []
+    if result.skipped:
+        notes.append(f"note: not read from the estimate folder: {', '.join(result.skipped)} (a folder's "
+                     "trajectories are NN.txt or NN.tum; --seqs NAME reads NAME.txt)")
     for name, ev in result.sequences.items():
         m = ev.metrics
         n_gt = result.gt_frames.get(name)
