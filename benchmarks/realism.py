@@ -14,9 +14,10 @@ synthetic one and their ratio (bias: the difference) side by side.  Long stretch
 (``--long``, synthetic only) give the distribution of the per-frame error: frames above
 0.1, 0.2, 0.5 and 1 deg, and the worst frames, per stretch and over all of them (the
 paper split is 00, 02, 04-10 whole, e.g. in 501-frame stretches ``00:0:501 00:500:1001``
-...).  ``--logs DIR`` scores VO logs already made on whole synthetic sequences instead
-(``DIR/NN.npz``, e.g. ``benchmarks/synthetic_kitti.py``'s ``OUT/seed_N/logs`` for world seed
-``--long-seed``; they must come from the default VO and nuisances), so that one run of the
+...).  ``--logs DIR`` scores VO logs already made on streamed synthetic frames instead
+(``DIR/NN.npz`` of whole sequences or stretches, e.g. ``benchmarks/synthetic_kitti.py``'s
+``OUT/seed_N/logs`` or the demo's ``logs``, for world seed ``--long-seed``; they must come
+from the default VO, with the nuisances of ``--nuisances``: a log made otherwise is refused), so that one run of the
 paper split gives both the headline tables and this distribution.  Synthetic frames are
 streamed (``render_sequence``), nothing is written.  The VO is
 the default ``MonocularVO`` with the nominal calibration (for synthetic frames: the one
@@ -200,17 +201,24 @@ def distribution(r: Run) -> dict[str, object]:
 
 
 def log_errors(path: Path, nuisances, seed: int) -> list[tuple[float, int]]:
-    """(error [deg], frame k) of every pair (k-1, k) of a VO log of a whole synthetic sequence."""
+    """(error [deg], KITTI frame k) of every pair (k-1, k) of a VO log of synthetic frames: a whole
+    sequence, or a stretch of one (the demo's), scored against the ground truth of that stretch."""
     log = VOLog.load(path)
-    seq = path.stem
     source = log.header.get("source")
-    stored = source.get("seed") if isinstance(source, dict) else None
-    if stored is not None and stored != seed:
-        raise InputError(f"{path}: a log of world seed {stored}, scored against seed {seed}: give --long-seed {stored}")
-    gt = SyntheticSource({seq: range(len(load_kitti_trajectory(seq)))}, seed, nuisances).ground_truth(seq)
+    if not (isinstance(source, dict) and source.get("kind") == "synthetic"):
+        raise InputError(f"{path}: not a log of streamed synthetic frames (--logs scores those)")
+    if source.get("seed") != seed:
+        raise InputError(f"{path}: a log of world seed {source.get('seed')}, scored against seed {seed}: "
+                         f"give --long-seed {source.get('seed')}")
+    if source.get("nuisances") != nuisances.to_dict():
+        raise InputError(f"{path}: its frames were rendered with other nuisances than --nuisances gives")
+    trajectory = source.get("trajectory", path.stem)
+    stretch = range(*source.get("stretch", [0, len(load_kitti_trajectory(trajectory))]))
+    gt = SyntheticSource({trajectory: stretch}, seed, nuisances).ground_truth(trajectory)
     rel = relative_poses(gt[log.frames])
     err = np.swapaxes(rel[:, :3, :3], 1, 2) @ rotvec_to_matrix(log.rotvec)
-    return list(zip(np.degrees(np.linalg.norm(matrix_to_rotvec(err), axis=1)).tolist(), log.frames[1:].tolist()))
+    return list(zip(np.degrees(np.linalg.norm(matrix_to_rotvec(err), axis=1)).tolist(),
+                    (stretch.start + log.frames[1:]).tolist()))
 
 
 def parse_stretch(text: str) -> tuple[str, range]:
@@ -246,13 +254,18 @@ def main() -> None:
     p = bench.parser
     p.add_argument("--real", nargs="*", default=[DEFAULT_REAL], metavar="ROOT:SEQ:A:B",
                    help="real KITTI-layout stretches to compare with (default: the shared snippet 06 12:51)")
-    p.add_argument("--seeds", type=int, nargs="*", default=[0, 1, 2], help="world seeds of the comparisons")
-    p.add_argument("--nuisances", default="default", help="default, none or a TOML file")
-    p.add_argument("--long", nargs="*", default=[], metavar="SEQ:A:B", help="synthetic-only stretches")
-    p.add_argument("--long-seed", type=int, default=0)
+    p.add_argument("--seeds", type=int, nargs="*", default=[0, 1, 2],
+                   help="world seeds of the comparisons (default 0 1 2)")
+    p.add_argument("--nuisances", default="default", help="default (the default), none or a TOML file")
+    p.add_argument("--long", nargs="*", default=[], metavar="SEQ:A:B",
+                   help="synthetic-only stretches of shipped trajectory SEQ, frames A..B-1: the distribution "
+                        "of the per-frame rotation error [deg]")
+    p.add_argument("--long-seed", type=int, default=0, help="world seed of --long and --logs (default 0)")
     p.add_argument("--progress", action="store_true", help="log the progress of long stretches to stderr")
-    p.add_argument("--worst", type=positive_int, default=5, help="list the N worst frames of each synthetic run")
-    p.add_argument("--logs", type=Path, help="score the VO logs NN.npz of whole synthetic sequences here")
+    p.add_argument("--worst", type=positive_int, default=5,
+                   help="list the N worst frames of each synthetic run (default 5), as frame (error, inliers/matches)")
+    p.add_argument("--logs", type=Path, help="score the VO logs NN.npz of streamed synthetic frames here (whole "
+                                             "sequences or stretches, e.g. an experiment's OUT/logs)")
     args = bench.parse()
     nz = load_nuisances(args.nuisances)
     stretches = [parse_real(text) for text in args.real], [parse_stretch(text) for text in args.long]
@@ -278,7 +291,8 @@ def main() -> None:
         print(f"  worst: {worst_list(synth, args.worst)}", flush=True)
         errors += [(float(e), f"{seq_id}/{k}") for e, k in zip(synth.rot_err_deg, synth.frames)]
     for path in logs:
-        errors += [(float(e), f"{path.stem}/{k}") for e, k in log_errors(path, nz, args.long_seed)]
+        trajectory = VOLog.load(path).header["source"].get("trajectory", path.stem)
+        errors += [(float(e), f"{trajectory}/{k}") for e, k in log_errors(path, nz, args.long_seed)]
     if len(args.long) > 1 or args.logs:
         e = np.array([x for x, _ in errors])
         bench.record(f"long total seed {args.long_seed}",
