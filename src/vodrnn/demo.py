@@ -43,7 +43,7 @@ def render_worker(job: tuple, report: Callable[[int, int], None] | None) -> str:
     root, name, frames, nuisances, seed = job
     calibration, size = kitti_camera(name)
     write_sequence(root, name, load_kitti_trajectory(name), calibration, size, nuisances, seed, frames,
-                   source=f"KITTI ground truth {name}, frames {frames.start}:{frames.stop}", progress=report,
+                   source=f"KITTI ground truth {name}", progress=report,
                    renderers=1)  # one renderer a job: the pool's processes already fill the cores
     return name
 

@@ -22,6 +22,7 @@ Sources here:
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
@@ -100,6 +101,16 @@ class PoseFolder:
 
     def ground_truth(self, seq: str) -> FloatArray:
         return read_poses(Path(self.folder) / f"{seq}.txt")
+
+
+def _synth_record(folder: Path) -> dict[str, Any] | None:
+    """The ``synth.json`` that ``vodrnn synth`` left in a sequence folder, None where there is
+    none (real frames) or it is not one of its records."""
+    try:
+        meta = json.loads((folder / "synth.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError, UnicodeDecodeError):
+        return None
+    return meta if isinstance(meta, dict) and meta.get("generator") == "vodrnn synth" else None
 
 
 def png_size(path: Path) -> tuple[int, int] | None:
@@ -207,6 +218,11 @@ class KittiSource:
             self._seqs[name] = seq
         if problems:
             raise InputError(f"dataset {root}: " + "; ".join(problems))
+        self._synth = {name: meta for name in self._seqs if (meta := _synth_record(self._seqs[name].path))}
+        if self._synth:
+            seeds = sorted({meta.get("seed") for meta in self._synth.values()}, key=str)
+            self.description += (f" (rendered by vodrnn synth, world seed {', '.join(map(str, seeds))}: "
+                                 f"{', '.join(self._synth)})")
 
     def sequences(self) -> tuple[str, ...]:
         return tuple(self._seqs)
@@ -235,7 +251,12 @@ class KittiSource:
                 "images": fingerprint({"listing": listing})}
 
     def frames_origin(self, seq: str, first: int, last: int) -> str:
-        return ""
+        meta = self._synth.get(seq)
+        if meta is None:
+            return ""
+        start = (meta.get("frames") or {}).get("start", 0)
+        return (f"synthetic (vodrnn synth), along {meta.get('source') or 'a trajectory'} frames "
+                f"{start + first}-{start + last}")
 
     def vo_job(self, seq: str, frames: range, config: dict[str, Any]) -> KittiVOJob:
         s = self.sequence(seq)
