@@ -57,7 +57,7 @@ def test_nothing_is_printed_before_the_first_report():
 
 
 def test_plain_line_gives_the_rate_of_a_long_item(monkeypatch):
-    clock = iter([100.0, 112.5])
+    clock = iter([100.0, 105.0, 112.5])  # start, the check after frame 1 (no line: < 30 s), the end
     monkeypatch.setattr("vodrnn.cli._progress.time.monotonic", lambda: next(clock))
     out = io.StringIO()
     with progress_bar("vo 00", stream=out) as progress:
@@ -76,3 +76,18 @@ def test_an_interrupted_item_says_where_it_stopped():
         pass
     lines = out.getvalue().splitlines()
     assert len(lines) == 2 and lines[1].startswith("vo 00: stopped at 3/10 frames in ")
+
+
+def test_redirected_output_says_how_far_a_long_item_is(monkeypatch):
+    from vodrnn.cli import _progress
+
+    clock = iter(range(0, 10_000, 7))  # each reading of the clock: 7 s later
+    monkeypatch.setattr(_progress.time, "monotonic", lambda: float(next(clock)))
+    out = io.StringIO()
+    with progress_bar("synth 07", stream=out) as progress:
+        for done in range(1, 21):
+            progress(done, 20)
+    lines = out.getvalue().splitlines()
+    assert lines[0] == "synth 07: started, 20 frames" and lines[-1].startswith("synth 07: done 20/20 frames")
+    middle = lines[1:-1]
+    assert 3 <= len(middle) <= 10 and all(" frames in " in line and "frame/s)" in line for line in middle)

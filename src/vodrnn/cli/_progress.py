@@ -1,8 +1,9 @@
 """Progress output for the command line (the library reports progress through callbacks).
 
 On a terminal, a tqdm bar per item (with its rate, e.g. frames/s).  Anywhere else (a
-log file, a pipe, CI) a plain line when an item starts and one when it ends, with the
-counts and the time: no carriage returns, no escape codes.  Bars and lines appear on
+log file, a pipe, CI) a plain line when an item starts, one every :data:`LINE_INTERVAL_S`
+while it runs, and one when it ends, with the counts and the time: no carriage returns, no
+escape codes.  Bars and lines appear on
 the first report only, so a command that fails before any work prints none.
 
 A callback may be given a ``message`` (e.g. the optimiser's "stopped at epoch 1094: no step
@@ -20,6 +21,8 @@ from typing import Protocol, TextIO
 
 #: Items shorter than this [s] get no rate in their end line (it would measure the clock, not the work).
 MIN_RATE_S = 0.05
+#: Without a bar, a long item says how far it is at most this often [s].
+LINE_INTERVAL_S = 30.0
 
 
 class ProgressCallback(Protocol):
@@ -52,6 +55,7 @@ class ItemProgress:
         self.started: float | None = None
         self.closed = False
         self._bar = None  # tqdm, created on the first report
+        self._said = 0.0  # when the last plain line was written (time.monotonic)
 
     def update(self, done: int, total: int, message: str | None = None) -> None:
         """Report ``done`` of ``total``; with ``message``, end the item with that reason.
@@ -69,9 +73,14 @@ class ItemProgress:
             self._bar.update(done - self._bar.n)
         if message is not None or done >= total:
             self.close(message)
+        elif self._bar is None and (now := time.monotonic()) - self._said >= LINE_INTERVAL_S:
+            self._said = now
+            elapsed = now - self.started
+            self._line(f"{self.done}/{_count(self.total, self.unit)} in {elapsed:.0f} s "
+                       f"({self.done / elapsed:.1f} {self.unit}/s)")
 
     def _start(self, total: int) -> None:
-        self.started = time.monotonic()
+        self.started = self._said = time.monotonic()
         if self.bar_wanted:
             from tqdm import tqdm
 
