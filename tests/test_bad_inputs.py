@@ -145,6 +145,7 @@ def test_synth_refuses_a_file_where_it_writes_a_folder(tmp_path, capsys):
     (["--seq", "../x"], "--seq '../x': a sequence name is letters, digits, _ or -"),
     # a frame far off the principal point, or a very short focal length: the distortion runs away
     (["--size", "4096x4096"], "margin for the lens distortion at its corners: a scene of"),
+    (["--size", "640.5x192"], "--size '640.5x192': expected WxH in whole pixels"),
     (["--intrinsics", "10,10,600,180"], "above the renderer's 8192; give a smaller image (--size) or a longer"),
 ])
 def test_bad_synth_camera(tmp_path, capsys, options, message):
@@ -184,6 +185,20 @@ def test_bad_numbers_and_cluster(tmp_path, capsys):
 
 
 # ---------------------------------------------------------------- images
+
+def test_a_sequence_given_twice_and_an_interrupted_synth_folder(tmp_path, capsys):
+    root = make_dataset(tmp_path / "kitti")
+    assert main(["vo", "--dataset", str(root), "--seq", "06", "06", "--out", str(tmp_path / "o")]) == 2
+    one_line_error(capsys, "--seq 06 06: 06 given twice")
+    from vodrnn.datasets.kitti import Sequence
+
+    for frame in (6, -1):  # not the last frame again, as a list index would give
+        with pytest.raises(IndexError, match=f"frame {frame} of sequence 06: it has frames 0..5"):
+            Sequence(root, "06").image(frame)
+    (root / "sequences" / "06" / "synth.partial").write_text("")
+    assert main(["vo", "--dataset", str(root), "--seq", "06", "--out", str(tmp_path / "o")]) == 2
+    one_line_error(capsys, "an interrupted vodrnn synth left it half-written (synth.partial); render it again")
+
 
 def test_mixed_image_sizes_name_the_file(tmp_path, capsys):
     root = make_dataset(tmp_path / "kitti", sizes=[(64, 48)] * 3 + [(80, 48)] + [(64, 48)] * 2)

@@ -197,7 +197,7 @@ def test_written_sequence_reads_back_as_kitti(tmp_path: Path) -> None:
         write_sequence(tmp_path, "07", T, cal, size, NONE, seed=1, frames=range(50, 53), progress=stop,
                        renderers=0)
     assert not (tmp_path / "poses" / "07.txt").exists() and not (seq.path / "synth.json").exists()
-    with pytest.raises(InputError, match="calib.txt"):
+    with pytest.raises(InputError, match=r"an interrupted vodrnn synth left it half-written \(synth.partial\)"):
         Sequence(tmp_path, "07")
     # ... and the next run finishes it: the folder is its own (synth.partial), not someone else's
     write_sequence(tmp_path, "07", T, cal, size, NONE, seed=1, frames=range(0, 2), renderers=0)

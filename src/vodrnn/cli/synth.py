@@ -80,6 +80,8 @@ def run(args: argparse.Namespace) -> int:
     calibration, size = kitti_camera(args.seq) if args.seq in KITTI_CAMERAS else (None, None)
     if args.size:
         w, h = _numbers(args.size, 2, "--size", "WxH, e.g. 640x192")
+        if not (w.is_integer() and h.is_integer()):
+            raise InputError(f"--size {args.size!r}: expected WxH in whole pixels, e.g. 640x192")
         size = (int(w), int(h))
     if args.intrinsics:
         fx, fy, cx, cy = _numbers(args.intrinsics, 4, "--intrinsics", "FX,FY,CX,CY")

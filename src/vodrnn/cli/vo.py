@@ -40,6 +40,9 @@ def run(args: argparse.Namespace) -> int:
     from vodrnn.run.vo import run_vo
     from vodrnn.vo.config import VOConfig, detector_preset
 
+    twice = sorted({seq for seq in args.seq if args.seq.count(seq) > 1})
+    if twice:
+        raise InputError(f"--seq {' '.join(args.seq)}: {', '.join(twice)} given twice")
     if args.config:
         config = VOConfig.from_toml(args.config)
         config = config.replace(detector=args.detector) if args.detector else config

@@ -293,6 +293,10 @@ def read_image(path: PathLike) -> NDArray[np.uint8]:
     return img
 
 
+#: The mark ``vodrnn synth`` keeps in a sequence folder while it writes it (removed last).
+SYNTH_PARTIAL = "synth.partial"
+
+
 class Sequence:
     """One KITTI odometry sequence, images read lazily.
 
@@ -310,6 +314,9 @@ class Sequence:
         self.path = self.root / "sequences" / seq
         if not self.path.is_dir():
             raise InputError(f"{self.path}: sequence folder not found")
+        if (self.path / SYNTH_PARTIAL).is_file():
+            raise InputError(f"{self.path}: an interrupted vodrnn synth left it half-written (synth.partial); "
+                             "render it again")
         self.calibration = read_calib(self.path / "calib.txt")
         self.image_dir = self.path / "image_0"
         if not self.image_dir.is_dir():
@@ -345,7 +352,9 @@ class Sequence:
         return self._image_size
 
     def image(self, index: int) -> NDArray[np.uint8]:
-        """Grayscale image of frame ``index``."""
+        """Grayscale image of frame ``index`` (0 .. len - 1; IndexError otherwise)."""
+        if not 0 <= index < len(self.image_paths):
+            raise IndexError(f"frame {index} of sequence {self.name}: it has frames 0..{len(self.image_paths) - 1}")
         return read_image(self.image_paths[index])
 
     def images(self, start: int = 0, stop: int | None = None) -> Iterator[NDArray[np.uint8]]:

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vodrnn import __version__
-from vodrnn.datasets.kitti import Calibration, write_calib, write_poses
+from vodrnn.datasets.kitti import SYNTH_PARTIAL, Calibration, write_calib, write_poses
 from vodrnn.datasets.synthetic.nuisances import DEFAULT, Nuisances
 from vodrnn.datasets.synthetic.path import CAMERA_HEIGHT
 from vodrnn.datasets.synthetic.renderer import check_camera
@@ -53,7 +53,7 @@ _BASELINES = {"P0": 0.0, "P1": -0.54, "P2": 0.06, "P3": -0.48}
 #: and 0.27 m behind camera 0), there for readers that expect the line (pykitti needs it).
 _TR_VELO_TO_CAM = np.array([[0.0, -1.0, 0.0, 0.0], [0.0, 0.0, -1.0, -0.08], [1.0, 0.0, 0.0, -0.27]])
 #: Written first and removed last: the folder is being written by ``vodrnn synth``.
-PARTIAL = "synth.partial"
+PARTIAL = SYNTH_PARTIAL
 
 
 def kitti_projections(calibration: Calibration) -> dict[str, NDArray[np.float64]]:
