@@ -211,18 +211,27 @@ def test_a_standstill_is_not_a_lost_frame():
     from vodrnn.vo.log import MOMENT_NAMES, FrameStatus, VOLog
     from vodrnn.vo.scale import ScaleSource
 
-    def log(step_m, source):
+    def log(step_m, source, status=FrameStatus.DEGENERATE):
         m = len(step_m)
         zeros = np.zeros(m, dtype=np.int64)
         return VOLog(header={}, frames=np.arange(m + 1), rotvec=np.zeros((m, 3)),
                      direction=np.tile([0, 0, 1.0], (m, 1)), scale=np.asarray(step_m, dtype=float), moments=np.zeros((m, len(MOMENT_NAMES))),
                      n_keypoints=zeros, n_matches=zeros, n_inliers=zeros,
-                     status=np.full(m, FrameStatus.DEGENERATE), scale_source=np.full(m, source))
+                     status=np.broadcast_to(status, m).copy(), scale_source=np.broadcast_to(source, m).copy())
 
-    assert lost_frames_notice("00", log([0.0] * 10, ScaleSource.GROUND_TRUTH)) is None  # the car stood
-    assert lost_frames_notice("00", log([0.0] * 10, ScaleSource.STANDSTILL)) is None  # camera height saw it
+    stood = [FrameStatus.DEGENERATE] * 6 + [FrameStatus.OK] * 4  # the car stood for 6 pairs: not lost
+    assert lost_frames_notice("00", log([0.0] * 6 + [1.0] * 4, ScaleSource.GROUND_TRUTH, stood)) is None
+    road = [ScaleSource.STANDSTILL] * 4 + [ScaleSource.ROAD] * 6  # camera height: stood for 4 pairs
+    assert lost_frames_notice("00", log([0.0] * 4 + [1.0] * 6, road, stood[2:] + [FrameStatus.OK] * 2)) is None
     assert "the VO lost 10 of 10 frame pairs" in lost_frames_notice("00", log([1.0] * 10, ScaleSource.GROUND_TRUTH))
     assert "the VO lost 6 of 10" in lost_frames_notice("00", log([0.0] * 4 + [1.0] * 6, ScaleSource.GROUND_TRUTH))
+    # black frames while the car stands are lost all the same (no matches: the motion is guessed)
+    assert "the VO lost 10 of 10" in lost_frames_notice("00", log([0.0] * 10, ScaleSource.GROUND_TRUTH,
+                                                                 FrameStatus.TOO_FEW_MATCHES))
+    # most pairs without parallax: said where no ground truth confirms the standstill (a frozen feed
+    # looks the same to the camera-height scale)
+    assert "10 of 10 frame pairs show no parallax" in lost_frames_notice("00", log([0.0] * 10, ScaleSource.STANDSTILL))
+    assert lost_frames_notice("00", log([0.0] * 10, ScaleSource.GROUND_TRUTH)) is None
 
 
 def test_all_black_sequence_warns_how_many_frames_were_lost(tmp_path, capsys):

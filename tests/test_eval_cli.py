@@ -44,6 +44,19 @@ def test_an_estimate_up_to_scale_is_pointed_out_unless_aligned(tmp_path, pair, c
     assert "warning" not in capsys.readouterr().out
     assert main(pair) == 0  # 2 % long: a metric VO's error, no warning
     assert "warning" not in capsys.readouterr().out
+    from vodrnn.evaluation.metrics import scale_mismatch
+
+    xyz = est[:, :3, 3]
+    assert scale_mismatch(xyz, 0.3 * xyz) == pytest.approx(0.3)
+    assert scale_mismatch(xyz[:5], 0.3 * xyz[:5]) is None  # 5 frames, a few metres: the ratio says nothing
+
+
+def test_a_closed_stdout_is_no_crash(pair, tmp_path):
+    """``vodrnn eval ... --json FILE >&-``: nothing to print to, the JSON file is still written."""
+    out = tmp_path / "e.json"
+    proc = subprocess.run(["bash", "-c", '"$0" -m vodrnn "$@" >&-', sys.executable, *pair, "--json", str(out)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr and json.loads(out.read_text())["sequences"]
 
 
 def test_misnamed_trajectories_are_named_in_the_error(tmp_path, pair, capsys):

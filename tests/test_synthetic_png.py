@@ -25,4 +25,4 @@ def test_written_images_are_the_rendered_frames(tmp_path: Path) -> None:
 
     source = KittiSource(tmp_path, ["07"])
     assert source.description.endswith("(rendered by vodrnn synth, world seed 2: 07)")
-    assert source.frames_origin("07", 0, 2) == "synthetic (vodrnn synth), along KITTI ground truth 07 frames 20-22"
+    assert source.frames_origin("07", 0, 2) == "synthetic (vodrnn synth: KITTI ground truth 07), frames 20-22"

@@ -158,8 +158,8 @@ def test_train_and_correct_one_step_each(run_inputs, capsys):
     assert sorted(p.name for p in (tmp / "fixed_keys").iterdir()) == ["03.tum", "vodrnn_correct.json"]
     written = read_trajectory(tmp / "fixed_keys" / "03.tum", times_dir / "times.txt")  # TUM in, TUM out
     np.testing.assert_array_equal(written.frames, frames)
-    assert [line.split()[0] for line in (tmp / "fixed_keys" / "03.tum").read_text().splitlines()] == \
-        [line.split()[0] for line in (keys / "03.tum").read_text().splitlines()]  # at the input's own stamps
+    assert [float(line.split()[0]) for line in (tmp / "fixed_keys" / "03.tum").read_text().splitlines()] == \
+        [float(line.split()[0]) for line in (keys / "03.tum").read_text().splitlines()]  # the input's own stamps
     assert main(["correct", "--est", str(keys), "--model", str(model), "--out", str(tmp / "fixed"),
                  "--gt", str(gt_dir), "--times", str(tmp / "root")]) == 0  # the same sequences again: fine
     assert not (tmp / "fixed" / "03.txt").exists() and (tmp / "fixed" / "03.tum").is_file()  # one of them
@@ -174,13 +174,17 @@ def test_train_and_correct_one_step_each(run_inputs, capsys):
     (own / "03.txt").write_text("my notes\n")
     assert main(["correct", "--est", str(keys), "--model", str(model), "--out", str(own),
                  "--gt", str(gt_dir), "--times", str(tmp / "root")]) == 2
-    assert "own: holds 03.txt, which vodrnn correct did not write" in _error_line(capsys)
+    assert "own: holds 03.txt but no vodrnn_correct.json, the record vodrnn correct leaves" in _error_line(capsys)
     assert (keys / "03.tum").read_text() == before and (own / "03.txt").read_text() == "my notes\n"
     assert sorted(p.name for p in keys.iterdir()) == ["03.tum"] and sorted(p.name for p in own.iterdir()) == ["03.txt"]
     (tmp / "fixed" / "07.txt").write_text("")  # an earlier run's sequence this one does not write
     assert main(["correct", "--est", str(keys), "--model", str(model), "--out", str(tmp / "fixed"),
                  "--gt", str(gt_dir), "--times", str(tmp / "root")]) == 2
     assert "fixed: holds 07.txt of an earlier run" in _error_line(capsys)
+    (tmp / "fixed" / "07.txt").rename(tmp / "fixed" / "07.tum")  # named as it is
+    assert main(["correct", "--est", str(keys), "--model", str(model), "--out", str(tmp / "fixed"),
+                 "--gt", str(gt_dir), "--times", str(tmp / "root")]) == 2
+    assert "fixed: holds 07.tum of an earlier run" in _error_line(capsys)
     vo = gt[100] @ np.linalg.inv(est[100]) @ est[frames]  # the VO's keyframes from the same start
     drift_vo = np.linalg.norm(vo[:, :3, 3] - gt[frames, :3, 3], axis=1)
     drift = np.linalg.norm(written.poses[:, :3, 3] - gt[frames, :3, 3], axis=1)

@@ -154,6 +154,11 @@ def correct_folder(est_dir: PathLike, corrector: Corrector, out_dir: PathLike, g
             start = gt_poses[trajectory.frames[0]]
         corrected = correct_trajectory(poses, corrector, start)[trajectory.frames - trajectory.frames[0]]
         work.append((name, trajectory, corrected))
+    # the record first: a run stopped while writing leaves a folder that the next run may finish
+    write_json_atomic(out_dir / CORRECT_RECORD, {
+        "written_by": f"vodrnn {__version__} correct", "corrector": corrector.name,
+        "est": str(est_dir.resolve()), "gt": None if gt_dir is None else str(Path(gt_dir).resolve()),
+        "sequences": names})
     written = []
     for name, trajectory, poses in work:
         tum = trajectory.stamps is not None
@@ -164,10 +169,6 @@ def correct_folder(est_dir: PathLike, corrector: Corrector, out_dir: PathLike, g
         else:
             write_poses(path, poses, trajectory.frames)
         written.append(path)
-    write_json_atomic(out_dir / CORRECT_RECORD, {
-        "written_by": f"vodrnn {__version__} correct", "corrector": corrector.name,
-        "est": str(est_dir.resolve()), "gt": None if gt_dir is None else str(Path(gt_dir).resolve()),
-        "sequences": names})
     return written
 
 
@@ -181,11 +182,12 @@ def _check_output_folder(est_dir: Path, out_dir: Path, names: list[str]) -> None
                          f"own; give another --out folder")
     present = sequence_names(out_dir)
     if present and not (out_dir / CORRECT_RECORD).is_file():
-        raise InputError(f"{out_dir}: holds {', '.join(_files(out_dir, present))}, which vodrnn correct did not "
-                         f"write (no {CORRECT_RECORD}); give a new or empty --out folder")
+        raise InputError(f"{out_dir}: holds {', '.join(_files(out_dir, present))} but no {CORRECT_RECORD}, the "
+                         "record vodrnn correct leaves (files of another program, or of an older vodrnn); "
+                         "give a new or empty --out folder")
     stale = [n for n in present if n not in names]
     if stale:  # they would sit beside this run's output as if this model had made them
-        raise InputError(f"{out_dir}: holds {', '.join(f'{n}.txt' for n in stale)} of an earlier run, which "
+        raise InputError(f"{out_dir}: holds {', '.join(_files(out_dir, stale))} of an earlier run, which "
                          f"this one does not write; give a new or empty --out folder")
 
 

@@ -97,7 +97,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with sigterm_as_interrupt():
             code = int(args.func(args) or 0)
-            sys.stdout.flush()  # a reader that left shows here (BrokenPipeError), not at exit
+            if sys.stdout is not None:  # None when the shell closed it (>&-)
+                sys.stdout.flush()  # a reader that left shows here (BrokenPipeError), not at exit
             return code
     except InputError as exc:
         print(f"vodrnn {args.command}: error: {exc}", file=sys.stderr)

@@ -1,8 +1,8 @@
 """Progress output for the command line (the library reports progress through callbacks).
 
 On a terminal, a tqdm bar per item (with its rate, e.g. frames/s).  Anywhere else (a
-log file, a pipe, CI) a plain line when an item starts, one every :data:`LINE_INTERVAL_S`
-while it runs, and one when it ends, with the counts and the time: no carriage returns, no
+log file, a pipe, CI) a plain line when an item starts, at most one every
+:data:`LINE_INTERVAL_S` while it runs (when a report arrives), and one when it ends, with the counts and the time: no carriage returns, no
 escape codes.  Bars and lines appear on
 the first report only, so a command that fails before any work prints none.
 
@@ -36,7 +36,7 @@ def _count(n: int, unit: str) -> str:
 
 
 class ItemProgress:
-    """The output of one item (a sequence's VO, a corrector's training): a bar or two lines.
+    """The output of one item (a sequence's VO, a corrector's training): a bar or plain lines.
 
     Parameters
     ----------

@@ -155,8 +155,9 @@ def write_tum(path: PathLike, stamps: FloatArray, poses: FloatArray) -> None:
     poses = np.asarray(poses, dtype=np.float64)
     q = Rotation.from_matrix(poses[:, :3, :3]).as_quat()
     rows = np.column_stack([poses[:, :3, 3], q])
-    write_text_atomic(path, "".join(f"{t:.6f} " + " ".join(f"{v:.9e}" for v in row) + "\n"
-                                    for t, row in zip(stamps, rows)))
+    # each timestamp as the shortest text that reads back as the same float: the input's own
+    write_text_atomic(path, "".join(np.format_float_positional(t, trim="-") + " "
+                                    + " ".join(f"{v:.9e}" for v in row) + "\n" for t, row in zip(stamps, rows)))
 
 
 def _associate(path: PathLike, linenos: list[int], stamps: FloatArray,

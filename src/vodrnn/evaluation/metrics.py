@@ -109,14 +109,16 @@ def path_distances(positions: ArrayLike) -> FloatArray:
 #: An estimate whose path is more than this factor longer or shorter than the ground truth's is
 #: likely known only up to scale (a monocular VO without metric scale): the tools say so.
 SCALE_MISMATCH_FACTOR = 1.25
+#: Below this ground-truth path [m] the ratio says nothing (a metric VO's jitter over a standstill).
+SCALE_MISMATCH_MIN_PATH_M = 50.0
 
 
 def scale_mismatch(gt_positions: ArrayLike, est_positions: ArrayLike) -> float | None:
     """The estimate's path length over the ground truth's, both (N, 3) [m] at the same frames,
     where it lies outside [1/F, F] (F = :data:`SCALE_MISMATCH_FACTOR`); None where it lies inside
-    or the ground truth does not move."""
+    or the ground truth's path is under :data:`SCALE_MISMATCH_MIN_PATH_M`."""
     gt_path = path_distances(gt_positions)[-1]
-    if not gt_path > 0:
+    if not gt_path >= SCALE_MISMATCH_MIN_PATH_M:
         return None
     ratio = float(path_distances(est_positions)[-1] / gt_path)
     return ratio if not 1.0 / SCALE_MISMATCH_FACTOR <= ratio <= SCALE_MISMATCH_FACTOR else None

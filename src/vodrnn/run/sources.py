@@ -255,8 +255,8 @@ class KittiSource:
         if meta is None:
             return ""
         start = (meta.get("frames") or {}).get("start", 0)
-        return (f"synthetic (vodrnn synth), along {meta.get('source') or 'a trajectory'} frames "
-                f"{start + first}-{start + last}")
+        origin = meta.get("source") or "a trajectory"
+        return f"synthetic (vodrnn synth: {origin}), frames {start + first}-{start + last}"
 
     def vo_job(self, seq: str, frames: range, config: dict[str, Any]) -> KittiVOJob:
         s = self.sequence(seq)

@@ -63,21 +63,31 @@ STANDING_STEP_M = 0.01
 
 
 def lost_frames_notice(seq: str, log: VOLog) -> str | None:
-    """A warning when the VO lost most frame pairs of ``log`` (legal, but mostly failed), else None.
+    """A warning when the VO lost most frame pairs of ``log`` (legal, but mostly failed), or when
+    most pairs showed no parallax, else None.
 
-    Pairs where the car stood (a step of 0 by the camera-height scale's standstill, or a
-    ground-truth step under :data:`STANDING_STEP_M`) are not lost: the VO sees no parallax
-    there and keeps the rotation it measured."""
+    A pair where the VO saw no parallax (DEGENERATE) and the car stood (a step of 0 by the
+    camera-height scale's standstill, or a ground-truth step under :data:`STANDING_STEP_M`) is
+    not lost: the VO keeps the rotation of its pure-rotation fit there.  Pairs without matches
+    (black frames) are lost whether the car moved or not.  Most pairs standing by the
+    camera-height scale alone is said too: without ground truth a frozen feed (repeated
+    images) looks the same."""
+    from vodrnn.vo.log import FrameStatus
     from vodrnn.vo.scale import ScaleSource
 
     source = np.asarray(log.scale_source)
-    standing = (source == ScaleSource.STANDSTILL) | ((source == ScaleSource.GROUND_TRUTH)
-                                                      & (np.asarray(log.scale) < STANDING_STEP_M))
+    still = (source == ScaleSource.STANDSTILL) | ((source == ScaleSource.GROUND_TRUTH)
+                                                   & (np.asarray(log.scale) < STANDING_STEP_M))
+    standing = still & (np.asarray(log.status) == FrameStatus.DEGENERATE)
     lost = int((~log.ok & ~standing).sum())
     if len(log) and lost > LOST_WARNING * len(log):
         return (f"warning: {seq}: the VO lost {lost} of {len(log)} frame pairs (too few matches or a "
                 "degenerate motion: black, textureless or duplicate images?); their motion is the "
                 "previous frame's")
+    unconfirmed = int((standing & (source == ScaleSource.STANDSTILL)).sum())  # no ground truth says so
+    if len(log) and unconfirmed > LOST_WARNING * len(log):
+        return (f"warning: {seq}: {unconfirmed} of {len(log)} frame pairs show no parallax, taken as the car "
+                "standing still (or do the images repeat: a frozen feed?)")
     return None
 
 

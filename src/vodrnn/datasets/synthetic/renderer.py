@@ -194,7 +194,8 @@ class TrueCamera:
 
 
 #: Largest side [px] of the scene image (the frame and its margin on each side) the renderer
-#: draws: within the texture and framebuffer limits of every OpenGL 3.3 implementation.
+#: draws: within the texture and framebuffer limits of Mesa's llvmpipe (16384) and of the
+#: common GPU drivers (8192 or more; OpenGL 3.3 itself promises only 1024).
 MAX_SCENE_SIDE = 8192
 
 
