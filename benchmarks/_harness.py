@@ -172,10 +172,15 @@ class Bench:
         print(f"{section}: " + "  ".join(f"{k} {_fmt(v)}" for k, v in figures.items()), flush=True)
 
     def machine(self) -> dict[str, Any]:
-        """Load average (start, end), cores, thread settings, versions, commit."""
+        """Load average (start, end), cores, thread settings, versions, the scripts' commit and the
+        vodrnn measured (its version, source digest and commit, and where it was imported from:
+        PYTHONPATH may point at another checkout than the scripts')."""
         import numpy
 
-        return {"load_average_start": list(self._load_start), "load_average_end": list(os.getloadavg()),
+        import vodrnn
+        from vodrnn.provenance import describe
+
+        return {"vodrnn": describe(), "vodrnn_path": str(Path(vodrnn.__file__).parent),"load_average_start": list(self._load_start), "load_average_end": list(os.getloadavg()),
                 "host_probe_start": self._probe_start, "host_probe_end": host_probe(),
                 "cpu_count": os.cpu_count(), "threads": _threads(), "python": platform.python_version(),
                 "numpy": numpy.__version__, "platform": platform.platform(), "commit": _git_commit(),
@@ -192,7 +197,7 @@ class Bench:
         print(f"load average {m['load_average_start'][0]:.2f} at start, {m['load_average_end'][0]:.2f} "
               f"at end; {m['cpu_count']} cores; host probe {start['dgemm_gflop_s']:.0f} / "
               f"{end['dgemm_gflop_s']:.0f} GFLOP/s, {start['copy_gb_s']:.1f} / {end['copy_gb_s']:.1f} GB/s "
-              f"(start / end); commit {m['commit']}", flush=True)
+              f"(start / end); commit {m['commit']}; measured {m['vodrnn']}", flush=True)
         path = getattr(self.args, "json", None)
         if path is not None:
             write_json_atomic(path, json.loads(json.dumps(doc, default=str)))  # NaN -> null

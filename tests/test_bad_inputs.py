@@ -90,16 +90,33 @@ def test_bad_configuration_fails_before_any_work(tmp_path, capsys, text, message
     assert not out.exists()
 
 
+def experiment_with_split(tmp_path, split: str, dataset: Path, config: str = "") -> int:
+    """``vodrnn experiment`` on ``dataset`` with the split file ``split`` (into ``tmp_path/o``)."""
+    (tmp_path / "s.toml").write_text(split)
+    (tmp_path / "c.toml").write_text('split = "s.toml"\n' + config)
+    return main(["experiment", "--dataset", str(dataset), "--config", str(tmp_path / "c.toml"),
+                 "--out", str(tmp_path / "o")])
+
+
+def test_a_part_without_a_frame_pair_fails_before_the_vo(tmp_path, capsys, monkeypatch):
+    root = make_dataset(tmp_path / "kitti")  # sequence 06, 6 frames
+    assert experiment_with_split(tmp_path, '[[train]]\nsequence = "06"\nstop = 0.8\n'
+                                 '[[test]]\nsequence = "06"\nstart = 0.9\n', root, 'correctors = ["affine"]\n') == 2
+    one_line_error(capsys, "test part 06 0.9..1 holds 1 of the 6 frames of sequence 06; a part needs two")
+    assert not (tmp_path / "o" / "logs").exists()  # no VO ran
+    # a relative dataset root is made absolute for the jobs, which may run in another directory
+    from vodrnn.run.sources import KittiSource
+
+    monkeypatch.chdir(tmp_path)
+    job = KittiSource("kitti", ["06"]).vo_job("06", range(6), {})
+    assert all(Path(p).is_absolute() for p in job.image_paths)
+
+
 def test_bad_split_file(tmp_path, capsys):
-    (tmp_path / "s.toml").write_text('[[train]]\nsequence = "00"\nstart = 0.7\nstop = 0.2\n'
-                                     '[[test]]\nsequence = "00"\n')
-    (tmp_path / "c.toml").write_text('split = "s.toml"\n')
-    assert main(["experiment", "--dataset", str(tmp_path), "--config", str(tmp_path / "c.toml"),
-                 "--out", str(tmp_path / "o")]) == 2
+    assert experiment_with_split(tmp_path, '[[train]]\nsequence = "00"\nstart = 0.7\nstop = 0.2\n'
+                                 '[[test]]\nsequence = "00"\n', tmp_path) == 2
     one_line_error(capsys, "[train[0]] part 00 needs 0 <= start < stop <= 1")
-    (tmp_path / "s.toml").write_text('[[train]]\nsequense = "00"\n[[test]]\nsequence = "00"\n')
-    assert main(["experiment", "--dataset", str(tmp_path), "--config", str(tmp_path / "c.toml"),
-                 "--out", str(tmp_path / "o")]) == 2
+    assert experiment_with_split(tmp_path, '[[train]]\nsequense = "00"\n[[test]]\nsequence = "00"\n', tmp_path) == 2
     one_line_error(capsys, "unknown key 'sequense' (did you mean 'sequence'?)")
 
 
@@ -179,6 +196,9 @@ def test_bad_numbers_and_cluster(tmp_path, capsys):
     assert "--workers: must be a whole number >= 1, got '0'" in capsys.readouterr().err
     assert main(["vo", "--dataset", str(root), "--seq", "06", "--cluster", "ray:6379", "--out", str(tmp_path / "o")]) == 2
     one_line_error(capsys, "unknown cluster 'ray:6379'; use ray or ray=ADDRESS")
+    assert main(["vo", "--dataset", str(root), "--seq", "06", "--cluster", "ray=127.0.0.1:1", "--workers", "2",
+                 "--out", str(tmp_path / "o")]) == 2
+    one_line_error(capsys, "--workers 2: a cluster at an address uses the CPUs its nodes offer")
     assert main(["train", "--runs", str(tmp_path), "--gt", str(tmp_path), "--corrector", "dnn",
                  "--model", str(tmp_path / "m.npz")]) == 2
     one_line_error(capsys, "unknown corrector 'dnn' (did you mean 'drnn'?)")

@@ -84,6 +84,7 @@ def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, prog
     folder = RunFolder(out)
     sequences = split_sequences(config.split)
     require_sequences(source, sequences)
+    config.split.check_lengths(source.n_frames)
     folder.check_writable()
     names = tuple(n for n in config.correctors if source.has_moments or not make_corrector(n).needs_moments)
     skipped = {n: f"reads the feature moments, which are not in {source.description}"

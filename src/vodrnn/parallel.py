@@ -150,17 +150,21 @@ def cluster_session(cluster: str | None, workers: int | None = None) -> Iterator
         yield
         return
     quiet = {"include_dashboard": False, "logging_level": logging.WARNING, "log_to_driver": False}
-    if spec.address is None:
-        # Workers see this process's import path, as the spawned processes of the local pool do.
-        paths = os.pathsep.join(p for p in sys.path if p)
-        ray.init(address="local", num_cpus=workers or os.cpu_count() or 1, num_gpus=0,
-                 object_store_memory=RAY_OBJECT_STORE_BYTES,
-                 runtime_env={"env_vars": {"PYTHONPATH": paths}}, **quiet)
-    else:
-        try:
-            ray.init(address=spec.address, **quiet)
-        except (ConnectionError, RuntimeError, ValueError) as exc:
-            raise InputError(f"cannot connect to the Ray cluster at {spec.address}: {exc}") from None
+    try:
+        if spec.address is None:
+            # Workers see this process's import path, as the spawned processes of the local pool do.
+            paths = os.pathsep.join(p for p in sys.path if p)
+            ray.init(address="local", num_cpus=workers or os.cpu_count() or 1, num_gpus=0,
+                     object_store_memory=RAY_OBJECT_STORE_BYTES,
+                     runtime_env={"env_vars": {"PYTHONPATH": paths}}, **quiet)
+        else:
+            try:
+                ray.init(address=spec.address, **quiet)
+            except (ConnectionError, RuntimeError, ValueError) as exc:
+                raise InputError(f"cannot connect to the Ray cluster at {spec.address}: {exc}") from None
+    except BaseException:  # Ctrl-C while Ray starts: stop what it started so far (its agents)
+        ray.shutdown()
+        raise
     try:
         if spec.address is not None:
             _check_worker_code(ray, spec.address)

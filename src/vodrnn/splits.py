@@ -30,6 +30,7 @@ import json
 import math
 import os
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -72,6 +73,18 @@ class Split:
     name: str
     train: tuple[Part, ...]
     test: tuple[Part, ...]
+
+    def check_lengths(self, n_frames: Callable[[str], int]) -> None:
+        """InputError naming the first part that holds fewer than two frames (no frame pair) of
+        its sequence, whose length ``n_frames(sequence)`` gives."""
+        for kind, parts in (("train", self.train), ("test", self.test)):
+            for part in parts:
+                n = n_frames(part.sequence)
+                first, stop = part.frame_range(n)
+                if stop - first < 2:
+                    raise InputError(f"split {self.name!r}: {kind} part {part.sequence} {part.start:g}.."
+                                     f"{part.stop:g} holds {stop - first} of the {n} frames of sequence "
+                                     f"{part.sequence}; a part needs two (one frame pair)")
 
 
 _PAPER_CUT = 0.6

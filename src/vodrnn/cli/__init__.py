@@ -96,6 +96,9 @@ def main(argv: list[str] | None = None) -> int:
         return exc.code if isinstance(exc.code, int) else 2
     try:
         with sigterm_as_interrupt():
+            if "=" in (getattr(args, "cluster", None) or "") and getattr(args, "workers", None) is not None:
+                raise InputError(f"--workers {args.workers}: a cluster at an address uses the CPUs its nodes "
+                                 "offer; leave --workers out (it sets the local pool or a local Ray)")
             code = int(args.func(args) or 0)
             if sys.stdout is not None:  # None when the shell closed it (>&-)
                 sys.stdout.flush()  # a reader that left shows here (BrokenPipeError), not at exit

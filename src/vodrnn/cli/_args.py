@@ -42,7 +42,7 @@ def add_parallel(parser: argparse.ArgumentParser) -> None:
     """``--workers N`` and ``--cluster SPEC``."""
     parser.add_argument("--workers", type=positive_int, metavar="N",
                         help="parallel processes (default: one per core); with --cluster ray the CPUs "
-                             "of the local Ray; not used with ray=ADDRESS, whose cluster has its own")
+                             "of the local Ray; refused with ray=ADDRESS, whose cluster has its own")
     parser.add_argument("--cluster", metavar="SPEC",
                         help="run the jobs on a cluster: 'ray' (a local Ray) or 'ray=ADDRESS' "
                              "(default: this machine's process pool)")

@@ -197,7 +197,8 @@ class KittiSource:
     runs_vo = True
 
     def __init__(self, root: PathLike, sequences: Iterable[str] | None = None, need_poses: bool = True) -> None:
-        self.root = Path(root)
+        # absolute: a job may run in another working directory (a Ray worker started elsewhere)
+        self.root = Path(root).absolute()
         self.description = f"KITTI folder {root}"
         if sequences is None:
             from vodrnn.datasets.kitti import list_sequences
