@@ -235,7 +235,8 @@ def test_a_standstill_is_not_a_lost_frame():
         m = len(step_m)
         zeros = np.zeros(m, dtype=np.int64)
         return VOLog(header={}, frames=np.arange(m + 1), rotvec=np.zeros((m, 3)),
-                     direction=np.tile([0, 0, 1.0], (m, 1)), scale=np.asarray(step_m, dtype=float), moments=np.zeros((m, len(MOMENT_NAMES))),
+                     direction=np.tile([0, 0, 1.0], (m, 1)), scale=np.asarray(step_m, dtype=float),
+                     moments=np.zeros((m, len(MOMENT_NAMES))),
                      n_keypoints=zeros, n_matches=zeros, n_inliers=zeros,
                      status=np.broadcast_to(status, m).copy(), scale_source=np.broadcast_to(source, m).copy())
 
