@@ -271,6 +271,12 @@ def test_a_run_folder_in_use_by_another_run_is_refused_untouched(run_inputs, cap
         assert main(["train", "--runs", str(out), "--gt", str(gt_dir), "--split", str(tmp / "two.toml"),
                      "--corrector", "affine", "--model", str(tmp / "m.npz")]) == 2  # it would read the logs
         assert f"in use by another vodrnn run (pid {holder.pid} on " in _error_line(capsys)
+        # a model, to get past its check: correct --runs is refused for the lock, not for the missing logs
+        from vodrnn.drnn.correctors import make_corrector
+
+        make_corrector("affine").fit(np.zeros((20, 3)), np.zeros((20, 3))).save(tmp / "a.npz")
+        assert main(["correct", "--runs", str(out), "--model", str(tmp / "a.npz")]) == 2
+        assert f"in use by another vodrnn run (pid {holder.pid} on " in _error_line(capsys)
     finally:
         holder.kill()
         holder.wait()

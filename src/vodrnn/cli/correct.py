@@ -52,11 +52,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {_count(len(written), 'corrected trajectory', 'corrected trajectories')} to {Path(args.out)}")
         return 0
     folder = RunFolder(args.runs)
-    logs = load_logs(folder)
     folder.check_writable()  # NAME_poses/ goes there
-    has_moments = all(log.header.get("moments", True) for log in logs.values())
-    with progress_bar(f"correct {corrector.name}", unit="sequence") as progress:
-        written = correct_logs(folder, logs, corrector, gt, has_moments, progress=progress)
+    with folder.lock():  # first: a run still writing its logs is said so, not "run vodrnn vo first"
+        logs = load_logs(folder)
+        has_moments = all(log.header.get("moments", True) for log in logs.values())
+        with progress_bar(f"correct {corrector.name}", unit="sequence") as progress:
+            written = correct_logs(folder, logs, corrector, gt, has_moments, progress=progress)
     print(f"wrote {_count(len(written), 'trajectory', 'trajectories')} to {written[0].parent}")
     return 0
 
