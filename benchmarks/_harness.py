@@ -180,7 +180,8 @@ class Bench:
         import vodrnn
         from vodrnn.provenance import describe
 
-        return {"vodrnn": describe(), "vodrnn_path": str(Path(vodrnn.__file__).parent),"load_average_start": list(self._load_start), "load_average_end": list(os.getloadavg()),
+        return {"vodrnn": describe(), "vodrnn_path": str(Path(vodrnn.__file__).parent),
+                "load_average_start": list(self._load_start), "load_average_end": list(os.getloadavg()),
                 "host_probe_start": self._probe_start, "host_probe_end": host_probe(),
                 "cpu_count": os.cpu_count(), "threads": _threads(), "python": platform.python_version(),
                 "numpy": numpy.__version__, "platform": platform.platform(), "commit": _git_commit(),

@@ -2,9 +2,9 @@
 
 On a terminal, a tqdm bar per item (with its rate, e.g. frames/s).  Anywhere else (a
 log file, a pipe, CI) a plain line when an item starts, at most one every
-:data:`LINE_INTERVAL_S` while it runs (when a report arrives), and one when it ends, with the counts and the time: no carriage returns, no
-escape codes.  Bars and lines appear on
-the first report only, so a command that fails before any work prints none.
+:data:`LINE_INTERVAL_S` while it runs (when a report arrives), and one when it ends, with the
+counts and the time: no carriage returns, no escape codes.  Bars and lines appear on the first
+report only, so a command that fails before any work prints none.
 
 A callback may be given a ``message`` (e.g. the optimiser's "stopped at epoch 1094: no step
 lowered the objective (mu above 1e10)"): the item ends there and says why, instead of a frozen
@@ -31,8 +31,9 @@ class ProgressCallback(Protocol):
     def __call__(self, done: int, total: int, message: str | None = None) -> None: ...
 
 
-def _count(n: int, unit: str) -> str:
-    return f"{n} {unit}" if n == 1 else f"{n} {unit}s"
+def counted(n: int, unit: str, plural: str | None = None) -> str:
+    """``n unit`` or ``n units`` (``plural`` where adding an s is wrong)."""
+    return f"{n} {unit}" if n == 1 else f"{n} {plural or unit + 's'}"
 
 
 class ItemProgress:
@@ -76,7 +77,7 @@ class ItemProgress:
         elif self._bar is None and (now := time.monotonic()) - self._said >= LINE_INTERVAL_S:
             self._said = now
             elapsed = now - self.started
-            self._line(f"{self.done}/{_count(self.total, self.unit)} in {elapsed:.0f} s "
+            self._line(f"{self.done}/{counted(self.total, self.unit)} in {elapsed:.0f} s "
                        f"({self.done / elapsed:.1f} {self.unit}/s)")
 
     def _start(self, total: int) -> None:
@@ -87,7 +88,7 @@ class ItemProgress:
             self._bar = tqdm(desc=self.desc, total=total, unit=self.unit, file=self.stream,
                              dynamic_ncols=True, leave=True)
         else:
-            self._line(f"started, {_count(total, self.unit)}")
+            self._line(f"started, {counted(total, self.unit)}")
 
     def close(self, message: str | None = None) -> None:
         """End the item (again: nothing); an item never reported prints nothing."""
@@ -106,7 +107,7 @@ class ItemProgress:
         # as tqdm, but not for an item done at once (a trajectory read in: "101604387 frame/s")
         rate = f" ({self.done / elapsed:.1f} {self.unit}/s)" if self.done and elapsed >= MIN_RATE_S else ""
         reason = f": {message}" if message else ""
-        self._line(f"{state} {self.done}/{_count(self.total, self.unit)} in {elapsed:.1f} s{rate}{reason}")
+        self._line(f"{state} {self.done}/{counted(self.total, self.unit)} in {elapsed:.1f} s{rate}{reason}")
 
     def _line(self, text: str) -> None:
         print(f"{self.desc}: {text}", file=self.stream, flush=True)

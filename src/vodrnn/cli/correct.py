@@ -9,13 +9,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("correct", help="write corrected trajectories of a run folder or of any VO",
                               description="Write OUT/<corrector>_poses/NN.txt for every "
                               "OUT/logs/NN.npz, the same frames as OUT/vo_poses/NN.txt; or, with --est, "
-                              "DIR/NN.txt (NN.tum) for every trajectory EST_DIR/NN.txt (NN.tum) of another VO (its "
+                              "DIR/NN.txt (NN.tum) for every trajectory EST_DIR/NN.txt (NN.tum) of another "
+                              "VO (its "
                               "translation steps kept, its rotation increments corrected).")
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--runs", metavar="OUT", help="run folder holding logs/NN.npz")
     where.add_argument("--est", metavar="EST_DIR",
                        help="folder of another VO's trajectories NN.txt (KITTI) or NN.tum (TUM, with --times)")
-    p.add_argument("--out", metavar="DIR", help="with --est: folder for the corrected trajectories in their input's format (NN.tum at "
+    p.add_argument("--out", metavar="DIR",
+                   help="with --est: folder for the corrected trajectories in their input's format (NN.tum at "
                    "the input's timestamps; NN.txt: 12 columns, or 13 with the frame index where the input "
                    "skips frames or does not start at frame 0) and vodrnn_correct.json; not EST_DIR")
     p.add_argument("--times", metavar="ROOT", help="KITTI root whose sequences/NN/times.txt date TUM files")
@@ -28,7 +30,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from vodrnn.cli._progress import progress_bar
+    from vodrnn.cli._progress import counted, progress_bar
     from vodrnn.drnn.correctors import load_corrector
     from vodrnn.errors import InputError
     from vodrnn.fileio import check_writable
@@ -49,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
 
         check_corrector(corrector, str(args.model))
         written = correct_folder(args.est, corrector, args.out, args.gt, args.times)
-        print(f"wrote {_count(len(written), 'corrected trajectory', 'corrected trajectories')} to {Path(args.out)}")
+        print(f"wrote {counted(len(written), 'corrected trajectory', 'corrected trajectories')} to {Path(args.out)}")
         return 0
     folder = RunFolder(args.runs)
     folder.check_writable()  # NAME_poses/ goes there
@@ -58,9 +60,5 @@ def run(args: argparse.Namespace) -> int:
         has_moments = all(log.header.get("moments", True) for log in logs.values())
         with progress_bar(f"correct {corrector.name}", unit="sequence") as progress:
             written = correct_logs(folder, logs, corrector, gt, has_moments, progress=progress)
-    print(f"wrote {_count(len(written), 'trajectory', 'trajectories')} to {written[0].parent}")
+    print(f"wrote {counted(len(written), 'trajectory', 'trajectories')} to {written[0].parent}")
     return 0
-
-
-def _count(n: int, one: str, many: str) -> str:
-    return f"{n} {one if n == 1 else many}"

@@ -129,8 +129,8 @@ class TrajectorySource:
             ratio = scale_mismatch(gt_poses[:, :3, 3], self._poses[seq][:, :3, 3])
             if ratio is not None:
                 warnings.append(f"warning: {self.est.name}/{self._files[seq].name}: its path is {ratio:.2f} "
-                                "times the ground truth's (a trajectory known only up to scale?): the translation figures take its steps "
-                                "as metres; the rotation figures do not depend on them")
+                                "times the ground truth's (a trajectory known only up to scale?): the translation "
+                                "figures take its steps as metres; the rotation figures do not depend on them")
         if problems:  # every file's problem, but one line: the first two and how many more
             more = f"; and {len(problems) - 2} more trajectories" if len(problems) > 3 else ""
             raise InputError("; ".join(problems if not more else problems[:2]) + more)

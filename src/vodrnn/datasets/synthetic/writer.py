@@ -52,8 +52,6 @@ _BASELINES = {"P0": 0.0, "P1": -0.54, "P2": 0.06, "P3": -0.48}
 #: nominal mounting (axes x forward, y left, z up to KITTI's camera axes; the scanner 0.08 m above
 #: and 0.27 m behind camera 0), there for readers that expect the line (pykitti needs it).
 _TR_VELO_TO_CAM = np.array([[0.0, -1.0, 0.0, 0.0], [0.0, 0.0, -1.0, -0.08], [1.0, 0.0, 0.0, -0.27]])
-#: Written first and removed last: the folder is being written by ``vodrnn synth``.
-PARTIAL = SYNTH_PARTIAL
 
 
 def kitti_projections(calibration: Calibration) -> dict[str, NDArray[np.float64]]:
@@ -66,7 +64,7 @@ def kitti_projections(calibration: Calibration) -> dict[str, NDArray[np.float64]
 
 def _check_own(seq_dir: Path, poses_file: Path) -> None:
     """InputError if ``seq_dir`` or ``poses_file`` holds data that ``vodrnn synth`` did not write."""
-    if (seq_dir / "synth.json").is_file() or (seq_dir / PARTIAL).is_file():
+    if (seq_dir / "synth.json").is_file() or (seq_dir / SYNTH_PARTIAL).is_file():
         return
     held = [p for p in (seq_dir.iterdir() if seq_dir.is_dir() else []) if p.name != "image_0"]
     held += list((seq_dir / "image_0").iterdir()) if (seq_dir / "image_0").is_dir() else []
@@ -124,7 +122,7 @@ def write_sequence(root: str | os.PathLike[str], seq: str, poses: NDArray[np.flo
         image_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"{image_dir}: cannot create the output folder ({exc.strerror})") from None
-    write_text_atomic(seq_dir / PARTIAL, "being written by vodrnn synth\n")
+    write_text_atomic(seq_dir / SYNTH_PARTIAL, "being written by vodrnn synth\n")
     names = {f"{i:06d}.png" for i in range(len(frames))}
     for stale in image_dir.glob("*.png"):  # images of an earlier, longer run would break the counts
         if stale.name not in names:
@@ -158,5 +156,5 @@ def write_sequence(root: str | os.PathLike[str], seq: str, poses: NDArray[np.flo
         "nuisances": nuisances.to_dict(), "world": world_parameters(), "png_compression": PNG_COMPRESSION,
     }
     write_json_atomic(seq_dir / "synth.json", meta)
-    (seq_dir / PARTIAL).unlink()
+    (seq_dir / SYNTH_PARTIAL).unlink()
     return seq_dir
