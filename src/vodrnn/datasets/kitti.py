@@ -297,6 +297,28 @@ def read_image(path: PathLike) -> NDArray[np.uint8]:
 SYNTH_PARTIAL = "synth.partial"
 
 
+def check_numbering(image_dir: Path, paths: list[Path]) -> None:
+    """InputError unless the sorted ``paths`` are KITTI's frame names ``000000.png``,
+    ``000001.png``, ... without a gap: frame k is the k-th image, so a missing image would
+    shift every later frame against its pose and timestamp without a word."""
+    for path in paths:
+        if not path.stem.isdigit():
+            raise InputError(f"{path}: not a KITTI frame name (frames are numbered 000000.png, 000001.png, ...)")
+    numbers = [int(path.stem) for path in paths]
+    if numbers == list(range(len(numbers))):
+        return
+    seen: dict[int, Path] = {}
+    for path, k in zip(paths, numbers):
+        if k in seen:
+            raise InputError(f"{path}: frame {k} has two images ({seen[k].name} too)")
+        seen[k] = path
+    missing = sorted(set(range(max(numbers) + 1)) - seen.keys())  # not empty: the numbers are not 0..n-1
+    width = len(paths[0].stem)
+    names = ", ".join(f"{k:0{width}d}.png" for k in missing[:3]) + (", ..." if len(missing) > 3 else "")
+    raise InputError(f"{image_dir}: {len(missing)} image{'s' if len(missing) > 1 else ''} missing from frames "
+                     f"0..{max(numbers)} ({names}); every frame from 000000.png on is needed")
+
+
 class Sequence:
     """One KITTI odometry sequence, images read lazily.
 
@@ -324,6 +346,7 @@ class Sequence:
         self.image_paths = sorted(self.image_dir.glob("*.png"))
         if not self.image_paths:
             raise InputError(f"{self.image_dir}: no .png images")
+        check_numbering(self.image_dir, self.image_paths)
         times_path = self.path / "times.txt"
         self.times = read_times(times_path) if times_path.exists() else None
         if self.times is not None and len(self.times) != len(self.image_paths):
