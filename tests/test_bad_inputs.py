@@ -425,6 +425,17 @@ def test_early_stop_is_said_in_words_and_noticed(tmp_path):
     assert notices == [f"drnn3: {records['drnn3']['stop']}"]
     again, records = train_correctors(RunFolder(tmp_path), ("drnn3",), {"epochs": 300}, data, workers=1)
     assert records["drnn3"]["reused"] and np.array_equal(again["drnn3"].predict(X), models["drnn3"].predict(X))
+    # with a progress display, the item ends where the fit stopped, saying why (not "stopped at 41/300"
+    # until the stage ends, with the reason in a separate line)
+    reports: list[tuple] = []
+    notices.clear()
+    with threadpool_limits(1):
+        train_correctors(RunFolder(tmp_path / "shown"), ("drnn3",), {"epochs": 300}, data, workers=1,
+                         notice=notices.append, progress=lambda *a: reports.append(a))
+    label, done, total = reports[-2]  # drnn3 is validated: its folds' epochs come before the fit's
+    assert label.startswith("drnn3") and done < total
+    assert reports[-1] == (label, done, total, records["drnn3"]["stop"])
+    assert notices == []
 
 
 def test_outputs_are_checked_before_any_work_and_bad_input_leaves_no_folder(tmp_path, capsys):

@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 from vodrnn.run.cache import Notice, tell
 from vodrnn.run.config import ExperimentConfig, load_config
@@ -25,9 +25,12 @@ if TYPE_CHECKING:
 __all__ = ["ExperimentConfig", "StageProgress", "load_config", "run_experiment", "split_sequences"]
 
 PathLike = str | os.PathLike[str]
-#: ``progress(stage, item, done, total)``: stage is "vo" ("read" for another VO's trajectories),
-#: "train" or "report".
-StageProgress = Callable[[str, str, int, int], None]
+class StageProgress(Protocol):
+    """``progress(stage, item, done, total, message=None)``: stage is "vo" ("read" for another VO's
+    trajectories), "train" or "report"; a ``message`` ends the item with that reason (a training
+    that stopped before its epochs: why)."""
+
+    def __call__(self, stage: str, item: str, done: int, total: int, message: str | None = None) -> None: ...
 
 
 def split_sequences(split: Split) -> list[str]:
@@ -35,8 +38,12 @@ def split_sequences(split: Split) -> list[str]:
     return sorted({p.sequence for p in (*split.train, *split.test)})
 
 
-def _stage(progress: StageProgress | None, stage: str) -> Callable[[str, int, int], None] | None:
-    return None if progress is None else (lambda item, done, total: progress(stage, item, done, total))
+def _stage(progress: StageProgress | None, stage: str) -> Callable[..., None] | None:
+    """``progress(item, done, total, message=None)`` of one stage."""
+    if progress is None:
+        return None
+    return lambda item, done, total, message=None: (
+        progress(stage, item, done, total) if message is None else progress(stage, item, done, total, message))
 
 
 def _now() -> str:

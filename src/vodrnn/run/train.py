@@ -15,7 +15,7 @@ import shutil
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,8 +32,11 @@ from vodrnn.run.sources import GroundTruth
 from vodrnn.splits import Split
 from vodrnn.vo.log import VOLog
 
-#: ``progress(label, done, total)``: epochs done (label: :func:`progress_label` of the corrector).
-TrainProgress = Callable[[str, int, int], None]
+class TrainProgress(Protocol):
+    """``progress(label, done, total, message=None)``: epochs done (label: :func:`progress_label` of
+    the corrector); a ``message`` ends the item with why the fit stopped before its epochs."""
+
+    def __call__(self, label: str, done: int, total: int, message: str | None = None) -> None: ...
 
 
 def log_ground_truth(log: VOLog, gt: GroundTruth, seq: str) -> tuple[NDArray[np.float64], int]:
@@ -159,10 +162,18 @@ def train_correctors(folder: RunFolder, names: tuple[str, ...], options: dict[st
             write_json_atomic(folder.model_record(name), {"fingerprint": keys[name], "code": source_digest(),
                                                           "sha256": file_digest(folder.model(name)), "record": record})
             done[name] = (model, record)
-            if record.get("status") in (1, 2):  # stopped before its epochs: say why, not just "1094/1500"
+            if record.get("status") not in (1, 2):
+                return
+            if progress is not None and name in last:  # stopped before its epochs: end its line there, saying why
+                progress(labels[name], *last[name], record["stop"])
+            else:
                 tell(notice, f"{name}: {record['stop']}")
 
         labels = {name: progress_label(name, params[name], data.folds) for name in names}
-        report = None if progress is None else (lambda name, epochs, total: progress(labels[name], epochs, total))
-        run_jobs(fit_worker, jobs, workers, report, cluster=cluster, finished=keep)
+        last: dict[str, tuple[int, int]] = {}  # the last (done, total) each training reported
+
+        def report(name: str, epochs: int, total: int) -> None:
+            last[name] = (epochs, total)
+            progress(labels[name], epochs, total)
+        run_jobs(fit_worker, jobs, workers, None if progress is None else report, cluster=cluster, finished=keep)
         return {n: done[n][0] for n in names}, {n: done[n][1] for n in names}
