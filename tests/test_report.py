@@ -87,7 +87,7 @@ def test_report_files_and_verdicts(report):
     row = next(line for line in devkit.splitlines() if line.startswith("| 07 |"))
     t, r = p07["vo"]["t_rel_percent"], p07["vo"]["r_rel_deg_per_100m"]  # None (JSON null): no segment fits
     assert row.split(" | ")[2:4] == ["-" if t is None else f"{t:.2f}", "-" if r is None else f"{r:.3f}"]
-    for name in ("07_trajectory.png", "10_errors.png", "07_trajectory_all.png"):
+    for name in ("07_trajectory.png", "10_errors.png", "07_trajectory_all.png", "10_segments.png"):
         assert (folder / "figures" / name).stat().st_size > 1000
         assert f"figures/{name}" in md and f"figures/{name}" in html
     assert str(folder) not in md + html + (folder / "results.json").read_text()  # relative paths only
@@ -149,7 +149,7 @@ def test_trajectories_show_the_vo_and_the_best_corrector(report, tmp_path, parts
     write_report(tmp_path / "b", parts[:1], {}, {"split": {"name": "demo"}},
                  trajectory_correctors=["bad", "good"])
     md_b = (tmp_path / "b" / "report.md").read_text()
-    assert "the VO and bad, good;" in md_b and "5.03" not in md_b and "paper" not in md_b
+    assert "the VO and bad, good. Linked" in md_b and "5.03" not in md_b and "paper" not in md_b
     with pytest.raises(InputError, match="nope"):
         write_report(tmp_path / "c", parts[:1], {}, {}, trajectory_correctors=["nope"])
 
@@ -216,4 +216,4 @@ def test_a_new_report_leaves_no_figure_of_parts_it_does_not_have(tmp_path, parts
     assert (tmp_path / "figures" / "10_errors.png").exists()
     write_report(tmp_path, parts[:1], training={}, config=CONFIG, title="t")  # part 07 alone
     assert sorted(p.name for p in (tmp_path / "figures").iterdir()) == [
-        "07_errors.png", "07_trajectory.png", "07_trajectory_all.png"]
+        "07_errors.png", "07_segments.png", "07_trajectory.png", "07_trajectory_all.png"]

@@ -61,21 +61,24 @@ def plot_trajectories(path: PathLike, gt: NDArray[np.float64],
     _save(fig, path)
 
 
-def plot_segment_errors(path: PathLike, segments: Mapping[str, SegmentErrors], title: str = "") -> None:
+def plot_segment_errors(path: PathLike, segments: Mapping[str, SegmentErrors], title: str = "",
+                        colours: Mapping[str, str] | None = None) -> None:
     """The devkit's four error plots: translation [%] and rotation [deg/100 m] against segment
     length (top) and against speed [km/h] (bottom).
 
     The points are :func:`binned_errors`'s (a bin needs at least 3 segments, as in the devkit);
     each curve's legend gives its number of segments; the error axes start at 0.
+    ``colours`` maps a name to a matplotlib colour (default: the colour cycle).
     """
+    colours = colours or {}
     fig, axes = plt.subplots(2, 2, figsize=(10, 7.4))
     for row, by in enumerate(("length", "speed")):
         for name, seg in segments.items():
             b = binned_errors(seg, by)
             x = b.centre if by == "length" else 3.6 * b.centre
-            label = f"{name} ({len(seg.t_err)} segments)"
-            axes[row, 0].plot(x, b.t_rel_percent, "o-", label=label)
-            axes[row, 1].plot(x, b.r_rel_deg_per_100m, "o-", label=label)
+            style = {"label": f"{name} ({len(seg.t_err)} segments)", "color": colours.get(name)}
+            axes[row, 0].plot(x, b.t_rel_percent, "o-", **style)
+            axes[row, 1].plot(x, b.r_rel_deg_per_100m, "o-", **style)
         for ax in axes[row]:
             ax.set_xlabel("segment length [m]" if by == "length" else "speed [km/h]")
     for ax_t, ax_r in axes:

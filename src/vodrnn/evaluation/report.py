@@ -221,7 +221,10 @@ def _figures(folder: Path, part: PartResult, shown: list[str], colours: dict[str
                                   colours=[colours[n] for n in selected])
     images = [("trajectory (top view and height)", rel["trajectory"]),
               ("position, orientation and incremental orientation errors", rel["errors"])]
-    linked = []
+    rel_segments = f"figures/{part.name}_segments.png"
+    plots.plot_segment_errors(folder / rel_segments, {n: evaluate(part.gt, T).segments for n, T in selected.items()},
+                              title=f"{where}: KITTI devkit errors", colours=colours)
+    linked = [("KITTI devkit errors against segment length and speed", rel_segments)]
     if len(part.trajectories) > len(selected):
         rel_all = f"figures/{part.name}_trajectory_all.png"
         plots.plot_trajectories(folder / rel_all, part.gt, part.trajectories,
@@ -444,8 +447,10 @@ def _content(test_parts: dict, summ: dict, figures: dict, correctors: list[str],
     drawn = ", ".join(shown) if shown else "no corrector"
     best = len(shown) == 1 and shown[0] == best_corrector(summ)
     why = " (the largest mean rotation RMSE reduction)" if best else ""
-    blocks.append(Paragraph(f"Drawn: the ground truth (grey band), the VO and {drawn}{why}; a figure with every "
-                            "corrector is linked below each part. Frame axes: the dataset's frame numbers."))
+    blocks.append(Paragraph(f"Drawn: the ground truth (grey band), the VO and {drawn}{why}. Linked below each part: "
+                            "their KITTI devkit errors against segment length and speed (each part evaluated on its "
+                            "own, as in the devkit table) and, where more correctors ran, a figure with every "
+                            "corrector. Frame axes: the dataset's frame numbers."))
     for name, (images, linked) in figures.items():
         p = test_parts[name]
         blocks += [Heading(f"Sequence {name}, {_frames_text(p)} ({p['distance_m']:.0f} m)", 3),
