@@ -19,7 +19,9 @@ from vodrnn.datasets.synthetic.textures import LAYER
 from vodrnn.datasets.synthetic.trajectories import drivable_poses
 from vodrnn.datasets.synthetic.world import (BUILDING_CLEARANCE, CELL_REACH, CENTRE_LINE, CHUNK_STATIONS, ROAD,
                                              World, mesh_from_quads)
+from vodrnn.datasets.synthetic.writer import poses_digest
 from vodrnn.errors import InputError
+from vodrnn.provenance import describe
 
 #: A small camera for fast rendering tests (not a KITTI size: the projection holds for any K).
 SMALL_CAL = Calibration.from_intrinsics(310.0, 308.0, 201.3, 62.7)
@@ -185,6 +187,9 @@ def test_written_sequence_reads_back_as_kitti(tmp_path: Path) -> None:
     meta = json.loads((seq.path / "synth.json").read_text())
     assert meta["seed"] == 1 and meta["nuisances"]["radial_k1"] == DEFAULT.radial_k1
     assert meta["true_K"][0][0] == pytest.approx(cal.fx * DEFAULT.focal_scale)
+    # which code rendered it and from which poses (the same poses read from a file: the same digest)
+    assert meta["code"] == describe() and meta["poses_sha256"] == poses_digest(np.array(T))
+    assert poses_digest(T[:-1]) != meta["poses_sha256"]
     # A shorter rerun replaces the sequence instead of leaving stale frames behind.
     write_sequence(tmp_path, "07", T, cal, size, NONE, seed=1, frames=range(0, 2))
     assert len(Sequence(tmp_path, "07")) == 2

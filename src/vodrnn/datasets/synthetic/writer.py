@@ -5,7 +5,8 @@
     ROOT/sequences/NN/image_0/000000.png ...   8-bit grayscale
     ROOT/sequences/NN/calib.txt                 NOMINAL P0..P3 (what a user of KITTI would be given), Tr
     ROOT/sequences/NN/times.txt                 10 Hz
-    ROOT/sequences/NN/synth.json                every parameter, the seed, the vodrnn version
+    ROOT/sequences/NN/synth.json                every parameter, the seed, the code (version, source digest,
+                                                commit), the digest of the trajectory
     ROOT/poses/NN.txt                           ground truth, first written frame = identity
 
 Images are encoded by a pool of writer threads (OpenCV releases the GIL), each
@@ -17,6 +18,7 @@ folder (or ``poses/NN.txt``) that holds data without either file was not written
 
 from __future__ import annotations
 
+import hashlib
 import os
 from collections import deque
 from collections.abc import Callable
@@ -36,6 +38,7 @@ from vodrnn.datasets.synthetic.stream import FRAME_INTERVAL, render_sequence, tr
 from vodrnn.datasets.synthetic.world import world_parameters
 from vodrnn.errors import InputError
 from vodrnn.fileio import atomic_path, write_json_atomic, write_text_atomic
+from vodrnn.provenance import describe
 
 #: PNG compression level (0-9): 1 is several times faster than the default 3 and ~10 % larger.
 PNG_COMPRESSION = 1
@@ -79,6 +82,12 @@ def _write_png(path: Path, image: NDArray[np.uint8]) -> None:
     with atomic_path(path) as tmp:
         if not cv2.imwrite(os.fspath(tmp), image, PNG_PARAMS):
             raise InputError(f"{path}: cannot write image")
+
+
+def poses_digest(poses: NDArray[np.float64]) -> str:
+    """SHA-256 (hex) of a trajectory (N, 4, 4) as float64 in C order: the same poses, the same
+    digest (a pose file read again, a shipped trajectory), whatever file they came from."""
+    return hashlib.sha256(np.ascontiguousarray(poses, dtype=np.float64).tobytes()).hexdigest()
 
 
 def write_sequence(root: str | os.PathLike[str], seq: str, poses: NDArray[np.float64],
@@ -148,8 +157,8 @@ def write_sequence(root: str | os.PathLike[str], seq: str, poses: NDArray[np.flo
     write_poses(root / "poses" / f"{seq}.txt", gt)
     true_K = nuisances.true_intrinsics(calibration.K)
     meta = {
-        "generator": "vodrnn synth", "version": __version__, "seed": seed, "sequence": seq,
-        "source": source, "frames": {"start": frames.start, "stop": frames.stop, "step": frames.step},
+        "generator": "vodrnn synth", "version": __version__, "code": describe(), "seed": seed, "sequence": seq,
+        "source": source, "poses_sha256": poses_digest(poses), "frames": {"start": frames.start, "stop": frames.stop, "step": frames.step},
         "image_size": list(image_size), "camera_height_m": CAMERA_HEIGHT,
         "frame_interval_s": FRAME_INTERVAL,
         "nominal_K": calibration.K.tolist(), "true_K": true_K.tolist(),
