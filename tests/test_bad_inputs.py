@@ -461,3 +461,16 @@ def test_dangling_image_link_is_one_line(tmp_path, capsys):
     image.symlink_to(tmp_path / "gone.png")
     assert main(["vo", "--dataset", str(root), "--seq", "06", "--out", str(tmp_path / "o")]) == 2
     one_line_error(capsys, f"{image}: cannot read image (No such file or directory)")
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["vo", "--dataset", "d", "--seq", "06", "--frames", "40:20", "--out", "o"], "argument --frames: need 0 <= A < B"),
+    (["eval", "--gt", "g", "--est", "e", "--align", "9dof"], "argument --align: invalid choice: '9dof'"),
+    (["vo"], "the following arguments are required: --dataset, --seq, --out"),
+    (["frob"], "invalid choice: 'frob'"),
+])
+def test_argument_errors_are_one_line_too(capsys, argv, needle):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "usage:" not in err, err  # argparse's usage block is not printed
+    assert needle in err and err.rstrip().endswith("--help)")
