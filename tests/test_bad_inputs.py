@@ -474,3 +474,9 @@ def test_argument_errors_are_one_line_too(capsys, argv, needle):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "usage:" not in err, err  # argparse's usage block is not printed
     assert needle in err and err.rstrip().endswith("--help)")
+
+
+def test_correct_runs_refuses_times(tmp_path, capsys):
+    # --times dates TUM trajectories of --est; with --runs it was ignored without a word (exit 0)
+    assert main(["correct", "--runs", str(tmp_path), "--model", str(tmp_path / "m.npz"), "--times", str(tmp_path)]) == 2
+    one_line_error(capsys, "--times goes with --est")

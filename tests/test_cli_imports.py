@@ -32,3 +32,10 @@ def test_eval_loads_neither_opencv_nor_moderngl(tmp_path):
     loaded = _loaded(f"from vodrnn.cli import main\nassert main(['eval', '--gt', {str(tmp_path / 'gt.txt')!r}, "
                      f"'--est', {str(tmp_path / 'est.txt')!r}]) == 0")
     assert "cv2" not in loaded and "moderngl" not in loaded
+
+
+def test_train_help_names_every_corrector_of_the_registry():
+    from vodrnn.cli.train import CORRECTOR_NAMES
+    from vodrnn.drnn.correctors import CORRECTORS
+
+    assert CORRECTOR_NAMES == tuple(CORRECTORS)  # the help's list is the registry's, in its order

@@ -20,10 +20,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="with --est: folder for the corrected trajectories in their input's format (NN.tum at "
                    "the input's timestamps; NN.txt: 12 columns, or 13 with the frame index where the input "
                    "skips frames or does not start at frame 0) and vodrnn_correct.json; not EST_DIR")
-    p.add_argument("--times", metavar="ROOT", help="KITTI root whose sequences/NN/times.txt date TUM files")
+    p.add_argument("--times", metavar="ROOT", help="with --est: KITTI root whose sequences/NN/times.txt date TUM "
+                   "files (needed for NN.tum input)")
     p.add_argument("--model", required=True, help="model file written by 'vodrnn train'")
     p.add_argument("--gt", metavar="POSES_DIR",
-                   help="start each trajectory at the ground-truth pose of its first frame")
+                   help="start each trajectory at the ground-truth pose of its first frame (default: at the "
+                   "start pose the VO log records, or the input trajectory's first pose)")
     p.set_defaults(func=run)
 
 
@@ -40,6 +42,8 @@ def run(args: argparse.Namespace) -> int:
 
     if (args.est is None) != (args.out is None):
         raise InputError("--out goes with --est (a run folder's corrected poses go into the run folder)")
+    if args.times is not None and args.est is None:
+        raise InputError("--times goes with --est (it dates TUM trajectories)")
     if args.out is not None:
         check_writable(args.out, folder=True, label="--out")  # before any work
     corrector = load_corrector(args.model)

@@ -54,12 +54,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "images 000000.png.., times from 0, poses relative to pose A (synth.json keeps A)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="world and noise seed (default 0)")
     p.add_argument("--nuisance", default="default", metavar="default|none|FILE",
-                   help="imaging nuisances: realistic 'default', clean 'none', or a TOML file of parameters "
-                        "over base = 'none' (the default) or 'default' (keys and units: README)")
+                   help="imaging nuisances: realistic 'default' (the default), clean 'none', or a TOML file of "
+                        "parameters over the file's base = 'none' (if it sets no base) or 'default' (keys and "
+                        "units: README)")
     p.add_argument("--size", metavar="WxH",
-                   help="override the image size [px]; the intrinsics stay the sequence's (a crop from "
-                        "the top left), so give --intrinsics too for a scaled camera")
-    p.add_argument("--intrinsics", metavar="FX,FY,CX,CY", help="override the nominal intrinsics [px]")
+                   help="override the image size [px] (default: the KITTI sequence's); the intrinsics stay the "
+                        "sequence's (a crop from the top left), so give --intrinsics too for a scaled camera")
+    p.add_argument("--intrinsics", metavar="FX,FY,CX,CY", help="override the nominal intrinsics [px] (default: the KITTI sequence's calib.txt; both --size "
+                   "and --intrinsics are needed for a --seq that is not 00-10)")
     p.set_defaults(func=run)
 
 

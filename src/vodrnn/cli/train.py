@@ -8,6 +8,11 @@ from pathlib import Path
 
 from vodrnn.cli._args import non_negative_int, positive_int
 
+#: The registry's names (``vodrnn.drnn.correctors.CORRECTORS``, kept equal by a test), for the help
+#: text: importing the registry costs a second (scipy), which ``vodrnn --help`` does not pay.
+CORRECTOR_NAMES = ("drnn", "drnn_robust", "drnn3", "drnn3_drift", "drnn_drift", "affine", "affine_robust",
+                   "affine_drift")
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("train", help="train a drift-reducing corrector on VO logs",
@@ -18,10 +23,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     where.add_argument("--est", metavar="EST_DIR",
                        help="folder of another VO's trajectories NN.txt (KITTI 12/13 columns) or NN.tum "
                             "(TUM, with --times); increment-only correctors")
-    p.add_argument("--times", metavar="ROOT", help="KITTI root whose sequences/NN/times.txt date TUM files")
+    p.add_argument("--times", metavar="ROOT", help="with --est: KITTI root whose sequences/NN/times.txt date TUM files (needed for NN.tum input)")
     p.add_argument("--gt", required=True, metavar="POSES_DIR", help="folder of ground-truth NN.txt")
-    p.add_argument("--split", default="paper", help="'paper' or a TOML/JSON split file")
-    p.add_argument("--corrector", default="drnn", help="registry name (drnn, drnn3, affine, ...; default drnn)")
+    p.add_argument("--split", default="paper", help="'paper' (the default) or a TOML/JSON split file")
+    p.add_argument("--corrector", default="drnn", metavar="NAME",
+                   help=f"the corrector to train, one of {', '.join(CORRECTOR_NAMES)} (default drnn; with --est an "
+                   "increment-only one)")
     p.add_argument("--epochs", type=positive_int, help="maximum LM epochs (the networks; default 1500)")
     p.add_argument("--seed", type=non_negative_int, help="initialisation seed (the networks; default 0)")
     p.add_argument("--model", required=True, metavar="FILE", help="output model file (.npz)")

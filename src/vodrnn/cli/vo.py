@@ -20,7 +20,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seq", required=True, nargs="+", metavar="NN", help="sequence names")
     p.add_argument("--frames", type=parse_frames, metavar="A:B", help="frames A to B-1 (default: all)")
     p.add_argument("--detector", choices=DETECTORS,
-                   help="feature back end: its preset configuration, or with --config only the detector")
+                   help="feature back end: its preset configuration, or with --config only the detector (default: klt, "
+                   "or the --config file's)")
     p.add_argument("--config", metavar="FILE", help="VO options in TOML (flat or under [vo])")
     p.add_argument("--scale", metavar="SOURCE",
                    help="step lengths: 'gt' (ground truth, the default) or 'camera-height[=H]' "
