@@ -162,9 +162,13 @@ def test_terminal_table_has_units_and_a_mean_row(report):
     header = next(line for line in lines if "rot corr [deg]" in line)
     assert "trans VO [m]" in header and "dist [m]" in header
     assert any(line.split()[0] == "mean" for line in lines)
-    # the summary line is the mean of the parts' reductions, the mean row the reduction of the mean RMSEs
-    assert "reduction of the rotation RMSE, mean over the parts" in lines[1]
-    assert "the mean row: the mean RMSEs and the reduction of those means" in text
+    # one mean reduction: the summary line's is the mean row's (the mean of the parts' reductions)
+    s = results["summary"]["good"]
+    assert f"reduction of the rotation RMSE, mean over the parts {s['mean_rot_reduction_percent']:+.1f} %" in lines[1]
+    mean_row = next(line.split() for line in lines if line.split()[0] == "mean")
+    assert mean_row[3:5] == [f"{s['mean_rot_reduction_percent']:+.1f}", "%"]
+    assert mean_row[7:9] == [f"{s['mean_trans_reduction_percent']:+.1f}", "%"]
+    assert "the mean row: the mean of each column" in text
     assert "drnn_moments: not run (needs feature moments)" in text
 
 

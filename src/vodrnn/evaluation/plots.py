@@ -33,7 +33,8 @@ def plot_trajectories(path: PathLike, gt: NDArray[np.float64],
                       colours: Mapping[str, str] | None = None) -> None:
     """Top view (x right, z forward) and height profile of the ground truth and named estimates.
 
-    Poses (N, 4, 4) T_wc [m] in the frame of the first camera (y down).  Under the top view, the
+    Poses (N, 4, 4) T_wc [m] in the world frame of the ground truth (KITTI's: the camera of the
+    sequence's first frame, y down; a test part that starts later is drawn where it lies in it).  Under the top view, the
     height (-y) against the distance driven along the ground truth: a drift up or down, which
     the top view cannot show, is often most of a monocular VO's position error.
     ``colours`` maps an estimate's name to a matplotlib colour (default: the colour cycle).
@@ -48,8 +49,8 @@ def plot_trajectories(path: PathLike, gt: NDArray[np.float64],
         n = min(len(T), len(driven))
         ax_h.plot(driven[:n], -T[:n, 1, 3], linewidth=1.4, color=colours.get(name))
     ax.plot(gt[0, 0, 3], gt[0, 2, 3], "ko", markersize=4, label="start")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("z [m]")
+    ax.set_xlabel("x [m] (right of the sequence's first camera)")
+    ax.set_ylabel("z [m] (ahead of the sequence's first camera)")
     ax.set_aspect("equal", adjustable="datalim")
     ax.legend(loc="best", fontsize=8)
     ax.set_title(title)

@@ -172,8 +172,9 @@ def summary(test_parts: dict[str, dict[str, Any]], correctors: list[str]) -> dic
 
 
 def best_corrector(summ: Mapping[str, Mapping[str, float]]) -> str | None:
-    """The corrector with the largest mean rotation RMSE reduction (what every corrector is trained
-    to lower), ties broken by the translation's; None without correctors."""
+    """The corrector with the largest mean rotation RMSE reduction (the report's headline figure; the
+    correctors themselves fit per-frame increments, or windows of them), ties broken by the
+    translation's; None without correctors."""
     return max(summ, key=lambda c: (summ[c]["mean_rot_reduction_percent"],
                                     summ[c]["mean_trans_reduction_percent"])) if summ else None
 
@@ -216,7 +217,7 @@ def _figures(folder: Path, part: PartResult, shown: list[str], colours: dict[str
                                              for n, e in rot.items()}, "orientation error [deg]"),
               plots.ErrorPanel(part.frames[1:], {f"{n} (mean {e.mean():.4f} deg)":
                                                  uniform_filter1d(e, 25, mode="nearest") for n, e in inc.items()},
-                               "incremental orientation\nerror [deg], 25-frame mean", log=True)]
+                               "incremental orientation error\n[deg], 25-frame mean, log scale", log=True)]
     plots.plot_errors_over_frames(folder / rel["errors"], panels, title=where,
                                   colours=[colours[n] for n in selected])
     images = [("trajectory (top view and height)", rel["trajectory"]),
@@ -257,11 +258,12 @@ def _table_i(test_parts: dict[str, dict[str, Any]], corrector: str, paper: bool)
     header += ["Translation corr. [m]", "Translation VO [m]", "reduction"]
     header += ["paper NN [m]", "paper VO [m]"] if paper else []
     header += ["Distance [m]"] + (["paper distance [m]"] if paper else [])
-    rows, columns = [], []
+    rows, columns, reductions = [], [], []
     for name, p in test_parts.items():
         c, v = p[corrector], p[BASELINE]
         numbers = [c["rmse_rot_deg"], v["rmse_rot_deg"], c["rmse_trans_m"], v["rmse_trans_m"], p["distance_m"]]
         columns.append(numbers)
+        reductions.append(_reductions(numbers))
         rows.append(_table_row(name, _frames_text(p).removeprefix("frames "), numbers,
                                PAPER_TABLE_I.get(name) if paper else None, paper))
     mean = np.mean(np.array(columns), axis=0)
@@ -269,21 +271,31 @@ def _table_i(test_parts: dict[str, dict[str, Any]], corrector: str, paper: bool)
     if paper:
         known = [PAPER_TABLE_I[n] for n in test_parts if n in PAPER_TABLE_I]
         paper_mean = tuple(np.mean(known, axis=0)) if known else None
-    rows.append(_table_row("mean", "", list(mean), paper_mean, paper, mean_row=True))
+    rows.append(_table_row("mean", "", list(mean), paper_mean, paper, mean_row=True,
+                           reductions=tuple(np.mean(reductions, axis=0))))
     return Table(tuple(header), tuple(rows),
                  caption="RMSE of the rotation and of the position over the test part, no alignment; "
                          "Distance: the length of the test part [m]. Reduction: how much lower the "
-                         "corrected RMSE is than the VO's (in the mean row: of the mean RMSEs)."
+                         "corrected RMSE is than the VO's. The mean row is the mean of each column: its "
+                         "reductions are the mean of the parts' (the summary's figures), not the reduction "
+                         "of the mean RMSEs, which would weigh the parts by their RMSE."
                          + (" paper: Table I of Wagih, Osman et al. (its DRNN and VO on real KITTI): "
                             "another VO, so compare the reductions, not the RMSEs; its mean row is the "
                             "mean of the paper's rows, computed here." if paper else ""))
 
 
+def _reductions(numbers: list[float]) -> tuple[float, float]:
+    """Rotation and translation reductions [%] of a row's (rot corr, rot VO, trans corr, trans VO, ...)."""
+    rot_c, rot_v, tra_c, tra_v = numbers[:4]
+    return reduction_percent(rot_v, rot_c), reduction_percent(tra_v, tra_c)
+
+
 def _table_row(name: str, frames: str, numbers: list[float], paper_row: tuple | None, paper: bool,
-               mean_row: bool = False) -> tuple[Cell, ...]:
+               mean_row: bool = False, reductions: tuple[float, float] | None = None) -> tuple[Cell, ...]:
+    """One row of Table I; ``reductions`` [%] replace the row's own (the mean row: the parts' mean)."""
     rot_c, rot_v, tra_c, tra_v, dist = numbers
     kind = "mean" if mean_row else ""
-    red_r, red_t = reduction_percent(rot_v, rot_c), reduction_percent(tra_v, tra_c)
+    red_r, red_t = reductions if reductions is not None else _reductions(numbers)
 
     def paper_cells(*idx: int) -> list[Cell]:
         if not paper:
@@ -348,8 +360,7 @@ def _summary_table(summ: dict[str, dict[str, float]]) -> Table:
                   "translation", "per-frame"),
                  tuple(rows),
                  caption="Reductions: the mean over the test parts of how much lower the corrected figure is "
-                         "than the VO's (Table I's mean rows give the reduction of the mean RMSEs instead, "
-                         "which weighs the parts by their RMSE). Per-frame error: mean incremental "
+                         "than the VO's (the figures of Table I's mean rows). Per-frame error: mean incremental "
                          "orientation error.")
 
 
@@ -532,7 +543,7 @@ def format_table(results: Mapping[str, Any]) -> str:
                   f"({s['parts_rot_improved']}/{s['parts']} parts better in rotation, "
                   f"{s['parts_trans_improved']}/{s['parts']} in translation)",
                   _columns(heads, widths), *(_columns(r, widths) for r in rows),
-                  "  (the mean row: the mean RMSEs and the reduction of those means)"]
+                  "  (the mean row: the mean of each column)"]
         flagged = [f"{name} ({_gains(p, c)})" for name, p in test_parts.items() if cancelling(p, c)]
         if flagged:
             lines.append(f"  {'part' if len(flagged) == 1 else 'parts'} {', '.join(flagged)}: lower RMSE but a "
