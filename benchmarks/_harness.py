@@ -147,7 +147,7 @@ class Bench:
             description=(description or name).strip().split("\n\n")[0],
             formatter_class=argparse.RawDescriptionHelpFormatter)
         self.parser.add_argument("--json", type=Path, metavar="FILE",
-                                 help="also write the figures, load average and thread settings here")
+                                 help="also write the figures, load average and thread settings here (default: none)")
         self.rows: list[dict[str, Any]] = []
         self.args: argparse.Namespace | None = None
         interrupt_on_sigterm()

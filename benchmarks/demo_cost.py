@@ -42,9 +42,10 @@ def _clock() -> tuple[float, float, float]:
 def main() -> None:
     bench = Bench("demo_cost", __doc__)
     bench.parser.add_argument("--frames", type=positive_int, default=60,
-                              help="frames to render and run the VO on (at least 2)")
+                              help="frames to render and run the VO on (at least 2; default 60)")
     bench.parser.add_argument("--epochs", type=positive_int, default=None, help="training epochs (default: the demo's)")
-    bench.parser.add_argument("--samples", type=positive_int, default=807, help="training rows")
+    bench.parser.add_argument("--samples", type=positive_int, default=807,
+                              help="VO-like training rows (default 807, about the demo's training set)")
     args = bench.parse()
     if args.frames < 2:
         bench.parser.error("--frames: at least 2 (the VO's first frame has no motion)")

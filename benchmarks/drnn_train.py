@@ -2,7 +2,7 @@
 
 Usage (from the repository root)::
 
-    PYTHONPATH=src python benchmarks/drnn_train.py [--epochs 1500] [--threads default]
+    PYTHONPATH=src python benchmarks/drnn_train.py [--epochs 1500] [--threads default] [--repeats 10]
         [--accuracy-epochs 300] [--seeds 0] [--poses DIR] [--skip-speed] [--skip-accuracy] [--json FILE]
 
 Speed: ``--epochs`` LM-BR epochs of the 11-30-3 DRNN on 10,000 samples in the
@@ -211,17 +211,19 @@ def accuracy(poses_dir: Path, epochs: int, seed: int) -> dict[str, dict[str, flo
 def main() -> None:
     bench = Bench("drnn_train", __doc__)
     p = bench.parser
-    p.add_argument("--epochs", type=positive_int, default=1500)
+    p.add_argument("--epochs", type=positive_int, default=1500, help="LM-BR epochs of the speed part (default 1500)")
     p.add_argument("--threads", default="default",
                    help="BLAS thread counts to time, e.g. default,1,2 (default: the library's choice)")
-    p.add_argument("--repeats", type=positive_int, default=10, help="repetitions of each floor product (their mean is kept)")
-    p.add_argument("--accuracy-epochs", type=positive_int, default=300)
-    p.add_argument("--seeds", default="0", help="noise realisations for the accuracy part")
+    p.add_argument("--repeats", type=positive_int, default=10,
+                   help="repetitions of each floor product (their mean is kept; default 10)")
+    p.add_argument("--accuracy-epochs", type=positive_int, default=300,
+                   help="training epochs of each corrector in the accuracy part (default 300)")
+    p.add_argument("--seeds", default="0", help="noise realisations (seeds) for the accuracy part, e.g. 0,1,2 (default 0)")
     p.add_argument("--poses", type=Path,
                    default=SHARED / "kitti" / "poses",
                    help="KITTI ground-truth folder of the accuracy part (default: repo/../shared/kitti/poses)")
-    p.add_argument("--skip-speed", action="store_true")
-    p.add_argument("--skip-accuracy", action="store_true")
+    p.add_argument("--skip-speed", action="store_true", help="leave out the training-speed, floor and inference rows")
+    p.add_argument("--skip-accuracy", action="store_true", help="leave out the accuracy part (no --poses needed)")
     args = bench.parse()
     try:
         counts = [None if n == "default" else positive_int(n) for n in args.threads.split(",")]

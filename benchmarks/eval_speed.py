@@ -19,9 +19,12 @@ from vodrnn.evaluation.metrics import Alignment, evaluate
 
 def main() -> None:
     bench = Bench("eval_speed", __doc__)
-    bench.parser.add_argument("--gt", type=Path, default=SHARED / "kitti/poses/00.txt")
+    bench.parser.add_argument("--gt", type=Path, default=SHARED / "kitti/poses/00.txt",
+                              help="ground-truth KITTI pose file (default: ../shared/kitti/poses/00.txt)")
     bench.parser.add_argument("--est", type=Path,
-                              default=SHARED / "reference/published_results/orb_kitti00/00.txt")
+                              default=SHARED / "reference/published_results/orb_kitti00/00.txt",
+                              help="estimated KITTI pose file, 12 or 13 columns (default: the published "
+                                   "ORB-SLAM2 00 in ../shared/reference/published_results/orb_kitti00)")
     args = bench.parse()
     for alignment in Alignment:
         best_read, best_eval = float("inf"), float("inf")

@@ -75,11 +75,16 @@ def same_files(a: Path, b: Path) -> bool:
 
 def main() -> None:
     bench = Bench("ray_speed", __doc__)
-    bench.parser.add_argument("--seqs", nargs="+", default=["07", "05", "06", "04"])
-    bench.parser.add_argument("--frames", type=positive_int, default=40)
-    bench.parser.add_argument("--epochs", type=positive_int, default=100)
-    bench.parser.add_argument("--samples", type=positive_int, default=3000)
-    bench.parser.add_argument("--workers", type=positive_int, default=2)
+    bench.parser.add_argument("--seqs", nargs="+", default=["07", "05", "06", "04"],
+                              help="KITTI trajectories to render, one VO job each (default 07 05 06 04)")
+    bench.parser.add_argument("--frames", type=positive_int, default=40,
+                              help="frames rendered a sequence, from its first (default 40)")
+    bench.parser.add_argument("--epochs", type=positive_int, default=100,
+                              help="training epochs of each corrector (default 100)")
+    bench.parser.add_argument("--samples", type=positive_int, default=3000,
+                              help="simulated training samples (default 3000)")
+    bench.parser.add_argument("--workers", type=positive_int, default=2,
+                              help="processes of the local pool and CPUs of the local Ray (default 2)")
     args = bench.parse()
     require_renderer()
     X, Y = samples(args.samples)

@@ -3,7 +3,7 @@
 Usage (from the repository root)::
 
     PYTHONPATH=src python benchmarks/real_vo.py [--est DIR] [--gt DIR]
-        [--correctors affine,drnn3,...] [--epochs 1500] [--bounds] [--json FILE]
+        [--correctors affine,drnn3,...] [--epochs 1500] [--bounds] [--bound-window 500] [--json FILE]
 
 Each corrector is trained on the trajectories' training parts of the paper split
 (:func:`vodrnn.trajectories.training_set`, folds = training parts for its
@@ -114,14 +114,18 @@ def bounds(bench: Bench, est_dir: Path, gt_dir: Path, window: int) -> None:
 
 def main() -> None:
     bench = Bench("real_vo", __doc__)
-    bench.parser.add_argument("--est", type=Path, default=SHARED / "reference" / "real_vo" / "mono_klt_junqiwu02")
-    bench.parser.add_argument("--gt", type=Path, default=SHARED / "kitti" / "poses")
+    bench.parser.add_argument("--est", type=Path, default=SHARED / "reference" / "real_vo" / "mono_klt_junqiwu02",
+                              help="folder of the VO's trajectories NN.txt "
+                                   "(default: ../shared/reference/real_vo/mono_klt_junqiwu02)")
+    bench.parser.add_argument("--gt", type=Path, default=SHARED / "kitti" / "poses",
+                              help="KITTI ground-truth folder NN.txt (default: ../shared/kitti/poses)")
     bench.parser.add_argument("--correctors", default=",".join(CORRECTORS),
                               help="comma-separated registry names (default: all)")
-    bench.parser.add_argument("--epochs", type=positive_int, default=1500, help="LM-BR epochs of the networks")
+    bench.parser.add_argument("--epochs", type=positive_int, default=1500,
+                              help="LM-BR epochs of the networks (default 1500)")
     bench.parser.add_argument("--bounds", action="store_true", help="the objective's bounds, not the correctors")
     bench.parser.add_argument("--bound-window", type=positive_int, default=500,
-                              help="frames a window of the training parts' fit of --bounds")
+                              help="window of the training parts' fit of --bounds, half overlapping [frames] (default 500)")
     args = bench.parse()
     if args.bounds:
         bounds(bench, args.est, args.gt, args.bound_window)

@@ -259,13 +259,13 @@ def main() -> None:
     p.add_argument("--nuisances", default="default", help="default (the default), none or a TOML file")
     p.add_argument("--long", nargs="*", default=[], metavar="SEQ:A:B",
                    help="synthetic-only stretches of shipped trajectory SEQ, frames A..B-1: the distribution "
-                        "of the per-frame rotation error [deg]")
+                        "of the per-frame rotation error [deg] (default: none)")
     p.add_argument("--long-seed", type=int, default=0, help="world seed of --long and --logs (default 0)")
     p.add_argument("--progress", action="store_true", help="log the progress of long stretches to stderr")
     p.add_argument("--worst", type=positive_int, default=5,
                    help="list the N worst frames of each synthetic run (default 5), as frame (error, inliers/matches)")
     p.add_argument("--logs", type=Path, help="score the VO logs NN.npz of streamed synthetic frames here (whole "
-                                             "sequences or stretches, e.g. an experiment's OUT/logs)")
+                                             "sequences or stretches, e.g. an experiment's OUT/logs; default: none)")
     args = bench.parse()
     nz = load_nuisances(args.nuisances)
     stretches = [parse_real(text) for text in args.real], [parse_stretch(text) for text in args.long]

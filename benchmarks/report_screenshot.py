@@ -5,7 +5,7 @@ ground truth with a rotation gain (a drift), and the correctors are smaller gain
 increments (whose errors cancel when integrated).  The correctors carry the registry's names,
 so the labels are the real ones.  Look at the PNGs it writes:
 
-    python benchmarks/report_screenshot.py --out /tmp/report_shot [--split paper|demo]
+    python benchmarks/report_screenshot.py [--out /tmp/report_shot] [--split paper|demo] [--height 6000]
 
 Writes OUT/seed_N/ (results.json, report.md, index.html, figures/) for seeds 0 1 2, the
 report over the seeds in OUT/ (mean and spread), the screenshots OUT/seed_0.png and
@@ -72,10 +72,11 @@ def screenshot(html: Path, png: Path, width: int = 1400, height: int = 6000) -> 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", type=Path, default=Path("/tmp/report_shot"))
+    ap.add_argument("--out", type=Path, default=Path("/tmp/report_shot"),
+                    help="folder of the reports and screenshots (default /tmp/report_shot)")
     ap.add_argument("--split", default="paper", help="split name in the configuration ('paper' shows "
-                                                     "the paper's Table I beside ours)")
-    ap.add_argument("--height", type=int, default=6000, help="screenshot height [px]")
+                                                     "the paper's Table I beside ours; default paper)")
+    ap.add_argument("--height", type=int, default=6000, help="height of the screenshot seed_0.png [px] (default 6000)")
     args = ap.parse_args()
     t0 = time.perf_counter()
     config = {"name": "screenshot", "split": {"name": args.split}, "vo": {"detector": "klt"},

@@ -19,7 +19,8 @@ trajectory is the same log integrated with the ground-truth step lengths.  Per s
   camera-height scale's extra work a frame (road tracking + fit + filter), same run.
 
     python benchmarks/scale.py [--seqs 00 ... 10] [--frames A:B | --length F] [--seed 0]
-        [--nuisance default] [--real ROOT SEQ] [--no-real] [--workers N] [--json FILE]
+        [--nuisance default] [--height 1.65] [--real ROOT SEQ] [--no-real] [--no-synthetic]
+        [--workers N] [--json FILE]
 
 The whole of 00-10 is 23,201 frames (render ~30 ms + VO ~40 ms a frame on a free core): one
 run gives both scale modes (62 min wall with ``--workers 2`` on a shared 2-core machine, load 4-9).
@@ -92,17 +93,21 @@ def synthetic_job(job: tuple, report) -> dict[str, float]:
 def main() -> None:
     bench = Bench("scale", __doc__)
     p = bench.parser
-    p.add_argument("--seqs", nargs="+", default=[f"{i:02d}" for i in range(11)])
-    p.add_argument("--frames", metavar="A:B", help="frames A to B-1 of every sequence")
-    p.add_argument("--length", type=float, default=1.0, help="fraction of each sequence (from its start)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--nuisance", default="default")
-    p.add_argument("--height", type=float, default=1.65, help="camera height [m]")
+    p.add_argument("--seqs", nargs="+", default=[f"{i:02d}" for i in range(11)],
+                   help="synthetic sequences: shipped KITTI trajectories (default 00 ... 10)")
+    p.add_argument("--frames", metavar="A:B", help="frames A to B-1 of every sequence (default: --length)")
+    p.add_argument("--length", type=float, default=1.0,
+                   help="fraction of each sequence (from its start), without --frames (default 1.0)")
+    p.add_argument("--seed", type=int, default=0, help="world seed of the synthetic frames (default 0)")
+    p.add_argument("--nuisance", default="default", help="default (the default), none or a TOML file")
+    p.add_argument("--height", type=float, default=1.65, help="camera height [m] (default 1.65)")
     p.add_argument("--real", nargs=2, metavar=("ROOT", "SEQ"),
-                   default=[str(SHARED / "kitti" / "real_snippet"), "06"])
-    p.add_argument("--no-real", action="store_true")
-    p.add_argument("--no-synthetic", action="store_true")
-    p.add_argument("--workers", type=positive_int, default=1)
+                   default=[str(SHARED / "kitti" / "real_snippet"), "06"],
+                   help="real KITTI-layout folder and sequence (default: the shared snippet 06)")
+    p.add_argument("--no-real", action="store_true", help="leave out the real sequence")
+    p.add_argument("--no-synthetic", action="store_true", help="leave out the synthetic sequences")
+    p.add_argument("--workers", type=positive_int, default=1,
+                   help="processes for the synthetic sequences (default 1: in this process)")
     args = bench.parse()
     frames = None
     if args.frames:

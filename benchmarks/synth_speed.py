@@ -108,7 +108,8 @@ def trackability(bench: Bench, nuisances, label: str) -> None:
 
 def main() -> None:
     bench = Bench("synth_speed", __doc__)
-    bench.parser.add_argument("--frames", type=positive_int, default=300)
+    bench.parser.add_argument("--frames", type=positive_int, default=300,
+                              help="frames of trajectory 00 to render and write, from frame 1000 (default 300)")
     bench.parser.add_argument("--skip-tracking", action="store_true", help="leave out the ORB trackability rows")
     args = bench.parse()
     T = load_kitti_trajectory("00")

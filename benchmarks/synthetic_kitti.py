@@ -6,7 +6,7 @@ disk), for several world seeds; every corrector of the configuration is trained 
 training parts; Table I is printed per corrector with the mean and spread over the seeds.
 
     python benchmarks/synthetic_kitti.py --out runs/bench [--seeds 0 1 2] [--config paper]
-        [--detector klt] [--nuisance default] [--epochs N] [--length 1.0] [--workers 2]
+        [--detector klt] [--nuisance default] [--epochs N] [--length 1.0] [--workers N]
         [--cluster ray[=ADDRESS]] [--json FILE]
 
 Each seed is one call of :func:`vodrnn.experiment.run_experiment` on a
@@ -74,14 +74,20 @@ def run_seed(seed: int, config: ExperimentConfig, out: Path, nuisance: str, leng
 def main() -> None:
     bench = Bench("synthetic_kitti", __doc__)
     ap = bench.parser
-    ap.add_argument("--out", required=True, type=Path)
-    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    ap.add_argument("--config", default="paper")
-    ap.add_argument("--detector", choices=DETECTORS, help="replace the configuration's VO by this detector's preset")
-    ap.add_argument("--nuisance", default="default")
-    ap.add_argument("--epochs", type=positive_int, help="override the configuration's epochs")
-    ap.add_argument("--length", type=float, default=1.0, help="fraction of each trajectory to render")
-    ap.add_argument("--workers", type=positive_int)
+    ap.add_argument("--out", required=True, type=Path,
+                    help="results folder: OUT/seed_N a seed, the aggregate over the seeds in OUT (required)")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="world seeds (default 0 1 2)")
+    ap.add_argument("--config", default="paper",
+                    help="experiment configuration: a shipped name (paper, demo) or a TOML file (default paper)")
+    ap.add_argument("--detector", choices=DETECTORS,
+                    help="replace the configuration's VO by this detector's preset (default: the configuration's)")
+    ap.add_argument("--nuisance", default="default", help="default (the default), none or a TOML file")
+    ap.add_argument("--epochs", type=positive_int,
+                    help="override the configuration's epochs (default: the configuration's)")
+    ap.add_argument("--length", type=float, default=1.0,
+                    help="fraction of each trajectory to render, from its start (default 1.0)")
+    ap.add_argument("--workers", type=positive_int,
+                    help="processes of the local pool, or CPUs of a local Ray (default: one per core)")
     ap.add_argument("--cluster", help="'ray' or 'ray=ADDRESS' (default: the local process pool)")
     args = bench.parse()
     config = load_config(args.config)

@@ -3,7 +3,7 @@
 Usage::
 
     PYTHONPATH=src python benchmarks/vo_speed.py [--dataset ROOT --seq NN] [--configs default fast ...]
-        [--threads N] [--json FILE]
+        [--repeats 2] [--threads N] [--memory-frames 1000] [--json FILE]
 
 A configuration is a preset name, optionally with ``+camera-height`` (the same preset with its
 step lengths from the road: ``default default+camera-height`` gives the scale's extra cost
@@ -124,12 +124,16 @@ def bench_memory(bench: Bench, seq: Sequence, frames: int) -> None:
 def main() -> None:
     bench = Bench("vo_speed", __doc__)
     p = bench.parser
-    p.add_argument("--dataset", default=str(SNIPPET))
-    p.add_argument("--seq", default="06")
-    p.add_argument("--configs", nargs="+", default=list(PRESETS), choices=list(PRESETS))
-    p.add_argument("--repeats", type=positive_int, default=2, help="runs per configuration (best is shown)")
+    p.add_argument("--dataset", default=str(SNIPPET),
+                   help="KITTI-layout folder (default: the shared snippet ../shared/kitti/real_snippet)")
+    p.add_argument("--seq", default="06", help="sequence of --dataset (default 06)")
+    p.add_argument("--configs", nargs="+", default=list(PRESETS), choices=list(PRESETS),
+                   help="VO presets to time (default: all of them)")
+    p.add_argument("--repeats", type=positive_int, default=2,
+                   help="runs per configuration and of the decoding floor (best is shown; default 2)")
     p.add_argument("--threads", type=int, default=None, help="OpenCV threads of the VO (default: the library's)")
-    p.add_argument("--memory-frames", type=positive_int, default=1000)
+    p.add_argument("--memory-frames", type=positive_int, default=1000,
+                   help="frames streamed into the default VO for the memory row (default 1000)")
     args = bench.parse()
     seq = Sequence(args.dataset, args.seq)
     print(f"{seq}: {seq.image_size[0]}x{seq.image_size[1]}, OpenCV {cv2.__version__}", flush=True)

@@ -1,0 +1,84 @@
+"""Every option of every script in benchmarks/ has a help text that states its default (or is a flag)."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import vodrnn
+
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+SCRIPTS = sorted(p for p in BENCHMARKS.glob("*.py") if not p.name.startswith("_"))
+
+# Runs ``SCRIPT --help`` as ``python SCRIPT`` would, and writes the parser's options (with their help
+# texts expanded as argparse prints them) to OUT as JSON, beside the ordinary help on stdout.
+CAPTURE = """
+import argparse, json, os, runpy, sys
+script, out = sys.argv[1:3]
+print_help = argparse.ArgumentParser.print_help
+
+def dump(self, file=None):
+    print_help(self, file)
+    fmt = self._get_formatter()
+    options = [{"flags": a.option_strings or [a.dest], "help": fmt._expand_help(a) if a.help else None,
+                "flag": a.nargs == 0, "required": a.required, "default": a.default}
+               for a in self._actions if not isinstance(a, argparse._HelpAction) and a.help != argparse.SUPPRESS]
+    with open(out, "w") as fh:
+        json.dump(options, fh, default=str)
+
+argparse.ArgumentParser.print_help = dump
+sys.argv = [script, "--help"]
+sys.path.insert(0, os.path.dirname(script))
+runpy.run_path(script, run_name="__main__")
+"""
+
+
+def literals(default: object) -> list[str] | None:
+    """How a help text writes ``default``, where it is a plain value; None where words describe it
+    (None, a path, a long or empty list)."""
+    if isinstance(default, bool) or default is None:
+        return None
+    if isinstance(default, (int, float)):
+        return [str(default), f"{default:g}"]
+    if isinstance(default, str):
+        return [default] if re.fullmatch(r"[\w.-]+", default) else None
+    if isinstance(default, list) and 0 < len(default) <= 5:
+        forms = [literals(x) for x in default]
+        return None if None in forms else [" ".join(f[0] for f in forms)]
+    return None
+
+
+def test_benchmarks_are_found() -> None:
+    assert len(SCRIPTS) >= 10, SCRIPTS
+
+
+@pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.stem)
+def test_every_benchmark_option_has_help_stating_its_default(script: Path, tmp_path: Path) -> None:
+    out = tmp_path / "options.json"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(vodrnn.__file__).parents[1]),
+                                                        os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.run([sys.executable, "-c", CAPTURE, str(script), str(out)], env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    options = json.loads(out.read_text())
+    assert options, f"{script.name}: no options found"
+    bad = []
+    for opt in options:
+        name, text = "/".join(opt["flags"]), " ".join((opt["help"] or "").split())
+        assert opt["flags"][0] in proc.stdout
+        if not text:
+            bad.append(f"{name}: no help text")
+        elif opt["flag"] or opt["required"]:
+            continue
+        elif "default" not in text:
+            bad.append(f"{name}: the help does not state the default ({opt['default']!r}): {text!r}")
+        elif (forms := literals(opt["default"])) and not any(
+                re.search(rf"(?<![\w.]){re.escape(f)}(?![\w.])", text[text.index("default"):]) for f in forms):
+            bad.append(f"{name}: the help does not state the default {opt['default']!r}: {text!r}")
+    assert not bad, f"{script.name}:\n" + "\n".join(bad)
