@@ -26,6 +26,7 @@ memory while streaming many frames (it must stay flat).
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import time
 from pathlib import Path
@@ -70,6 +71,15 @@ def config(name: str) -> VOConfig:
     """The preset ``name``, or with ``PRESET+camera-height`` that preset with camera-height scale."""
     preset, _, scale = name.partition("+")
     return dataclasses.replace(PRESETS[preset], scale=scale) if scale else PRESETS[preset]
+
+
+def config_name(text: str) -> str:
+    """``--configs`` item: a preset name, optionally ``+camera-height`` (argparse type)."""
+    preset, plus, scale = text.partition("+")
+    if preset not in PRESETS or (plus and scale != "camera-height"):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected PRESET or PRESET+camera-height, PRESET one of "
+                                         f"{', '.join(PRESETS)}")
+    return text
 
 
 def bench_config(bench: Bench, seq: Sequence, name: str, repeats: int, threads: int | None,
@@ -127,8 +137,8 @@ def main() -> None:
     p.add_argument("--dataset", default=str(SNIPPET),
                    help="KITTI-layout folder (default: the shared snippet ../shared/kitti/real_snippet)")
     p.add_argument("--seq", default="06", help="sequence of --dataset (default 06)")
-    p.add_argument("--configs", nargs="+", default=list(PRESETS), choices=list(PRESETS),
-                   help="VO presets to time (default: all of them)")
+    p.add_argument("--configs", nargs="+", default=list(PRESETS), type=config_name, metavar="CONFIG",
+                   help="VO presets to time, each optionally PRESET+camera-height (default: every preset)")
     p.add_argument("--repeats", type=positive_int, default=2,
                    help="runs per configuration and of the decoding floor (best is shown; default 2)")
     p.add_argument("--threads", type=int, default=None, help="OpenCV threads of the VO (default: the library's)")
