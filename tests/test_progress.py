@@ -1,5 +1,7 @@
 import io
 
+import numpy as np
+
 from vodrnn.cli._progress import progress_bar
 from vodrnn.cli._stages import stage_bars
 
@@ -90,4 +92,22 @@ def test_redirected_output_says_how_far_a_long_item_is(monkeypatch):
     lines = out.getvalue().splitlines()
     assert lines[0] == "synth 07: started, 20 frames" and lines[-1].startswith("synth 07: done 20/20 frames")
     middle = lines[1:-1]
-    assert 3 <= len(middle) <= 10 and all(" frames in " in line and "frame/s)" in line for line in middle)
+    assert 3 <= len(middle) <= 10 and all(" frames in " in line and "(7.0 s/frame)" in line for line in middle)
+
+
+def test_a_slow_item_says_its_time_each_and_an_affine_fit_is_timed_from_its_start(monkeypatch):
+    clock = iter([100.0, 100.1, 122.6])  # start, the check after the first report, the end: 22.6 s
+    monkeypatch.setattr("vodrnn.cli._progress.time.monotonic", lambda: next(clock))
+    out = io.StringIO()
+    with progress_bar("report figures", unit="step", stream=out) as progress:
+        progress(0, 1)
+        progress(1, 1)
+    assert out.getvalue().splitlines()[1] == "report figures: done 1/1 step in 22.6 s (22.6 s/step)"  # not 0.0 step/s
+
+    from vodrnn.drnn.correctors import make_corrector
+
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(200, 3)) * 0.01
+    calls: list[tuple[int, int]] = []
+    make_corrector("affine").fit(X, X * 1.01, progress=lambda d, t: calls.append((d, t)))
+    assert calls == [(0, 1), (1, 1)]  # a start, so that its line times the fit ("done 1/1 in 0.0 s" before)

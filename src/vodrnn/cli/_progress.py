@@ -36,6 +36,13 @@ def counted(n: int, unit: str, plural: str | None = None) -> str:
     return f"{n} {unit}" if n == 1 else f"{n} {plural or unit + 's'}"
 
 
+def _rate(done: int, elapsed: float, unit: str) -> str:
+    """``12.5 frame/s``, or below one a second the time each, as tqdm does: ``22.6 s/step``, not
+    ``0.0 step/s``."""
+    per_second = done / elapsed
+    return f"{per_second:.1f} {unit}/s" if per_second >= 1 else f"{1 / per_second:.1f} s/{unit}"
+
+
 class ItemProgress:
     """The output of one item (a sequence's VO, a corrector's training): a bar or plain lines.
 
@@ -78,7 +85,7 @@ class ItemProgress:
             self._said = now
             elapsed = now - self.started
             self._line(f"{self.done}/{counted(self.total, self.unit)} in {elapsed:.0f} s "
-                       f"({self.done / elapsed:.1f} {self.unit}/s)")
+                       f"({_rate(self.done, elapsed, self.unit)})")
 
     def _start(self, total: int) -> None:
         self.started = self._said = time.monotonic()
@@ -104,8 +111,8 @@ class ItemProgress:
             return
         elapsed = time.monotonic() - self.started
         state = "done" if self.total > 0 and self.done >= self.total else "stopped at"
-        # as tqdm, but not for an item done at once (a trajectory read in: "101604387 frame/s")
-        rate = f" ({self.done / elapsed:.1f} {self.unit}/s)" if self.done and elapsed >= MIN_RATE_S else ""
+        # not for an item done at once (a trajectory read in: "101604387 frame/s")
+        rate = f" ({_rate(self.done, elapsed, self.unit)})" if self.done and elapsed >= MIN_RATE_S else ""
         reason = f": {message}" if message else ""
         self._line(f"{state} {self.done}/{counted(self.total, self.unit)} in {elapsed:.1f} s{rate}{reason}")
 

@@ -156,6 +156,8 @@ class AffineCorrector(HyperParameters):
         X, Y = training_arrays(X, Y, f"{self.name}.fit", self._columns())
         g = np.zeros(len(X), dtype=np.int64) if groups is None else np.asarray(groups)
         configs = [(self.window_weight if self.windows else 0.0, self.context)]
+        if progress is not None:
+            progress(0, 1)  # it starts now (a progress line times the fit from here to progress(1, 1))
         self.shrink_ = 1.0
         self.fit_info_ = {"status": 0, "message": f"{self.loss} least squares solved", "epochs": 1,
                           "samples": len(X)}
