@@ -73,16 +73,38 @@ class Corrector(Protocol):
     def needs_moments(self) -> bool:
         """True when the corrector reads the feature-motion moments (X[:, 3:]), not only xi_vo."""
 
-    def get_params(self, deep: bool = True) -> dict[str, Any]: ...
+    def get_params(self, deep: bool = True) -> dict[str, Any]:
+        """Hyper-parameters as given to ``__init__``, JSON-serialisable: ``type(c)(**c.get_params())``
+        is an unfitted copy (``deep`` is accepted for scikit-learn and changes nothing)."""
 
-    def set_params(self, **params: Any) -> "Corrector": ...
+    def set_params(self, **params: Any) -> "Corrector":
+        """Change hyper-parameters by name, checked as ``__init__`` checks them (an unknown name is a
+        ValueError; :class:`~vodrnn.drnn.estimator.HyperParameters`); returns self."""
 
     def fit(self, X: ArrayLike, Y: ArrayLike, groups: ArrayLike | None = None,
-            progress: Progress | None = None, folds: ArrayLike | None = None) -> "Corrector": ...
+            progress: Progress | None = None, folds: ArrayLike | None = None) -> "Corrector":
+        """Train; returns self, the learned state in attributes ending in ``_`` and ``fit_info_``.
 
-    def predict(self, X: ArrayLike) -> FloatArray: ...
+        Parameters
+        ----------
+        X : (M, D) inputs, finite: columns 0-2 the VO rotation increment xi_vo [rad] (rotation of
+            camera k in camera k-1), then for VO logs the 8 feature-motion moments
+            (:func:`vodrnn.drnn.inputs.features`, D = 11; D = 3 for trajectories).
+        Y : (M, 3) target increments xi_gt [rad], same convention
+            (:func:`vodrnn.drnn.inputs.gt_increments`).
+        groups : (M,) labels of gap-free segments of consecutive frames (window sums and causal
+            context never cross a change of label); None = one segment.
+        progress : ``progress(done, total)`` as the training advances.
+        folds : (M,) the training part (sequence) of each row, for leave-one-sequence-out
+            validation; None = contiguous blocks of rows.
+        """
 
-    def save(self, path: str | os.PathLike[str]) -> None: ...
+    def predict(self, X: ArrayLike) -> FloatArray:
+        """Corrected rotation increments (M, 3) [rad] of inputs X (M, D) laid out as in :meth:`fit`."""
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the fitted corrector to one ``.npz`` file (JSON header, no pickle), atomically;
+        :func:`load_corrector` reads it back."""
 
 
 class AffineCorrector(HyperParameters):
@@ -119,6 +141,7 @@ class AffineCorrector(HyperParameters):
 
     @property
     def needs_moments(self) -> bool:
+        """Whether a chosen input column is a feature moment (beyond xi_vo, X[:, :3])."""
         return any(c not in ROTATION_COLUMNS for c in self.input_columns)
 
     def get_params(self, deep: bool = True) -> dict[str, Any]:
@@ -152,7 +175,9 @@ class AffineCorrector(HyperParameters):
 
     def fit(self, X: ArrayLike, Y: ArrayLike, groups: ArrayLike | None = None,
             progress: Progress | None = None, folds: ArrayLike | None = None) -> "AffineCorrector":
-        """Fit on X (M, D), targets Y (M, O); ``groups`` gap-free segments, ``folds`` training parts."""
+        """Fit on inputs X (M, D) (X[:, :3] = xi_vo [rad]) and the ground-truth increments Y (M, O)
+        [rad] (O = 3); ``groups`` (M,) gap-free segments, ``folds`` (M,) training parts
+        (see :meth:`Corrector.fit`).  Returns self."""
         X, Y = training_arrays(X, Y, f"{self.name}.fit", self._columns())
         g = np.zeros(len(X), dtype=np.int64) if groups is None else np.asarray(groups)
         configs = [(self.window_weight if self.windows else 0.0, self.context)]

@@ -54,6 +54,7 @@ class RunFolder:
             yield
 
     def log(self, seq: str) -> Path:
+        """``logs/SEQ.npz``: the VO log of sequence ``seq`` (:class:`~vodrnn.vo.log.VOLog`)."""
         return self.root / "logs" / f"{seq}.npz"
 
     def logged_sequences(self) -> list[str]:
@@ -61,28 +62,36 @@ class RunFolder:
         return sorted(p.stem for p in (self.root / "logs").glob("*.npz"))
 
     def vo_poses(self, seq: str) -> Path:
+        """``vo_poses/SEQ.txt``: the VO trajectory of ``seq`` (KITTI poses T_wc [m])."""
         return self.root / "vo_poses" / f"{seq}.txt"
 
     def model(self, name: str) -> Path:
+        """``models/NAME.npz``: the trained corrector ``name``."""
         return self.root / "models" / f"{name}.npz"
 
     def model_record(self, name: str) -> Path:
+        """``models/NAME.json``: the training record of corrector ``name``."""
         return self.root / "models" / f"{name}.json"
 
     def corrected_folder(self, name: str) -> Path:
+        """``NAME_poses/``: the trajectories corrected by corrector ``name``."""
         return self.root / f"{name}_poses"
 
     def corrected_poses(self, name: str, seq: str) -> Path:
+        """``NAME_poses/SEQ.txt``: the trajectory of ``seq`` corrected by ``name`` (KITTI poses T_wc [m])."""
         return self.corrected_folder(name) / f"{seq}.txt"
 
     @property
     def dataset(self) -> Path:
+        """``dataset/``: a rendered dataset, when the demo keeps it."""
         return self.root / "dataset"
 
     @property
     def results(self) -> Path:
+        """``results.json``: the report's figures."""
         return self.root / "results.json"
 
     @property
     def report(self) -> Path:
+        """``index.html``: the HTML report (``report.md`` beside it)."""
         return self.root / "index.html"

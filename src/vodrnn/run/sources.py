@@ -53,21 +53,32 @@ class VOJob(Protocol):
     frames: range
     config: dict[str, Any]
 
-    def run(self, report: Callable[[int, int], None] | None) -> VOLog: ...
+    def run(self, report: Callable[[int, int], None] | None) -> VOLog:
+        """Do the work: the log of the frame pairs of ``frames`` (len(frames) - 1 rows);
+        ``report(done, total)`` counts frames."""
 
-    def calibration(self) -> Calibration: ...
+    def calibration(self) -> Calibration:
+        """The sequence's calibration (K of camera 0 [px])."""
 
-    def images(self) -> Iterator[NDArray[np.uint8]]: ...
+    def images(self) -> Iterator[NDArray[np.uint8]]:
+        """The (H, W) uint8 grayscale images of ``frames``, one at a time."""
 
-    def poses(self) -> FloatArray | None: ...
+    def poses(self) -> FloatArray | None:
+        """Ground-truth T_wc (N, 4, 4) [m] of every frame of the sequence, indexed by dataset frame
+        (not only ``frames``: the step lengths of the ground-truth scale), or None."""
 
-    def source(self) -> dict[str, Any]: ...
+    def source(self) -> dict[str, Any]:
+        """The source's identity of these frames, for the log's header (:meth:`Source.identity`)."""
 
 
 class GroundTruth(Protocol):
     """Ground-truth poses by sequence (every source is one; so is a folder of pose files)."""
 
-    def ground_truth(self, seq: str) -> FloatArray | None: ...
+    def ground_truth(self, seq: str) -> FloatArray | None:
+        """Ground-truth poses (N, 4, 4) T_wc [m] (camera 0 to world) of every frame 0..N-1 of ``seq``,
+        or None where there is none.  World is the first camera frame: KITTI's pose 0 is the
+        identity to rounding (a pose file is taken as it is, not rebased); a synthetic stretch's
+        is rebased to the identity."""
 
 
 class Source(GroundTruth, Protocol):
@@ -80,13 +91,19 @@ class Source(GroundTruth, Protocol):
     #: Whether its logs come from vodrnn's own VO (False: another VO's trajectories).
     runs_vo: bool
 
-    def sequences(self) -> tuple[str, ...]: ...
+    def sequences(self) -> tuple[str, ...]:
+        """Names of the sequences the source offers (e.g. ``("00", "05")``), in its order."""
 
-    def n_frames(self, seq: str) -> int: ...
+    def n_frames(self, seq: str) -> int:
+        """Number N of frames of ``seq`` (dataset frames 0..N-1); an unknown ``seq`` is an InputError."""
 
-    def identity(self, seq: str, frames: range) -> dict[str, Any]: ...
+    def identity(self, seq: str, frames: range) -> dict[str, Any]:
+        """What the VO log of ``frames`` of ``seq`` depends on, for the cache key: JSON-serialisable
+        content (digests, names, parameters), never an absolute path."""
 
-    def vo_job(self, seq: str, frames: range, config: dict[str, Any]) -> VOJob: ...
+    def vo_job(self, seq: str, frames: range, config: dict[str, Any]) -> VOJob:
+        """The picklable VO work on dataset frames ``frames`` (consecutive) of ``seq`` with the VO
+        configuration ``config`` (:meth:`vodrnn.vo.config.VOConfig.to_dict`)."""
 
     def frames_origin(self, seq: str, first: int, last: int) -> str:
         """Where frames ``first..last`` of ``seq`` come from, for the report ("" = the dataset's own)."""
@@ -100,6 +117,7 @@ class PoseFolder:
     folder: Path
 
     def ground_truth(self, seq: str) -> FloatArray:
+        """Poses (N, 4, 4) T_wc of ``DIR/seq.txt`` (:func:`~vodrnn.datasets.kitti.read_poses`)."""
         return read_poses(Path(self.folder) / f"{seq}.txt")
 
 
@@ -162,19 +180,24 @@ class KittiVOJob:
     identity: dict[str, Any]
 
     def calibration(self) -> Calibration:
+        """See :meth:`VOJob.calibration`: the sequence's ``calib.txt``."""
         return self.camera
 
     def run(self, report: Callable[[int, int], None] | None) -> VOLog:
+        """See :meth:`VOJob.run` (:func:`run_images`)."""
         return run_images(self, report)
 
     def images(self) -> Iterator[NDArray[np.uint8]]:
+        """See :meth:`VOJob.images`: decoded from the listed paths, one at a time."""
         for path in self.image_paths:
             yield read_image(path)
 
     def poses(self) -> FloatArray | None:
+        """See :meth:`VOJob.poses`: the sequence's ``poses/NN.txt`` (all its frames), or None."""
         return self.gt
 
     def source(self) -> dict[str, Any]:
+        """See :meth:`VOJob.source`."""
         return self.identity
 
 
@@ -226,6 +249,7 @@ class KittiSource:
                                  f"{', '.join(self._synth)})")
 
     def sequences(self) -> tuple[str, ...]:
+        """See :meth:`Source.sequences`: the opened ones."""
         return tuple(self._seqs)
 
     def sequence(self, seq: str) -> KittiSequence:
@@ -237,9 +261,11 @@ class KittiSource:
                              f"(opened: {', '.join(self._seqs)})") from None
 
     def n_frames(self, seq: str) -> int:
+        """See :meth:`Source.n_frames`: the sequence's images."""
         return len(self.sequence(seq))
 
     def ground_truth(self, seq: str) -> FloatArray | None:
+        """See :meth:`GroundTruth.ground_truth`: ``poses/NN.txt``, None where there is none."""
         return self.sequence(seq).poses
 
     def identity(self, seq: str, frames: range) -> dict[str, Any]:
@@ -252,6 +278,7 @@ class KittiSource:
                 "images": fingerprint({"listing": listing})}
 
     def frames_origin(self, seq: str, first: int, last: int) -> str:
+        """See :meth:`Source.frames_origin`: a sequence rendered by ``vodrnn synth`` names its origin."""
         meta = self._synth.get(seq)
         if meta is None:
             return ""
@@ -260,6 +287,7 @@ class KittiSource:
         return f"synthetic (vodrnn synth: {origin}), frames {start + first}-{start + last}"
 
     def vo_job(self, seq: str, frames: range, config: dict[str, Any]) -> KittiVOJob:
+        """See :meth:`Source.vo_job`."""
         s = self.sequence(seq)
         return KittiVOJob(seq, frames, config, tuple(os.fspath(p) for p in s.image_paths[frames.start:frames.stop]),
                           s.calibration, s.poses, self.identity(seq, frames))
@@ -278,14 +306,17 @@ class SyntheticVOJob:
     identity: dict[str, Any]
 
     def calibration(self) -> Calibration:
+        """See :meth:`VOJob.calibration`: KITTI's for the sequence ``name``."""
         from vodrnn.datasets.kitti import kitti_camera
 
         return kitti_camera(self.name)[0]
 
     def run(self, report: Callable[[int, int], None] | None) -> VOLog:
+        """See :meth:`VOJob.run` (:func:`run_images`)."""
         return run_images(self, report)
 
     def images(self) -> Iterator[NDArray[np.uint8]]:
+        """See :meth:`VOJob.images`: rendered as they are consumed."""
         from vodrnn.datasets.kitti import kitti_camera
         from vodrnn.datasets.synthetic import load_kitti_trajectory, render_sequence
 
@@ -298,9 +329,11 @@ class SyntheticVOJob:
             yield image
 
     def poses(self) -> FloatArray:
+        """See :meth:`VOJob.poses`: the measured ground truth of the whole stretch, first frame the identity."""
         return _stretch_poses(self.name, self.stretch, self.nuisances, self.seed)
 
     def source(self) -> dict[str, Any]:
+        """See :meth:`VOJob.source`."""
         return self.identity
 
 
@@ -341,6 +374,7 @@ class SyntheticSource:
             f"{name} = KITTI {name} frames {r.start}-{r.stop - 1}" for name, r in self.stretches.items())
 
     def sequences(self) -> tuple[str, ...]:
+        """See :meth:`Source.sequences`: one a stretch, named after its trajectory."""
         return tuple(self.stretches)
 
     def _stretch(self, seq: str) -> range:
@@ -350,12 +384,15 @@ class SyntheticSource:
             raise InputError(f"synthetic source has no sequence {seq!r} (it has {', '.join(self.stretches)})") from None
 
     def n_frames(self, seq: str) -> int:
+        """See :meth:`Source.n_frames`: the stretch's length."""
         return len(self._stretch(seq))
 
     def ground_truth(self, seq: str) -> FloatArray:
+        """See :meth:`GroundTruth.ground_truth`: the stretch's measured ground truth, first frame the identity."""
         return _stretch_poses(seq, self._stretch(seq), self.nuisances, self.seed)
 
     def identity(self, seq: str, frames: range) -> dict[str, Any]:
+        """See :meth:`Source.identity`: trajectory, stretch, frames, seed, nuisances and world parameters."""
         from vodrnn.datasets.synthetic.world import world_parameters
 
         stretch = self._stretch(seq)
@@ -364,10 +401,12 @@ class SyntheticSource:
                 "nuisances": self.nuisances.to_dict(), "world": world_parameters()}
 
     def frames_origin(self, seq: str, first: int, last: int) -> str:
+        """See :meth:`Source.frames_origin`: the KITTI frames the stretch follows."""
         start = self._stretch(seq).start
         return f"synthetic, along KITTI {seq} frames {start + first}-{start + last}"
 
     def vo_job(self, seq: str, frames: range, config: dict[str, Any]) -> SyntheticVOJob:
+        """See :meth:`Source.vo_job`."""
         return SyntheticVOJob(seq, frames, config, self._stretch(seq), self.seed, self.nuisances,
                               self.identity(seq, frames))
 

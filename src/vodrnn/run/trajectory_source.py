@@ -65,6 +65,7 @@ class TrajectoryJob:
     identity: dict[str, Any]
 
     def run(self, report: Callable[[int, int], None] | None) -> VOLog:
+        """See :meth:`~vodrnn.run.sources.VOJob.run`: :func:`trajectory_log` of ``poses``; one report, at the end."""
         log = trajectory_log(self.poses, self.frames, self.name, self.identity)
         if report is not None:
             report(len(self.frames), len(self.frames))
@@ -140,6 +141,7 @@ class TrajectorySource:
         self.warnings = tuple(warnings)
 
     def sequences(self) -> tuple[str, ...]:
+        """See :meth:`~vodrnn.run.sources.Source.sequences`: the opened trajectories."""
         return tuple(self._poses)
 
     def _get(self, table: dict[str, FloatArray], seq: str) -> FloatArray:
@@ -150,9 +152,11 @@ class TrajectorySource:
                              f"{', '.join(self._poses)})") from None
 
     def n_frames(self, seq: str) -> int:
+        """See :meth:`~vodrnn.run.sources.Source.n_frames`: the ground truth's (the trajectory covers them)."""
         return len(self._get(self._gt, seq))
 
     def ground_truth(self, seq: str) -> FloatArray:
+        """See :meth:`~vodrnn.run.sources.GroundTruth.ground_truth`: ``GT/NN.txt``."""
         return self._get(self._gt, seq)
 
     def identity(self, seq: str, frames: range) -> dict[str, Any]:
@@ -162,9 +166,11 @@ class TrajectorySource:
                 "trajectory": file_digest(self._files[seq])}
 
     def frames_origin(self, seq: str, first: int, last: int) -> str:
+        """See :meth:`~vodrnn.run.sources.Source.frames_origin`: the trajectory file."""
         return f"another VO's trajectory {self._files[seq].name}" if seq in self._files else ""
 
     def vo_job(self, seq: str, frames: range, config: dict[str, Any]) -> TrajectoryJob:
+        """See :meth:`~vodrnn.run.sources.Source.vo_job`: the trajectory's poses of ``frames``, for the log."""
         poses = self._get(self._poses, seq)[frames.start:frames.stop]
         return TrajectoryJob(seq, frames, config, poses, self.identity(seq, frames))
 

@@ -139,6 +139,9 @@ class DescriptorTracker(FeatureTracker):
         return pts[keep], desc[keep]
 
     def process(self, image: NDArray[np.uint8]) -> Correspondences:
+        """See :meth:`FeatureTracker.process`: the bucketed keypoints of frame k (:meth:`detect`)
+        matched to frame k-1's by mutual nearest neighbours (Lowe ratio ``config.ratio``); positions [px].
+        ``n_keypoints`` counts frame k's bucketed keypoints."""
         t0 = time.perf_counter()
         pts, desc = self.detect(image)
         t1 = time.perf_counter()
@@ -192,6 +195,10 @@ class KLTTracker(FeatureTracker):
         return pts[bucket(pts, scores, (w, h), c.grid, c.n_features)]
 
     def process(self, image: NDArray[np.uint8]) -> Correspondences:
+        """See :meth:`FeatureTracker.process`: frame k-1's corners tracked into frame k, kept when they
+        land inside the image and track back within ``config.fb_threshold`` [px] of their start;
+        positions [px].  ``n_keypoints`` counts the corners detected in frame k (tracked from it
+        into frame k+1 at the next call)."""
         t0 = time.perf_counter()
         pts = self.detect(image)
         t1 = time.perf_counter()
