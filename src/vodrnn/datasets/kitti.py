@@ -244,6 +244,10 @@ def read_poses(path: PathLike) -> NDArray[np.float64]:
     """The poses (N, 4, 4) T_wc of frames 0..N-1 from a KITTI pose file (a ground truth, a pose
     list to render along): pose k is frame k.
 
+    The translations are in the file's unit, metres for KITTI (nothing is converted); the
+    poses are taken as they are, not rebased (KITTI's ground truth has pose 0 = the identity to
+    rounding: world = the first camera frame).
+
     A 13-column file whose indices are not 0, 1, ..., N-1 (frames missing, or not starting at 0)
     is an :class:`InputError`: its poses cannot stand for consecutive frames (an estimate that
     skips frames is read by :func:`read_pose_file`).

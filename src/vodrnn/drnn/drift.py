@@ -137,9 +137,26 @@ def validate_shrink(xi_vo: FloatArray, Y: FloatArray, folds: ArrayLike,
                     predictions: dict[int, FloatArray]) -> tuple[float, dict[str, list[float]]]:
     """The shrink factor s (module docstring) and the held-out reductions for every candidate.
 
-    A candidate's score is the mean of its fold reductions weighted by the folds' frame
-    counts (a short part should not weigh as much as a long one); returned under ``"score"``.
+    A fold's reduction is the fraction (not a percentage) ``1 - rmse_corrected / rmse_vo`` of
+    :func:`integrated_rmse` on its rows (:func:`fold_reductions`): 0.1 is 10 % less integrated
+    orientation error than the VO, negative is worse.  A candidate's score is the mean of its
+    fold reductions weighted by the folds' frame counts (a short part should not weigh as much
+    as a long one); the largest score wins, the smaller s on ties (to 1e-6).
     Without held-out predictions (fewer than two folds) nothing is validated: s = 1.
+
+    Parameters
+    ----------
+    xi_vo : (M, 3) VO rotation increments [rad]; Y : (M, 3) ground-truth increments [rad].
+    folds : (M,) fold label of each row.
+    predictions : fold label -> (rows of that fold, 3) held-out corrected increments [rad]
+        (:func:`loso_predictions`).
+
+    Returns
+    -------
+    s : the chosen shrink, one of :data:`SHRINKS`.
+    table : ``f"{s:g}"`` -> the fold reductions (in the order of ``predictions``) of every
+        candidate s, and ``"score"`` -> the candidates' scores in :data:`SHRINKS` order;
+        ``{}`` when nothing was validated.
     """
     if not predictions:
         return 1.0, {}

@@ -11,8 +11,8 @@ Per frame pair k (rows of a :class:`~vodrnn.vo.log.VOLog`):
 A frame is usable for training when the VO status is OK and its inputs and target
 are finite.  Frames whose VO failed are left out of training and are not
 corrected either: they keep the VO's own fallback increment (the repeated previous
-increment, see :class:`~vodrnn.vo.log.FrameStatus`), since their moments describe
-a failed match that the network never saw.
+increment, or the pure-rotation fit of a DEGENERATE frame, see :class:`~vodrnn.vo.log.FrameStatus`),
+since their moments describe a failed match that the network never saw.
 """
 
 from __future__ import annotations
@@ -31,7 +31,12 @@ N_INPUTS = 11
 
 
 def features(log: VOLog) -> FloatArray:
-    """DRNN inputs (M, 11) = [rotvec, moments] of every frame pair of ``log``."""
+    """DRNN inputs (M, 11) of every frame pair of ``log``: [xi_vo (3) [rad], moments (8)].
+
+    xi_vo is ``log.rotvec``, the rotation of camera k in camera k-1; the moments are
+    ``log.moments`` in :data:`~vodrnn.vo.log.MOMENT_NAMES` order: mean_u, mean_v [px],
+    var_u, var_v [px^2], skew_u, skew_v [1], rms_u, rms_v [px] of the inlier pixel motion.
+    """
     return np.hstack([np.asarray(log.rotvec, dtype=np.float64),
                       np.asarray(log.moments, dtype=np.float64)])
 
@@ -76,8 +81,17 @@ def training_rows(log: VOLog, gt_poses: FloatArray,
     Parameters
     ----------
     log : the VO log (M frame pairs).
-    gt_poses : (M+1, 4, 4) ground-truth poses of the log's frames ``log.frames``.
+    gt_poses : (M+1, 4, 4) ground-truth poses T_wc [m] of the log's frames ``log.frames``
+        (only their rotations are used).
     select : (M,) optional, the frame pairs to consider (e.g. a split part).
+
+    Returns
+    -------
+    TrainingSet
+        The K <= M usable rows (status OK, inputs and target finite, in ``select``), in frame
+        order: X (K, 11) as :func:`features` [rad; moments px, px^2, 1, px], Y (K, 3) the
+        ground-truth increments xi_gt [rad] (rotation of camera k in camera k-1), groups (K,)
+        labels that change at every left-out row; ``folds`` None (set by :func:`stack`).
     """
     gt_poses = np.asarray(gt_poses, dtype=np.float64)
     if gt_poses.shape != (len(log) + 1, 4, 4):

@@ -71,10 +71,12 @@ class Scaler:
         return cls(0.5 * (lo + hi), gain, np.inf if method == "minmax" else _ROBUST_CLIP)
 
     def forward(self, V: FloatArray) -> FloatArray:
+        """Scaled values Z (M, D) of values V (M, D) in the original units (clipped for robust scaling)."""
         Z = (V - self.center) * self.gain
         return Z if np.isinf(self.clip) else np.clip(Z, -self.clip, self.clip)
 
     def inverse(self, Z: FloatArray) -> FloatArray:
+        """Values in the original units of scaled values Z (M, D) (no clip undone)."""
         return Z / self.gain + self.center
 
 
@@ -89,6 +91,7 @@ class Network:
 
     @property
     def n_params(self) -> int:
+        """Length P of the parameter vector: H (D + 1) + O (H + 1)."""
         return self.hidden * (self.n_in + 1) + self.n_out * (self.hidden + 1)
 
     def unpack(self, w: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -362,8 +365,9 @@ class DRNN(HyperParameters):
     ------------------------------
     weights_ : (P,) parameter vector; x_scaler_, y_scaler_ : :class:`Scaler`;
     network_ : :class:`Network`; history_ : dict of per-epoch arrays (every IRLS pass, in order);
-    fit_info_ : dict (status, message, epochs, gamma, alpha, beta, samples, windows, shrink,
-    validation); shrink_ : the validated shrink (1 without ``validate``).
+    fit_info_ : dict (status, message, epochs, gamma, alpha, beta, E_D, E_W, samples, windows,
+    irls_passes, shrink, validation; downweighted with ``robust``); shrink_ : the validated
+    shrink (1 without ``validate``).
     """
 
     def __init__(self, hidden: int = 30, activation: str = "logsig", epochs: int = 1500,
@@ -417,8 +421,11 @@ class DRNN(HyperParameters):
 
     def fit(self, X: ArrayLike, Y: ArrayLike, groups: ArrayLike | None = None,
             progress: Progress | None = None, folds: ArrayLike | None = None) -> "DRNN":
-        """Train on inputs X (M, D) and targets Y (M, O).
+        """Train on inputs X (M, D) and targets Y (M, O); returns self.
 
+        X holds the VO rotation increment xi_vo [rad] in columns 0-2 (then, for VO logs, the
+        8 feature moments [px, px^2, 1, px], :func:`vodrnn.drnn.inputs.features`); Y the
+        ground-truth increments xi_gt [rad] (O = 3), rotation of camera k in camera k-1.
         ``groups`` (M,) labels consecutive rows that belong to one gap-free segment
         (windows never cross a change of label); None = one segment.  ``folds`` (M,)
         numbers the training part of each row, for ``validate``.  ``progress(done, total)``

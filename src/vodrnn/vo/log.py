@@ -71,15 +71,35 @@ ADDED_ARRAYS = ("scale_source", "scale_confidence")
 class FrameStatus(enum.IntEnum):
     """Outcome of the VO on one frame pair.
 
-    OK: motion estimated from the essential matrix.
-    TOO_FEW_MATCHES: fewer matches than the five-point solver needs robustly;
-        fallback: the previous increment is repeated (constant-velocity model).
-    DEGENERATE: essential matrix failed or too few inliers; fallback as above.
-        When a pure rotation explains the matches (duplicate frame, standstill,
-        turning on the spot) the translation is unobservable: the rotation of
-        that fit is used (zero for a still camera) with the previous direction.
-    FALLBACK: the estimate was rejected by a sanity check (implausible rotation
-        or direction jump); fallback as above.
+    The checks that give each status are those of :mod:`vodrnn.vo.pipeline` (its module
+    docstring numbers them; thresholds are :class:`~vodrnn.vo.config.VOConfig` fields, defaults
+    in brackets).  "Previous increment repeated" is the constant-velocity fallback: the last
+    reported increment with the previous direction.
+
+    OK: motion estimated from the essential matrix (or the three-view check, 6a) and accepted.
+    TOO_FEW_MATCHES: fewer than ``min_matches`` [20] matches (check 1): the previous
+        increment is repeated.
+    DEGENERATE: the translation is unobservable or no essential matrix fits:
+
+        * the parallax left after removing the best pure rotation is below ``min_parallax``
+          [0.5 px] (duplicate frame, standstill, turning on the spot; check 2): the rotation
+          of the pure-rotation fit (zero for a still camera) with the previous direction;
+        * no essential matrix, or fewer than ``min_inliers`` [12] inliers (check 3): the
+          pure-rotation fit where the parallax is below ``low_parallax`` [3 px], else the
+          previous increment repeated;
+        * a parallax below ``low_parallax`` and a rotation more than
+          ``max_rotation_disagreement_deg`` [0.5 deg] from the pure-rotation fit, when GRIC
+          prefers the pure rotation (check 5): the pure-rotation fit, the previous direction;
+        * in the logs of another VO's trajectories (:mod:`vodrnn.run.trajectory_source`): the
+          VO did not update (identity relative pose); the frame keeps its own increment.
+    FALLBACK: the estimate was rejected by a sanity check; the previous increment is repeated:
+
+        * a rotation above ``max_rotation_deg`` [10 deg] (check 4);
+        * a translation direction that still turns by more than ``max_direction_change_deg``
+          [15 deg] from a confirmed previous one after the refit to it (check 6);
+        * an increment (of any check but the first, a DEGENERATE pure-rotation fit included)
+          that differs from the last measured one by more than ``max_rotation_change_deg``
+          [3 deg] per frame since that one was measured (check 7).
     """
 
     OK = 0
