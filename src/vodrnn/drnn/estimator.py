@@ -16,6 +16,7 @@ class HyperParameters:
     """Mixin: ``set_params`` through ``__init__`` (so a bad value is refused as there)."""
 
     def get_params(self, deep: bool = True) -> dict[str, Any]:  # each corrector defines its own
+        """Hyper-parameters as given to ``__init__``, JSON-serialisable (each class defines it)."""
         raise NotImplementedError
 
     def set_params(self, **params: Any) -> "HyperParameters":

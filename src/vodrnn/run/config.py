@@ -68,6 +68,7 @@ class TrainingOptions:
             raise ValueError(f"activation {self.activation!r} is not 'logsig' or 'tanh'")
 
     def to_dict(self) -> dict[str, Any]:
+        """The ``[training]`` table as a JSON/TOML-compatible dict."""
         return to_table(self)
 
 
@@ -79,6 +80,7 @@ class Stretch:
     frames: range
 
     def to_dict(self) -> dict[str, Any]:
+        """``{"trajectory": name, "frames": [start, stop]}`` (stop exclusive)."""
         return {"trajectory": self.trajectory, "frames": [self.frames.start, self.frames.stop]}
 
 
@@ -100,6 +102,7 @@ class DemoOptions:
     stretches: tuple[Stretch, ...]
 
     def to_dict(self) -> dict[str, Any]:
+        """The ``[demo]`` table as a JSON/TOML-compatible dict (stretches under ``stretch``)."""
         return {"seed": self.seed, "nuisance": self.nuisance, "nuisances": self.nuisances.to_dict(),
                 "stretch": [s.to_dict() for s in self.stretches]}
 

@@ -44,6 +44,7 @@ class MotionEstimate:
 
     @property
     def n_inliers(self) -> int:
+        """Number of MSAC inliers."""
         return int(self.inliers.sum())
 
 

@@ -71,6 +71,7 @@ class GroundTruthScale(ScaleProvider):
         self.poses = np.asarray(poses, dtype=np.float64)
 
     def scale(self, prev_frame: int, frame: int) -> float:
+        """See :meth:`ScaleProvider.scale`: the length [m] of the translation of ``T_prev^-1 T_frame``."""
         rel = relative_poses(self.poses[[prev_frame, frame]])[0]
         return float(np.linalg.norm(rel[:3, 3]))
 
@@ -84,6 +85,7 @@ class ConstantScale(ScaleProvider):
         self.step = float(step)
 
     def scale(self, prev_frame: int, frame: int) -> float:
+        """See :meth:`ScaleProvider.scale`: ``step`` [m], whatever the frames."""
         return self.step
 
 

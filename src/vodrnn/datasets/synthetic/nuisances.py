@@ -133,6 +133,7 @@ class Nuisances:
         return out
 
     def to_dict(self) -> dict[str, object]:
+        """The parameters as a JSON/TOML-compatible dict (tuples as lists), e.g. for a cache key."""
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(self).items()}
 
 

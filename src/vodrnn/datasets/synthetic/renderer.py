@@ -298,6 +298,7 @@ class Mesh:
         self.count = len(data) // (4 * VERTEX_FLOATS)  # vertices
 
     def release(self) -> None:
+        """Free the mesh's GPU buffers (its vertex array and vertex buffer)."""
         self.vao.release()
         self.vbo.release()
 
@@ -432,4 +433,5 @@ class Renderer:
         return np.frombuffer(data, np.uint8).reshape(self.camera.height, self.camera.width).copy()
 
     def close(self) -> None:
+        """Release the OpenGL context and everything made in it."""
         self.ctx.release()

@@ -65,6 +65,7 @@ def _speckle(rng: np.random.Generator, density: float, size: int = 2) -> Tex:
 
 
 def asphalt(rng: np.random.Generator) -> Tex:
+    """Road asphalt, (N, N) luminance in about [0, 1]: stains, grain, specks, patches and cracks."""
     # Stains at metre scale, aggregate grain at centimetre scale (the near road is where real
     # KITTI frames get many of their large-flow features).
     base = 0.36 + 0.06 * _noise(rng, 4) + 0.10 * _noise(rng, 96, 2)
@@ -80,6 +81,7 @@ def asphalt(rng: np.random.Generator) -> Tex:
 
 
 def marking(rng: np.random.Generator) -> Tex:
+    """Lane-marking paint, (N, N) luminance: near white, worn by dark specks."""
     return 0.85 + 0.06 * _noise(rng, 16) - 0.25 * np.maximum(_speckle(rng, 0.01, 3), 0)
 
 
@@ -97,6 +99,7 @@ def pavement(rng: np.random.Generator) -> Tex:
 
 
 def kerb(rng: np.random.Generator) -> Tex:
+    """Kerb stones, (N, N) luminance: light concrete, four dark joints."""
     img = 0.7 + 0.05 * _noise(rng, 16)
     for i in range(0, N, N // 4):
         img[:, i:i + 4] = 0.35
@@ -104,6 +107,7 @@ def kerb(rng: np.random.Generator) -> Tex:
 
 
 def grass(rng: np.random.Generator) -> Tex:
+    """Mown verge grass, (N, N) luminance: patches, tufts and their shadows, bright blades."""
     # Mown verge grass (6 m a tile): patches at metre scale, tufts and their shadows at 5-10 cm
     # and bright blades; in real KITTI frames the near verge is dense with strong corners.
     return (0.40 + 0.10 * _noise(rng, 8) + 0.16 * _noise(rng, 48, 2) + 0.12 * _noise(rng, 128, 2)
@@ -111,6 +115,7 @@ def grass(rng: np.random.Generator) -> Tex:
 
 
 def gravel(rng: np.random.Generator) -> Tex:
+    """Gravel, (N, N) luminance: noise and coarse specks."""
     return 0.5 + 0.08 * _noise(rng, 4) + 0.08 * _noise(rng, 64, 2) + 0.22 * _speckle(rng, 0.10, 3)
 
 
@@ -199,6 +204,7 @@ def foliage(rng: np.random.Generator) -> NDArray[np.float32]:
 
 
 def hedge(rng: np.random.Generator) -> Tex:
+    """Hedge leaves, (N, N) luminance: fine noise and specks."""
     return 0.28 + 0.12 * _noise(rng, 32, 3) + 0.18 * _speckle(rng, 0.08, 2)
 
 
@@ -216,11 +222,13 @@ def treeline(rng: np.random.Generator) -> Tex:
 
 
 def bark(rng: np.random.Generator) -> Tex:
+    """Tree bark, (N, N) luminance: vertical stripes."""
     stripes = cv2.resize(rng.standard_normal((1, 64)).astype(np.float32), (N, N))
     return 0.3 + 0.1 * stripes + 0.06 * _noise(rng, 32, 2)
 
 
 def metal(rng: np.random.Generator) -> Tex:
+    """Painted metal of posts, (N, N) luminance: a dark band near the base."""
     img = 0.55 + 0.03 * _noise(rng, 8)
     img[: N // 16] = 0.2  # dark band near the base
     return img
@@ -245,6 +253,7 @@ def car_body(rng: np.random.Generator) -> Tex:
 
 
 def car_glass(rng: np.random.Generator) -> Tex:
+    """Car windows, (N, N) luminance: sky reflected above, street streaks, head rests, pillars."""
     # Dark glass with the sky reflected in its upper part, and pillars.
     img = 0.12 + 0.25 * np.linspace(1.0, 0.0, N, dtype=np.float32)[:, None] + 0.05 * _noise(rng, 4)
     # Reflected street (trees, facades): vertical streaks, and head rests behind the glass.
