@@ -145,6 +145,31 @@ def test_synth_says_where_the_camera_leaves_the_kitti_poses(tmp_path, capsys):
     assert "rendered along the path" not in capsys.readouterr().err
 
 
+def test_synth_writes_the_rendered_camera_path_as_ground_truth_if_asked(tmp_path, capsys):
+    """--ground-truth rendered: poses/NN.txt is the camera's own path (08's clipped 15 m rise is not in
+    it), where the default keeps the poses as given, glitches and all."""
+    import json
+
+    from vodrnn.datasets.kitti import read_poses
+    from vodrnn.datasets.synthetic import load_kitti_trajectory
+    from vodrnn.datasets.synthetic.trajectories import drivable_poses
+    from vodrnn.geometry import inverse_pose
+
+    small = ["--size", "64x32", "--intrinsics", "60,60,32,16", "--nuisance", "none", "--frames", "60:63"]
+    given, drivable = load_kitti_trajectory("08"), drivable_poses(load_kitti_trajectory("08"))
+    for choice, expected in (("given", given), ("rendered", drivable)):
+        out = tmp_path / choice
+        assert main(["synth", "--kitti-trajectory", "08", "--seq", "08", "--out", str(out), *small,
+                     *(["--ground-truth", choice] if choice == "rendered" else [])]) == 0
+        assert f"poses/08.txt {'keeps the given poses' if choice == 'given' else 'holds the camera'}" in \
+            capsys.readouterr().err
+        written = read_poses(out / "poses" / "08.txt")
+        np.testing.assert_allclose(written, inverse_pose(expected[60]) @ expected[60:63], atol=1e-6)
+        assert json.loads((out / "sequences" / "08" / "synth.json").read_text())["ground_truth"] == choice
+    rise = [np.linalg.norm(read_poses(tmp_path / c / "poses" / "08.txt")[2, :3, 3]) for c in ("given", "rendered")]
+    assert rise[0] - rise[1] > 0.05  # two frames of the climb no car drives
+
+
 def test_synth_refuses_a_file_where_it_writes_a_folder(tmp_path, capsys):
     (tmp_path / "o").mkdir()
     (tmp_path / "o" / "poses").write_text("")

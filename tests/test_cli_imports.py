@@ -39,3 +39,10 @@ def test_train_help_names_every_corrector_of_the_registry():
     from vodrnn.drnn.correctors import CORRECTORS
 
     assert CORRECTOR_NAMES == tuple(CORRECTORS)  # the help's list is the registry's, in its order
+
+
+def test_synth_ground_truth_choices_are_the_streams():
+    from vodrnn.cli import synth
+    from vodrnn.datasets.synthetic import stream
+
+    assert synth.GROUND_TRUTHS == stream.GROUND_TRUTHS

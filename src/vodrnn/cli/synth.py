@@ -12,6 +12,10 @@ from vodrnn.cli._args import non_negative_int, notice_printer, parse_frames
 from vodrnn.errors import InputError
 from vodrnn.frames import FrameRange
 
+#: ``vodrnn.datasets.synthetic.stream.GROUND_TRUTHS`` (kept equal by a test): that module imports
+#: numpy, which registering the command does not.
+GROUND_TRUTHS = ("given", "rendered")
+
 if TYPE_CHECKING:
     import numpy as np
 
@@ -60,6 +64,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--size", metavar="WxH",
                    help="override the image size [px] (default: the KITTI sequence's); the intrinsics stay the "
                         "sequence's (a crop from the top left), so give --intrinsics too for a scaled camera")
+    p.add_argument("--ground-truth", choices=GROUND_TRUTHS, default="given",
+                   help="what poses/NN.txt holds: the poses as given ('given', the default: a GPS/IMU ground "
+                   "truth keeps its glitches) or the path the camera was rendered along ('rendered': steps no "
+                   "car can drive clipped, so the ground truth is the camera's own motion)")
     p.add_argument("--intrinsics", metavar="FX,FY,CX,CY", help="override the nominal intrinsics [px] (default: the KITTI sequence's calib.txt; both --size "
                    "and --intrinsics are needed for a --seq that is not 00-10)")
     p.set_defaults(func=run)
@@ -95,17 +103,19 @@ def run(args: argparse.Namespace) -> int:
     cx, cy = calibration.K[0, 2], calibration.K[1, 2]
     if not (0 < cx < size[0] and 0 < cy < size[1]):
         raise InputError(f"principal point ({cx:g}, {cy:g}) px is outside the {size[0]}x{size[1]} image")
-    _say_departure(poses, frames, args.seq, notice_printer("synth"))
+    _say_departure(poses, frames, args.seq, args.ground_truth, notice_printer("synth"))
     require_renderer()
     with progress_bar(f"synth {args.seq}") as progress:
         out = write_sequence(args.out, args.seq, poses, calibration, size, nuisances, args.seed, frames,
-                             source, progress)
+                             source, progress, ground_truth=args.ground_truth)
     print(f"wrote {len(frames)} frame{'s' if len(frames) != 1 else ''} to {out}")
     return 0
 
 
-def _say_departure(poses: "np.ndarray", frames: range, seq: str, notice: Callable[[str], None]) -> None:
-    """A notice when the rendered (drivable) camera path leaves the given poses (N, 4, 4) [m]."""
+def _say_departure(poses: "np.ndarray", frames: range, seq: str, ground_truth: str,
+                   notice: Callable[[str], None]) -> None:
+    """A notice when the rendered (drivable) camera path leaves the given poses (N, 4, 4) [m], and
+    which of the two ``poses/SEQ.txt`` holds (``ground_truth``: "given" or "rendered")."""
     import numpy as np
 
     from vodrnn.datasets.synthetic.trajectories import drivable_poses
@@ -113,6 +123,9 @@ def _say_departure(poses: "np.ndarray", frames: range, seq: str, notice: Callabl
     gap = np.linalg.norm(drivable_poses(poses)[:, :3, 3] - poses[:, :3, 3], axis=1)[frames.start:frames.stop]
     worst = int(np.argmax(gap))
     if gap[worst] > DEPARTURE_NOTICE_M:
+        held = (f"poses/{seq}.txt keeps the given poses, as a GPS/IMU ground truth would (--ground-truth "
+                "rendered writes the camera's path)") if ground_truth == "given" else \
+            f"poses/{seq}.txt holds the camera's path (--ground-truth rendered)"
         notice(f"the camera is rendered along the path a car can drive under the poses: up to "
                f"{gap[worst]:.2f} m from them at pose {frames.start + worst} (steps sideways or steeply up "
-               f"are clipped); poses/{seq}.txt keeps the given poses, as a GPS/IMU ground truth would")
+               f"are clipped); {held}")

@@ -20,6 +20,9 @@ from vodrnn.geometry import inverse_pose, matrix_to_rotvec
 
 #: Frame interval of KITTI odometry [s] (10 Hz).
 FRAME_INTERVAL = 0.1
+#: What a stream's poses follow: the poses as given (a GPS/IMU's, glitches kept) or the path the
+#: camera was rendered along (:func:`~.trajectories.drivable_poses` of them).
+GROUND_TRUTHS = ("given", "rendered")
 
 
 def true_camera(calibration: Calibration, image_size: tuple[int, int], nuisances: Nuisances) -> TrueCamera:
@@ -137,7 +140,7 @@ def _render_here(task: RenderTask) -> Iterator[NDArray[np.uint8]]:
 def render_sequence(poses: NDArray[np.float64], calibration: Calibration, image_size: tuple[int, int],
                     nuisances: Nuisances = DEFAULT, seed: int = 0, frames: range | None = None,
                     progress: Callable[[int, int], None] | None = None, processes: int = 0,
-                    ) -> Iterator[tuple[NDArray[np.uint8], NDArray[np.float64]]]:
+                    ground_truth: str = "given") -> Iterator[tuple[NDArray[np.uint8], NDArray[np.float64]]]:
     """Render frames of a trajectory, yielding ``(image, T_wc)`` one frame at a time.
 
     Parameters
@@ -148,18 +151,25 @@ def render_sequence(poses: NDArray[np.float64], calibration: Calibration, image_
     progress : optional ``progress(done, total)`` callback.
     processes : 0 renders in this process; N >= 1 in N child processes (:mod:`.farm`), which
         leaves this process free for the consumer of the frames: the same images.
+    ground_truth : the poses yielded: ``"given"``, ``poses`` themselves, as KITTI's GPS/IMU ground
+        truth keeps its glitches; ``"rendered"``, the path the camera was rendered along (where a
+        step of ``poses`` no car can drive was clipped: 14 m of height on KITTI 08), so that the
+        ground truth is the camera's own motion. Either carries the nuisances' GPS/IMU orientation
+        noise.
 
     Yields
     ------
     image : (h, w) uint8 grayscale.
-    T_wc : (4, 4) ground-truth pose re-based so that the first rendered frame is the identity:
+    T_wc : (4, 4) ground-truth pose [m] re-based so that the first rendered frame is the identity:
         the pose as KITTI's GPS/IMU would have measured it (``nuisances.gt_rotation_noise_deg``;
         the images are rendered from the true poses).
     """
+    if ground_truth not in GROUND_TRUTHS:
+        raise ValueError(f"ground_truth must be one of {GROUND_TRUTHS}, got {ground_truth!r}")
     frames = range(len(poses)) if frames is None else frames
     if len(frames) == 0:
         return
-    measured = nuisances.measured_poses(poses, seed)
+    measured = nuisances.measured_poses(poses if ground_truth == "given" else drivable_poses(poses), seed)
     origin_inv = inverse_pose(measured[frames[0]])
     task = RenderTask(poses, calibration, image_size, nuisances, seed, frames)
     with closing(render_in_processes(task, processes) if processes else _render_here(task)) as images:

@@ -34,7 +34,7 @@ from vodrnn.datasets.kitti import SYNTH_PARTIAL, Calibration, write_calib, write
 from vodrnn.datasets.synthetic.nuisances import DEFAULT, Nuisances
 from vodrnn.datasets.synthetic.path import CAMERA_HEIGHT
 from vodrnn.datasets.synthetic.renderer import check_camera
-from vodrnn.datasets.synthetic.stream import FRAME_INTERVAL, render_sequence, true_camera
+from vodrnn.datasets.synthetic.stream import FRAME_INTERVAL, GROUND_TRUTHS, render_sequence, true_camera
 from vodrnn.datasets.synthetic.world import world_parameters
 from vodrnn.errors import InputError
 from vodrnn.fileio import atomic_path, write_json_atomic, write_text_atomic
@@ -94,7 +94,7 @@ def write_sequence(root: str | os.PathLike[str], seq: str, poses: NDArray[np.flo
                    calibration: Calibration, image_size: tuple[int, int],
                    nuisances: Nuisances = DEFAULT, seed: int = 0, frames: range | None = None,
                    source: str = "", progress: Callable[[int, int], None] | None = None,
-                   workers: int = 2, renderers: int | None = None) -> Path:
+                   workers: int = 2, renderers: int | None = None, ground_truth: str = "given") -> Path:
     """Render ``frames`` of trajectory ``poses`` and write them as KITTI sequence ``seq`` under ``root``.
 
     Parameters
@@ -111,6 +111,8 @@ def write_sequence(root: str | os.PathLike[str], seq: str, poses: NDArray[np.flo
     workers : PNG writer threads.
     renderers : processes that render the frames (default: one per core), beside this one,
         which encodes and writes them; 0 renders here. Any number writes the same images.
+    ground_truth : what ``poses/NN.txt`` holds: the poses as given or the rendered camera path
+        (see :func:`~.stream.render_sequence`).
 
     Returns
     -------
@@ -120,6 +122,8 @@ def write_sequence(root: str | os.PathLike[str], seq: str, poses: NDArray[np.flo
     frames = range(len(poses)) if frames is None else frames
     if len(frames) == 0:
         raise InputError("no frames to render (empty --frames range)")
+    if ground_truth not in GROUND_TRUTHS:
+        raise ValueError(f"ground_truth must be one of {GROUND_TRUTHS}, got {ground_truth!r}")
     check_camera(true_camera(calibration, image_size, nuisances))
     seq_dir = root / "sequences" / seq
     image_dir = seq_dir / "image_0"
@@ -145,7 +149,7 @@ def write_sequence(root: str | os.PathLike[str], seq: str, poses: NDArray[np.flo
     renderers = (os.cpu_count() or 1) if renderers is None else renderers
     with ThreadPoolExecutor(max_workers=workers) as pool:
         for i, (image, T) in enumerate(render_sequence(poses, calibration, image_size, nuisances, seed,
-                                                       frames, progress, renderers)):
+                                                       frames, progress, renderers, ground_truth)):
             gt[i] = T
             pending.append(pool.submit(_write_png, image_dir / f"{i:06d}.png", image))
             while len(pending) > 2 * workers:  # bound the images held in memory
@@ -158,7 +162,7 @@ def write_sequence(root: str | os.PathLike[str], seq: str, poses: NDArray[np.flo
     true_K = nuisances.true_intrinsics(calibration.K)
     meta = {
         "generator": "vodrnn synth", "version": __version__, "code": describe(), "seed": seed, "sequence": seq,
-        "source": source, "poses_sha256": poses_digest(poses), "frames": {"start": frames.start, "stop": frames.stop, "step": frames.step},
+        "source": source, "poses_sha256": poses_digest(poses), "ground_truth": ground_truth, "frames": {"start": frames.start, "stop": frames.stop, "step": frames.step},
         "image_size": list(image_size), "camera_height_m": CAMERA_HEIGHT,
         "frame_interval_s": FRAME_INTERVAL,
         "nominal_K": calibration.K.tolist(), "true_K": true_K.tolist(),
