@@ -461,6 +461,13 @@ def test_early_stop_is_said_in_words_and_noticed(tmp_path):
     assert label.startswith("drnn3") and done < total
     assert reports[-1] == (label, done, total, records["drnn3"]["stop"])
     assert notices == []
+    # a callback of three arguments (written before progress had messages) is not given one: the notice says it
+    def three(label: str, done: int, total: int) -> None:
+        reports.append((label, done, total))
+    with threadpool_limits(1):
+        train_correctors(RunFolder(tmp_path / "old"), ("drnn3",), {"epochs": 300}, data, workers=1,
+                         notice=notices.append, progress=three)
+    assert notices == [f"drnn3: {records['drnn3']['stop']}"] and len(reports[-1]) == 3
 
 
 def test_outputs_are_checked_before_any_work_and_bad_input_leaves_no_folder(tmp_path, capsys):

@@ -173,7 +173,7 @@ def test_calib_p0_is_taken_up_to_its_scale_and_a_camera_that_is_not_rectified_is
         kitti.read_calib(tmp_path / "flipped.txt")
 
 
-def test_a_missing_or_doubled_image_is_named_instead_of_shifting_the_later_frames(tmp_path):
+def test_a_missing_image_or_a_name_that_is_not_a_frame_number_is_named(tmp_path):
     write_tiny_sequence(tmp_path, n_images=5, n_poses=5)
     image_dir = tmp_path / "sequences" / "00" / "image_0"
     (image_dir / "000002.png").unlink()
@@ -181,9 +181,11 @@ def test_a_missing_or_doubled_image_is_named_instead_of_shifting_the_later_frame
     with pytest.raises(InputError, match=r"image_0: 1 image missing from frames 0..4 \(000002.png\)"):
         kitti.Sequence(tmp_path, "00")
     (image_dir / "000004.png").rename(image_dir / "000002.png")
-    (image_dir / "2.png").write_bytes((image_dir / "000002.png").read_bytes())
-    with pytest.raises(InputError, match=r"frame 2 has two images \(000002.png too\)"):
-        kitti.Sequence(tmp_path, "00")
-    (image_dir / "2.png").rename(image_dir / "left.png")
-    with pytest.raises(InputError, match="left.png: not a KITTI frame name"):
+    for name in ("2.png", "left.png", "\u00b2.png", "0000002.png"):  # not six ASCII digits ("²".isdigit())
+        (image_dir / name).write_bytes(b"")
+        with pytest.raises(InputError, match=f"{name}: not a KITTI frame name"):
+            kitti.Sequence(tmp_path, "00")
+        (image_dir / name).unlink()
+    (image_dir / "000003.png").unlink()  # frames 0..2 and the five poses of 0..4
+    with pytest.raises(InputError, match="5 poses for 3 images"):
         kitti.Sequence(tmp_path, "00")

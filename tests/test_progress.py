@@ -111,3 +111,34 @@ def test_a_slow_item_says_its_time_each_and_an_affine_fit_is_timed_from_its_star
     calls: list[tuple[int, int]] = []
     make_corrector("affine").fit(X, X * 1.01, progress=lambda d, t: calls.append((d, t)))
     assert calls == [(0, 1), (1, 1)]  # a start, so that its line times the fit ("done 1/1 in 0.0 s" before)
+
+
+def test_stage_progress_of_four_arguments_is_never_given_a_message():
+    from vodrnn.experiment import _stage
+    from vodrnn.run.cache import takes_message
+
+    seen: list[tuple] = []
+
+    def four(stage, item, done, total):  # a caller's callback from before progress had messages
+        seen.append((stage, item, done, total))
+
+    def five(stage, item, done, total, message=None):
+        seen.append((stage, item, done, total, message))
+
+    assert not takes_message(four, 5) and takes_message(five, 5) and takes_message(lambda *a: None, 5)
+    old, new = _stage(four, "train"), _stage(five, "train")
+    assert not takes_message(old, 4) and takes_message(new, 4)  # so the training tells the notice instead
+    old("drnn", 3, 10)
+    new("drnn", 3, 10, "stopped")
+    assert seen == [("train", "drnn", 3, 10), ("train", "drnn", 3, 10, "stopped")]
+
+
+def test_a_long_item_that_has_done_nothing_yet_says_so_without_a_rate(monkeypatch):
+    clock = iter([0.0, 31.0, 40.0, 62.0])  # start, the checks of two reports (a line at 31 s), the end
+    monkeypatch.setattr("vodrnn.cli._progress.time.monotonic", lambda: next(clock))
+    out = io.StringIO()
+    with progress_bar("train affine", unit="epoch", stream=out) as progress:
+        progress(0, 1)
+        progress(0, 1)
+        progress(1, 1)
+    assert out.getvalue().splitlines()[1] == "train affine: 0/1 epoch in 31 s"  # it divided by zero

@@ -87,7 +87,7 @@ def test_report_files_and_verdicts(report):
     row = next(line for line in devkit.splitlines() if line.startswith("| 07 |"))
     t, r = p07["vo"]["t_rel_percent"], p07["vo"]["r_rel_deg_per_100m"]  # None (JSON null): no segment fits
     assert row.split(" | ")[2:4] == ["-" if t is None else f"{t:.2f}", "-" if r is None else f"{r:.3f}"]
-    for name in ("07_trajectory.png", "10_errors.png", "07_trajectory_all.png", "10_segments.png"):
+    for name in ("07_trajectory.png", "10_errors.png", "07_trajectory_all.png"):
         assert (folder / "figures" / name).stat().st_size > 1000
         assert f"figures/{name}" in md and f"figures/{name}" in html
     assert str(folder) not in md + html + (folder / "results.json").read_text()  # relative paths only
@@ -220,4 +220,34 @@ def test_a_new_report_leaves_no_figure_of_parts_it_does_not_have(tmp_path, parts
     assert (tmp_path / "figures" / "10_errors.png").exists()
     write_report(tmp_path, parts[:1], training={}, config=CONFIG, title="t")  # part 07 alone
     assert sorted(p.name for p in (tmp_path / "figures").iterdir()) == [
-        "07_errors.png", "07_segments.png", "07_trajectory.png", "07_trajectory_all.png"]
+        "07_errors.png", "07_trajectory.png", "07_trajectory_all.png"]
+
+
+def test_table_i_mean_row_is_the_mean_of_each_column_reductions_included():
+    from vodrnn.evaluation.report import _table_i
+
+    def part(vo_rot, corr_rot, vo_t, corr_t):
+        return {"vo": {"rmse_rot_deg": vo_rot, "rmse_trans_m": vo_t},
+                "c": {"rmse_rot_deg": corr_rot, "rmse_trans_m": corr_t},
+                "distance_m": 100.0, "first_frame": 0, "last_frame": 9}
+
+    parts = {"00": part(1.0, 0.5, 2.0, 1.0), "01": part(10.0, 9.0, 20.0, 22.0)}  # +50 and +10 %; +50 and -10 %
+    mean = [cell.text for cell in _table_i(parts, "c", paper=False).rows[-1]]
+    # the means of the parts' reductions; the reductions of the mean RMSEs would be +13.6 % and -4.5 %
+    assert mean[0] == "mean" and mean[4] == "+30.0 %" and mean[7] == "+20.0 %"
+    parts["02"] = part(0.0, 0.1, 0.0, 0.1)  # a VO figure of 0: no reduction, neither better nor worse
+    cells = _table_i(parts, "c", paper=False).rows
+    assert cells[2][4].text == cells[-1][4].text == "-" and cells[2][4].kind == "" and cells[-1][4].kind == ""
+
+
+def test_a_part_of_100_m_or_more_links_its_devkit_error_plots(tmp_path, shipped_poses_dir, report):
+    folder, _ = report  # parts of 88 and 95 m: no devkit segment, no figure of them
+    assert not list((folder / "figures").glob("*_segments.png"))
+    assert "_segments.png" not in (folder / "report.md").read_text()
+    all_gt = read_poses(shipped_poses_dir / "10.txt")
+    gt = all_gt[-400:]  # 196 m
+    part = PartResult("10", np.arange(len(all_gt) - 400, len(all_gt)), gt,
+                      {"vo": drifting(gt, 1.03), "good": drifting(gt, 1.005)})
+    write_report(tmp_path, [part], {}, CONFIG)
+    assert (tmp_path / "figures" / "10_segments.png").stat().st_size > 1000
+    assert "figures/10_segments.png" in (tmp_path / "report.md").read_text()

@@ -14,7 +14,7 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Protocol
 
-from vodrnn.run.cache import Notice, tell
+from vodrnn.run.cache import Notice, takes_message, tell
 from vodrnn.run.config import ExperimentConfig, load_config
 from vodrnn.run.layout import RunFolder
 from vodrnn.splits import Split
@@ -25,10 +25,13 @@ if TYPE_CHECKING:
 __all__ = ["ExperimentConfig", "StageProgress", "load_config", "run_experiment", "split_sequences"]
 
 PathLike = str | os.PathLike[str]
+
+
 class StageProgress(Protocol):
-    """``progress(stage, item, done, total, message=None)``: stage is "vo" ("read" for another VO's
-    trajectories), "train" or "report"; a ``message`` ends the item with that reason (a training
-    that stopped before its epochs: why)."""
+    """``progress(stage, item, done, total[, message])``: stage is "vo" ("read" for another VO's
+    trajectories), "train" or "report"; a callback that takes a ``message`` is given one to end an
+    item with its reason (a training that stopped before its epochs: why), one of four arguments
+    is not (the notices tell it)."""
 
     def __call__(self, stage: str, item: str, done: int, total: int, message: str | None = None) -> None: ...
 
@@ -39,9 +42,11 @@ def split_sequences(split: Split) -> list[str]:
 
 
 def _stage(progress: StageProgress | None, stage: str) -> Callable[..., None] | None:
-    """``progress(item, done, total, message=None)`` of one stage."""
+    """``progress(item, done, total[, message])`` of one stage: with ``message`` where ``progress`` takes one."""
     if progress is None:
         return None
+    if not takes_message(progress, 5):
+        return lambda item, done, total: progress(stage, item, done, total)
     return lambda item, done, total, message=None: (
         progress(stage, item, done, total) if message is None else progress(stage, item, done, total, message))
 
@@ -68,7 +73,7 @@ def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, prog
     source : the opened, checked source of every sequence of ``config.split``.
     config : the experiment configuration.
     out : the run folder.
-    progress : ``progress(stage, item, done, total)``.
+    progress : ``progress(stage, item, done, total[, message])`` (:class:`StageProgress`).
     workers, cluster : parallel jobs (:func:`vodrnn.parallel.run_jobs`).
     notice : receives one line for every rebuilt artefact, skipped corrector or mostly failed sequence.
     notes : extra lines for the report.

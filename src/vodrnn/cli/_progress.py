@@ -84,8 +84,8 @@ class ItemProgress:
         elif self._bar is None and (now := time.monotonic()) - self._said >= LINE_INTERVAL_S:
             self._said = now
             elapsed = now - self.started
-            self._line(f"{self.done}/{counted(self.total, self.unit)} in {elapsed:.0f} s "
-                       f"({_rate(self.done, elapsed, self.unit)})")
+            rate = f" ({_rate(self.done, elapsed, self.unit)})" if self.done else ""
+            self._line(f"{self.done}/{counted(self.total, self.unit)} in {elapsed:.0f} s{rate}")
 
     def _start(self, total: int) -> None:
         self.started = self._said = time.monotonic()

@@ -22,7 +22,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "scale = one least-squares scale of the positions; scale_7dof = the scale of a Sim(3) "
                    "fit alone; 6dof = SE(3) (Umeyama); 7dof = Sim(3). RMSE_rot and RMSE_t (the "
                    "paper's) are never aligned")
-    p.add_argument("--times", metavar="ROOT", help="KITTI root whose sequences/NN/times.txt date TUM estimates (needed for NN.tum input)")
+    p.add_argument("--times", metavar="ROOT",
+                   help="KITTI root whose sequences/NN/times.txt date TUM estimates (needed for NN.tum input)")
     p.add_argument("--json", metavar="FILE", help="write the figures as JSON")
     p.add_argument("--plots", metavar="DIR", help="write per sequence a trajectory PNG and the devkit's error plots "
                    "(against segment length and speed)")

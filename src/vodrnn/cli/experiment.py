@@ -21,8 +21,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                             "with --times), one a sequence of the split: the increment-only correctors are "
                             "trained and evaluated on them (needs --gt)")
     p.add_argument("--gt", metavar="GT_DIR", help="with --trajectories: folder of ground-truth NN.txt")
-    p.add_argument("--times", metavar="ROOT", help="with --trajectories: KITTI root whose sequences/NN/times.txt date TUM files (needed for NN.tum "
-                   "input)")
+    p.add_argument("--times", metavar="ROOT", help="with --trajectories: KITTI root whose sequences/NN/times.txt "
+                   "date TUM files (needed for NN.tum input)")
     p.add_argument("--config", default="paper", metavar="FILE",
                    help="experiment configuration: a TOML file or a shipped name, 'paper' or 'demo' "
                         "(default: paper)")

@@ -68,8 +68,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="what poses/NN.txt holds: the poses as given ('given', the default: a GPS/IMU ground "
                    "truth keeps its glitches) or the path the camera was rendered along ('rendered': steps no "
                    "car can drive clipped, so the ground truth is the camera's own motion)")
-    p.add_argument("--intrinsics", metavar="FX,FY,CX,CY", help="override the nominal intrinsics [px] (default: the KITTI sequence's calib.txt; both --size "
-                   "and --intrinsics are needed for a --seq that is not 00-10)")
+    p.add_argument("--intrinsics", metavar="FX,FY,CX,CY",
+                   help="override the nominal intrinsics [px] (default: the KITTI sequence's calib.txt; both "
+                   "--size and --intrinsics are needed for a --seq that is not 00-10)")
     p.set_defaults(func=run)
 
 

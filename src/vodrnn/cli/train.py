@@ -23,7 +23,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     where.add_argument("--est", metavar="EST_DIR",
                        help="folder of another VO's trajectories NN.txt (KITTI 12/13 columns) or NN.tum "
                             "(TUM, with --times); increment-only correctors")
-    p.add_argument("--times", metavar="ROOT", help="with --est: KITTI root whose sequences/NN/times.txt date TUM files (needed for NN.tum input)")
+    p.add_argument("--times", metavar="ROOT",
+                   help="with --est: KITTI root whose sequences/NN/times.txt date TUM files (needed for NN.tum input)")
     p.add_argument("--gt", required=True, metavar="POSES_DIR", help="folder of ground-truth NN.txt")
     p.add_argument("--split", default="paper", help="'paper' (the default) or a TOML/JSON split file")
     p.add_argument("--corrector", default="drnn", metavar="NAME",

@@ -16,6 +16,7 @@ published files round to 7-9 digits), and every parse error names the file and l
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,6 +29,8 @@ from vodrnn.fileio import write_text_atomic
 from vodrnn.geometry import ROTATION_TOLERANCE
 
 PathLike = str | os.PathLike[str]
+#: An image's name without ``.png``: its frame number in six digits.
+_FRAME_NAME = re.compile(r"[0-9]{6}")
 
 
 
@@ -303,24 +306,18 @@ SYNTH_PARTIAL = "synth.partial"
 
 def check_numbering(image_dir: Path, paths: list[Path]) -> None:
     """InputError unless the sorted ``paths`` are KITTI's frame names ``000000.png``,
-    ``000001.png``, ... without a gap: frame k is the k-th image, so a missing image would
-    shift every later frame against its pose and timestamp without a word."""
+    ``000001.png``, ... (six digits) without a gap: frame k is the k-th image, so a missing image
+    would shift every later frame against its pose and timestamp without a word."""
     for path in paths:
-        if not path.stem.isdigit():
-            raise InputError(f"{path}: not a KITTI frame name (frames are numbered 000000.png, 000001.png, ...)")
-    numbers = [int(path.stem) for path in paths]
+        if not _FRAME_NAME.fullmatch(path.stem):
+            raise InputError(f"{path}: not a KITTI frame name (six digits: 000000.png, 000001.png, ...)")
+    numbers = [int(path.stem) for path in paths]  # sorted by name, so by number (six digits each)
     if numbers == list(range(len(numbers))):
         return
-    seen: dict[int, Path] = {}
-    for path, k in zip(paths, numbers):
-        if k in seen:
-            raise InputError(f"{path}: frame {k} has two images ({seen[k].name} too)")
-        seen[k] = path
-    missing = sorted(set(range(max(numbers) + 1)) - seen.keys())  # not empty: the numbers are not 0..n-1
-    width = len(paths[0].stem)
-    names = ", ".join(f"{k:0{width}d}.png" for k in missing[:3]) + (", ..." if len(missing) > 3 else "")
+    missing = sorted(set(range(numbers[-1] + 1)) - set(numbers))  # not empty: the numbers are not 0..n-1
+    names = ", ".join(f"{k:06d}.png" for k in missing[:3]) + (", ..." if len(missing) > 3 else "")
     raise InputError(f"{image_dir}: {len(missing)} image{'s' if len(missing) > 1 else ''} missing from frames "
-                     f"0..{max(numbers)} ({names}); every frame from 000000.png on is needed")
+                     f"0..{numbers[-1]} ({names}); every frame from 000000.png on is needed")
 
 
 class Sequence:

@@ -222,10 +222,13 @@ def _figures(folder: Path, part: PartResult, shown: list[str], colours: dict[str
                                   colours=[colours[n] for n in selected])
     images = [("trajectory (top view and height)", rel["trajectory"]),
               ("position, orientation and incremental orientation errors", rel["errors"])]
-    rel_segments = f"figures/{part.name}_segments.png"
-    plots.plot_segment_errors(folder / rel_segments, {n: evaluate(part.gt, T).segments for n, T in selected.items()},
-                              title=f"{where}: KITTI devkit errors", colours=colours)
-    linked = [("KITTI devkit errors against segment length and speed", rel_segments)]
+    linked = []
+    segments = {n: evaluate(part.gt, T).segments for n, T in selected.items()}
+    if len(segments[BASELINE].t_err):  # a part shorter than the devkit's 100 m has none
+        rel_segments = f"figures/{part.name}_segments.png"
+        plots.plot_segment_errors(folder / rel_segments, segments, title=f"{where}: KITTI devkit errors",
+                                  colours=colours)
+        linked.append(("KITTI devkit errors against segment length and speed", rel_segments))
     if len(part.trajectories) > len(selected):
         rel_all = f"figures/{part.name}_trajectory_all.png"
         plots.plot_trajectories(folder / rel_all, part.gt, part.trajectories,
@@ -237,7 +240,8 @@ def _figures(folder: Path, part: PartResult, shown: list[str], colours: dict[str
 # --- content ----------------------------------------------------------------------------------
 
 def _pct(value: float) -> str:
-    return f"{value:+.1f} %"
+    """A reduction [%] as text; "-" where there is none (NaN)."""
+    return f"{value:+.1f} %" if np.isfinite(value) else "-"
 
 
 #: reductions [%] smaller than this in magnitude are shown as no change (the report prints 0.1 % at best)
@@ -245,8 +249,9 @@ NO_CHANGE_PERCENT = 0.05
 
 
 def verdict(value: float) -> str:
-    """The HTML class of a reduction [%]: "better" above 0, "worse" below, "" for no change."""
-    if abs(value) < NO_CHANGE_PERCENT:
+    """The HTML class of a reduction [%]: "better" above 0, "worse" below, "" for no change or none
+    (NaN: a VO figure of 0, which no reduction is a fraction of)."""
+    if not abs(value) >= NO_CHANGE_PERCENT:
         return ""
     return "better" if value > 0 else "worse"
 
@@ -459,8 +464,9 @@ def _content(test_parts: dict, summ: dict, figures: dict, correctors: list[str],
     best = len(shown) == 1 and shown[0] == best_corrector(summ)
     why = " (the largest mean rotation RMSE reduction)" if best else ""
     blocks.append(Paragraph(f"Drawn: the ground truth (grey band), the VO and {drawn}{why}. Linked below each part: "
-                            "their KITTI devkit errors against segment length and speed (each part evaluated on its "
-                            "own, as in the devkit table) and, where more correctors ran, a figure with every "
+                            "their KITTI devkit errors against segment length and speed (each part evaluated "
+                            "on its own, as in the devkit table; a part shorter than 100 m has none) and, where "
+                            "more correctors ran, a figure with every "
                             "corrector. Frame axes: the dataset's frame numbers."))
     for name, (images, linked) in figures.items():
         p = test_parts[name]

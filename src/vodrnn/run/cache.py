@@ -19,6 +19,7 @@ callback (``notice(text)``) and never prints.
 from __future__ import annotations
 
 import hashlib
+import inspect
 import json
 import os
 from collections.abc import Callable
@@ -93,3 +94,13 @@ def tell(notice: Notice | None, text: str) -> None:
     """Send ``text`` to ``notice`` if there is one."""
     if notice is not None:
         notice(text)
+
+
+def takes_message(callback: Callable[..., None], n_args: int) -> bool:
+    """Whether ``callback`` can be called with ``n_args`` positional arguments, the last a progress
+    message (callbacks written before progress had messages take one fewer)."""
+    try:
+        inspect.signature(callback).bind(*range(n_args))
+    except (TypeError, ValueError):  # too many arguments, or no signature to read
+        return False
+    return True

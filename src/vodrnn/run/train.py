@@ -26,15 +26,17 @@ from vodrnn.errors import InputError
 from vodrnn.fileio import write_json_atomic
 from vodrnn.parallel import run_jobs
 from vodrnn.provenance import source_digest
-from vodrnn.run.cache import Notice, changes_text, file_digest, fingerprint, stale_reason, tell
+from vodrnn.run.cache import Notice, changes_text, file_digest, fingerprint, stale_reason, takes_message, tell
 from vodrnn.run.layout import RunFolder
 from vodrnn.run.sources import GroundTruth
 from vodrnn.splits import Split
 from vodrnn.vo.log import VOLog
 
+
 class TrainProgress(Protocol):
-    """``progress(label, done, total, message=None)``: epochs done (label: :func:`progress_label` of
-    the corrector); a ``message`` ends the item with why the fit stopped before its epochs."""
+    """``progress(label, done, total[, message])``: epochs done (label: :func:`progress_label` of the
+    corrector); a callback that takes a ``message`` is given one to end the item with why the fit
+    stopped before its epochs (one of three arguments is told that through the notices instead)."""
 
     def __call__(self, label: str, done: int, total: int, message: str | None = None) -> None: ...
 
@@ -164,16 +166,18 @@ def train_correctors(folder: RunFolder, names: tuple[str, ...], options: dict[st
             done[name] = (model, record)
             if record.get("status") not in (1, 2):
                 return
-            if progress is not None and name in last:  # stopped before its epochs: end its line there, saying why
+            if shows_stop and name in last:  # stopped before its epochs: end its line there, saying why
                 progress(labels[name], *last[name], record["stop"])
             else:
                 tell(notice, f"{name}: {record['stop']}")
 
         labels = {name: progress_label(name, params[name], data.folds) for name in names}
         last: dict[str, tuple[int, int]] = {}  # the last (done, total) each training reported
+        shows_stop = progress is not None and takes_message(progress, 4)
 
         def report(name: str, epochs: int, total: int) -> None:
             last[name] = (epochs, total)
             progress(labels[name], epochs, total)
+
         run_jobs(fit_worker, jobs, workers, None if progress is None else report, cluster=cluster, finished=keep)
         return {n: done[n][0] for n in names}, {n: done[n][1] for n in names}

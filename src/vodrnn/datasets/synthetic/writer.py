@@ -162,7 +162,8 @@ def write_sequence(root: str | os.PathLike[str], seq: str, poses: NDArray[np.flo
     true_K = nuisances.true_intrinsics(calibration.K)
     meta = {
         "generator": "vodrnn synth", "version": __version__, "code": describe(), "seed": seed, "sequence": seq,
-        "source": source, "poses_sha256": poses_digest(poses), "ground_truth": ground_truth, "frames": {"start": frames.start, "stop": frames.stop, "step": frames.step},
+        "source": source, "poses_sha256": poses_digest(poses), "ground_truth": ground_truth,
+        "frames": {"start": frames.start, "stop": frames.stop, "step": frames.step},
         "image_size": list(image_size), "camera_height_m": CAMERA_HEIGHT,
         "frame_interval_s": FRAME_INTERVAL,
         "nominal_K": calibration.K.tolist(), "true_K": true_K.tolist(),
