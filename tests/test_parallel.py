@@ -96,32 +96,52 @@ def test_importing_parallel_does_not_import_ray():
     assert done.stdout.split() == ["False", "False"]
 
 
-_STOPPED_RUN = '''
+#: A run of three jobs of 2 minutes on two workers (``python run.py FOLDER [CLUSTER]``): each job
+#: writes FOLDER/PID.pid when it starts; a KeyboardInterrupt is printed (its type) with exit code 3.
+STOPPED_RUN = '''
 import os, sys, time
 from pathlib import Path
 from vodrnn.cli import sigterm_as_interrupt
 from vodrnn.parallel import run_jobs
 
-def sleep_long(job, report):
-    Path(sys.argv[1], f"{os.getpid()}.pid").touch()
+def sleep_long(folder, report):
+    Path(folder, f"{os.getpid()}.pid").touch()
     time.sleep(120)
 
 if __name__ == "__main__":
     try:
         with sigterm_as_interrupt():
-            run_jobs(sleep_long, {"a": 0, "b": 0, "c": 0}, workers=2)
+            run_jobs(sleep_long, dict.fromkeys("abc", sys.argv[1]), workers=2, cluster=(sys.argv[2:] or [None])[0])
     except KeyboardInterrupt as exc:
         print(type(exc).__name__)
         sys.exit(3)
 '''
 
 
-def _alive(pid: int) -> bool:
+def alive(pid: int) -> bool:
+    """Whether the process ``pid`` runs (a zombie does not)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     return Path(f"/proc/{pid}").exists() and "zombie" not in Path(f"/proc/{pid}/status").read_text().lower()
+
+
+def wait_for(condition, seconds: float) -> None:
+    """Return once ``condition()`` holds, or after ``seconds``."""
+    deadline = time.monotonic() + seconds
+    while not condition() and time.monotonic() < deadline:
+        time.sleep(0.1)
+
+
+def kill_left(pids: list[int]) -> None:
+    """SIGKILL those of ``pids`` still running (a test's clean-up)."""
+    for pid in pids:
+        if alive(pid):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
 
 
 @pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
@@ -132,26 +152,18 @@ def _alive(pid: int) -> bool:
 ])
 def test_a_stopped_or_killed_run_leaves_no_worker_running(tmp_path, how):
     script = tmp_path / "run.py"
-    script.write_text(_STOPPED_RUN)
+    script.write_text(STOPPED_RUN)
     run = subprocess.Popen([sys.executable, str(script), str(tmp_path)], stdout=subprocess.PIPE, text=True)
     workers: list[int] = []
     try:
-        deadline = time.monotonic() + 60
-        while len(workers) < 2 and time.monotonic() < deadline:
-            time.sleep(0.1)
-            workers = [int(p.stem) for p in tmp_path.glob("*.pid")]
+        wait_for(lambda: len(list(tmp_path.glob("*.pid"))) == 2, 60)
+        workers = [int(p.stem) for p in tmp_path.glob("*.pid")]
         assert len(workers) == 2, "the two workers did not start"
         run.send_signal(how)
         out, _ = run.communicate(timeout=30)  # the running jobs (2 minutes) are not waited for
         assert (run.returncode, out.strip()) == ((3, "Terminated") if how == signal.SIGTERM else (-how, ""))
-        deadline = time.monotonic() + 10
-        while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert not any(_alive(pid) for pid in workers)
+        wait_for(lambda: not any(alive(pid) for pid in workers), 10)
+        assert not any(alive(pid) for pid in workers)
     finally:
-        for pid in [run.pid] + [pid for pid in workers if _alive(pid)]:
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
+        kill_left([run.pid] + workers)
         run.wait()

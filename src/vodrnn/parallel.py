@@ -30,6 +30,7 @@ from multiprocessing.managers import SyncManager
 from typing import Any, TypeVar
 
 from vodrnn.errors import InputError
+from vodrnn.signals import kept
 
 R = TypeVar("R")
 #: ``report(done, total)`` handed to a job.
@@ -137,6 +138,9 @@ def cluster_session(cluster: str | None, workers: int | None = None) -> Iterator
     (default: one per core) and shuts it down at the end; ``"ray=ADDRESS"`` attaches to the
     running cluster and only disconnects from it at the end. A Ray already initialised in
     this process (by an outer session or the caller) is used as it is and left running.
+
+    The caller's SIGTERM handler stays in place (``ray.init`` replaces it with its own, and its
+    C++ core worker adds one that prints a crash dump).
     """
     if cluster is None:
         yield
@@ -149,19 +153,9 @@ def cluster_session(cluster: str | None, workers: int | None = None) -> Iterator
     if ray.is_initialized():
         yield
         return
-    quiet = {"include_dashboard": False, "logging_level": logging.WARNING, "log_to_driver": False}
     try:
-        if spec.address is None:
-            # Workers see this process's import path, as the spawned processes of the local pool do.
-            paths = os.pathsep.join(p for p in sys.path if p)
-            ray.init(address="local", num_cpus=workers or os.cpu_count() or 1, num_gpus=0,
-                     object_store_memory=RAY_OBJECT_STORE_BYTES,
-                     runtime_env={"env_vars": {"PYTHONPATH": paths}}, **quiet)
-        else:
-            try:
-                ray.init(address=spec.address, **quiet)
-            except (ConnectionError, RuntimeError, ValueError) as exc:
-                raise InputError(f"cannot connect to the Ray cluster at {spec.address}: {exc}") from None
+        with kept(signal.SIGTERM):
+            _init(ray, spec, workers)
     except BaseException:  # Ctrl-C while Ray starts: stop what it started so far (its agents)
         ray.shutdown()
         raise
@@ -171,6 +165,27 @@ def cluster_session(cluster: str | None, workers: int | None = None) -> Iterator
         yield
     finally:
         ray.shutdown()  # stops a local Ray; from a cluster it only disconnects this process
+
+
+def _init(ray: Any, spec: RayCluster, workers: int | None) -> None:
+    """``ray.init``: a local Ray of ``workers`` CPUs (default: one per core), or the cluster at ``spec.address``.
+
+    Raises
+    ------
+    InputError : the cluster cannot be connected to.
+    """
+    quiet = {"include_dashboard": False, "logging_level": logging.WARNING, "log_to_driver": False}
+    if spec.address is None:
+        # Workers see this process's import path, as the spawned processes of the local pool do.
+        paths = os.pathsep.join(p for p in sys.path if p)
+        ray.init(address="local", num_cpus=workers or os.cpu_count() or 1, num_gpus=0,
+                 object_store_memory=RAY_OBJECT_STORE_BYTES,
+                 runtime_env={"env_vars": {"PYTHONPATH": paths}}, **quiet)
+        return
+    try:
+        ray.init(address=spec.address, **quiet)
+    except (ConnectionError, RuntimeError, ValueError) as exc:
+        raise InputError(f"cannot connect to the Ray cluster at {spec.address}: {exc}") from None
 
 
 def _worker_code() -> str:

@@ -50,13 +50,28 @@ def interrupt_on_sigterm() -> Any:
 
 @contextmanager
 def sigterm_as_interrupt() -> Iterator[None]:
-    """:func:`interrupt_on_sigterm` within the block (nothing outside the main thread)."""
+    """:func:`interrupt_on_sigterm` within the block (nothing outside the main thread).
+
+    A ``KeyboardInterrupt`` that leaves the block after a SIGTERM is raised as
+    :class:`Terminated`: Ray's blocking calls (``ray.wait``, ``ray.get``) check for signals
+    themselves and raise a ``KeyboardInterrupt`` of their own in place of the handler's.
+    """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = interrupt_on_sigterm()
+    received: list[int] = []
+
+    def terminated(signum: int, frame: FrameType | None) -> None:
+        received.append(signum)
+        _raise_terminated(signum, frame)
+
+    previous = signal.signal(signal.SIGTERM, terminated)
     try:
         yield
+    except KeyboardInterrupt as exc:
+        if received and not isinstance(exc, Terminated):
+            raise Terminated() from exc
+        raise
     finally:
         signal.signal(signal.SIGTERM, previous)
 
