@@ -1,5 +1,6 @@
-"""A run on a local Ray stopped by SIGTERM ends as on the local pool: one exception, no crash dump,
-and none of the processes Ray started left running (each test starts Ray in a driver process)."""
+"""A run on a local Ray stopped by SIGTERM, or by Ctrl-C while Ray starts, ends as on the local pool:
+one exception, no crash dump, and none of the processes Ray started left running (each test starts
+Ray in a driver process)."""
 
 from __future__ import annotations
 
@@ -41,6 +42,7 @@ def _descendants(pid: int) -> dict[int, str]:
 
 @pytest.mark.parametrize("how", [
     pytest.param("sigterm", id="sigterm-while-jobs-run"),  # Ray's handlers had replaced ours: a crash dump, exit 1
+    pytest.param("ctrl-c", id="ctrl-c-while-ray-starts"),  # the raylet's agents were left running
 ])
 def test_a_stopped_ray_run_ends_in_one_exception_and_leaves_no_ray_process(tmp_path, how):
     script = tmp_path / "run.py"
@@ -57,6 +59,12 @@ def test_a_stopped_ray_run_ends_in_one_exception_and_leaves_no_ray_process(tmp_p
             assert len(list(tmp_path.glob("*.pid"))) == 2, "the two jobs did not start"
             started = _descendants(run.pid)
             run.send_signal(signal.SIGTERM)  # to the driver alone, as kill PID does
+        else:
+            # the raylet's agents are up while ray.init still waits for its node
+            wait_for(lambda: "ray::RuntimeEnvAgent" in " ".join(_descendants(run.pid).values()), 90)
+            started = _descendants(run.pid)
+            assert "ray::RuntimeEnvAgent" in " ".join(started.values()), "Ray did not start"
+            os.killpg(run.pid, signal.SIGINT)
         out, err = run.communicate(timeout=60)
         expected = "Terminated" if how == "sigterm" else "KeyboardInterrupt"
         assert (run.returncode, out.strip()) == (3, expected), err[-2000:]

@@ -30,7 +30,7 @@ from multiprocessing.managers import SyncManager
 from typing import Any, TypeVar
 
 from vodrnn.errors import InputError
-from vodrnn.signals import kept
+from vodrnn.signals import deferred, kept
 
 R = TypeVar("R")
 #: ``report(done, total)`` handed to a job.
@@ -140,7 +140,8 @@ def cluster_session(cluster: str | None, workers: int | None = None) -> Iterator
     this process (by an outer session or the caller) is used as it is and left running.
 
     The caller's SIGTERM handler stays in place (``ray.init`` replaces it with its own, and its
-    C++ core worker adds one that prints a crash dump).
+    C++ core worker adds one that prints a crash dump), and a Ctrl-C while Ray starts takes
+    effect once ``ray.init`` has returned (see :mod:`vodrnn.signals`), then shuts Ray down.
     """
     if cluster is None:
         yield
@@ -154,9 +155,9 @@ def cluster_session(cluster: str | None, workers: int | None = None) -> Iterator
         yield
         return
     try:
-        with kept(signal.SIGTERM):
+        with deferred(signal.SIGINT), kept(signal.SIGTERM):
             _init(ray, spec, workers)
-    except BaseException:  # Ctrl-C while Ray starts: stop what it started so far (its agents)
+    except BaseException:  # a failed start, a Ctrl-C held back until Ray was up: stop what it started
         ray.shutdown()
         raise
     try:

@@ -1,4 +1,12 @@
-"""Signal handling around code that replaces the process's signal handlers."""
+"""Signal handling around code that must not be cut in the middle or that replaces handlers.
+
+A local Ray's start-up (``ray.init``) starts its processes one after the other and waits for
+each: cut by Ctrl-C while its node was being built, ``ray.shutdown()`` did not know the node,
+and the raylet's two agents were left running (for a minute, until their wait for the GCS
+timed out); cut while its core worker was being built, the process crashed at exit
+(SIGSEGV).  :func:`deferred` lets such a start-up finish and delivers the signal after it;
+:func:`kept` puts back the handlers that it replaced.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +14,34 @@ import signal
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
+
+
+@contextmanager
+def deferred(signum: int) -> Iterator[None]:
+    """Hold back the signal ``signum`` within the block, then deliver it once to this process.
+
+    Within the block the signal is only recorded; at the end the handler that was in place
+    before is put back, and a signal that arrived is raised again (``signal.raise_signal``),
+    so that it has its usual effect there (Ctrl-C: ``KeyboardInterrupt`` at the end of the
+    block), unless the block raised an exception of its own.  Outside the main thread, where
+    Python runs no signal handler, and for a signal whose handler was not set from Python
+    (which could not be put back), nothing is held back.
+
+    Parameters
+    ----------
+    signum : the signal, e.g. ``signal.SIGINT``.
+    """
+    if threading.current_thread() is not threading.main_thread() or signal.getsignal(signum) is None:
+        yield
+        return
+    arrived: list[int] = []
+    previous = signal.signal(signum, lambda number, frame: arrived.append(number))
+    try:
+        yield
+    finally:
+        signal.signal(signum, previous)
+    if arrived:
+        signal.raise_signal(signum)
 
 
 @contextmanager
