@@ -33,3 +33,13 @@ def test_the_handler_replaced_in_the_block_is_put_back():
         assert signal.getsignal(signal.SIGTERM) is ours
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+def test_a_second_signal_is_not_held_back():
+    reached = False
+    with pytest.raises(KeyboardInterrupt):
+        with deferred(signal.SIGINT):
+            signal.raise_signal(signal.SIGINT)
+            signal.raise_signal(signal.SIGINT)  # a start-up that hangs can still be stopped
+            reached = True
+    assert not reached and signal.getsignal(signal.SIGINT) is signal.default_int_handler

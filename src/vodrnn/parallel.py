@@ -140,8 +140,9 @@ def cluster_session(cluster: str | None, workers: int | None = None) -> Iterator
     this process (by an outer session or the caller) is used as it is and left running.
 
     The caller's SIGTERM handler stays in place (``ray.init`` replaces it with its own, and its
-    C++ core worker adds one that prints a crash dump), and a Ctrl-C while Ray starts takes
-    effect once ``ray.init`` has returned (see :mod:`vodrnn.signals`), then shuts Ray down.
+    C++ core worker adds one that prints a crash dump), and a Ctrl-C while a local Ray starts
+    takes effect once ``ray.init`` has returned (a second one at once; see :mod:`vodrnn.signals`),
+    then shuts Ray down.
     """
     if cluster is None:
         yield
@@ -155,7 +156,7 @@ def cluster_session(cluster: str | None, workers: int | None = None) -> Iterator
         yield
         return
     try:
-        with deferred(signal.SIGINT), kept(signal.SIGTERM):
+        with kept(signal.SIGTERM):
             _init(ray, spec, workers)
     except BaseException:  # a failed start, a Ctrl-C held back until Ray was up: stop what it started
         ray.shutdown()
@@ -179,9 +180,10 @@ def _init(ray: Any, spec: RayCluster, workers: int | None) -> None:
     if spec.address is None:
         # Workers see this process's import path, as the spawned processes of the local pool do.
         paths = os.pathsep.join(p for p in sys.path if p)
-        ray.init(address="local", num_cpus=workers or os.cpu_count() or 1, num_gpus=0,
-                 object_store_memory=RAY_OBJECT_STORE_BYTES,
-                 runtime_env={"env_vars": {"PYTHONPATH": paths}}, **quiet)
+        with deferred(signal.SIGINT):  # cut in the middle, the start-up left processes or crashed
+            ray.init(address="local", num_cpus=workers or os.cpu_count() or 1, num_gpus=0,
+                     object_store_memory=RAY_OBJECT_STORE_BYTES,
+                     runtime_env={"env_vars": {"PYTHONPATH": paths}}, **quiet)
         return
     try:
         ray.init(address=spec.address, **quiet)

@@ -14,18 +14,20 @@ import signal
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
+from types import FrameType
 
 
 @contextmanager
 def deferred(signum: int) -> Iterator[None]:
     """Hold back the signal ``signum`` within the block, then deliver it once to this process.
 
-    Within the block the signal is only recorded; at the end the handler that was in place
-    before is put back, and a signal that arrived is raised again (``signal.raise_signal``),
-    so that it has its usual effect there (Ctrl-C: ``KeyboardInterrupt`` at the end of the
-    block), unless the block raised an exception of its own.  Outside the main thread, where
-    Python runs no signal handler, and for a signal whose handler was not set from Python
-    (which could not be put back), nothing is held back.
+    Within the block the first such signal is only recorded; at the end it is raised again
+    (``signal.raise_signal``) under the handler that was in place before, so that it has its
+    usual effect there (Ctrl-C: ``KeyboardInterrupt`` at the end of the block), unless the
+    block raised an exception of its own.  A second one is not held back (a start-up that
+    hangs can still be stopped).  Outside the main thread, where Python runs no signal
+    handler, and for a signal whose handler was not set from Python (which could not be put
+    back), nothing is held back.
 
     Parameters
     ----------
@@ -35,7 +37,12 @@ def deferred(signum: int) -> Iterator[None]:
         yield
         return
     arrived: list[int] = []
-    previous = signal.signal(signum, lambda number, frame: arrived.append(number))
+
+    def hold(number: int, frame: FrameType | None) -> None:
+        arrived.append(number)
+        signal.signal(signum, previous)
+
+    previous = signal.signal(signum, hold)
     try:
         yield
     finally:
