@@ -16,7 +16,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "indexed format with frames missing, or TUM (NN.tum, with --times).")
     p.add_argument("--gt", required=True, help="ground-truth pose file or folder")
     p.add_argument("--est", required=True, help="estimated pose file or folder")
-    p.add_argument("--seqs", nargs="+", metavar="NN", help="sequences to evaluate (folders); with two files, the one name to label them")
+    p.add_argument("--seqs", nargs="+", metavar="NN",
+                   help="sequences to evaluate (folders; default: every NN.txt/NN.tum of --est); with two files, "
+                   "the one name to label them")
     p.add_argument("--align", default="none", choices=[a.value for a in Alignment],
                    help="alignment of the estimate before t_rel, r_rel, ATE and RPE (default: none): "
                    "scale = one least-squares scale of the positions; scale_7dof = the scale of a Sim(3) "

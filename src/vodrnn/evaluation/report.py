@@ -321,9 +321,9 @@ def _parts_table(test_parts: dict[str, dict[str, Any]]) -> Table:
             for name, p in test_parts.items()]
     return Table(("Seq.", "source", "dataset frames", "frame count", "left to the VO", "length [m]"), tuple(rows),
                  caption="The test parts: frame numbers of the dataset's sequence; left to the VO: frame "
-                         "pairs where the VO's status is not OK (it failed, fell back or did not update) or its inputs are not finite, "
-                         "which every corrector leaves as the VO had them; length driven along the ground "
-                         "truth (the Distance of Table I).")
+                         "pairs where the VO's status is not OK (it failed, fell back or did not update) or its "
+                         "inputs are not finite, which every corrector leaves as the VO had them; length driven "
+                         "along the ground truth (the Distance of Table I).")
 
 
 def _devkit_table(test_parts: dict[str, dict[str, Any]], shown: list[str]) -> Table:
