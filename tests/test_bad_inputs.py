@@ -437,6 +437,9 @@ def test_early_stop_is_said_in_words_and_noticed(tmp_path):
         "stopped at epoch 1094: no step lowered the objective (mu above 1e10)"
     assert describe_fit({"status": 0, "epochs": 300, "message": "maximum number of epochs reached"}) == \
         "ran all 300 epochs"
+    # a robust fit's last reweighting pass ran its share, an earlier one stopped before its own
+    assert describe_fit({"status": 0, "epochs": 110, "epochs_asked": 150, "message": "maximum number of epochs "
+                         "reached"}) == "ran 110 of its 150 epochs (an earlier reweighting pass stopped before its share)"
     from threadpoolctl import threadpool_limits
 
     rng = np.random.default_rng(0)

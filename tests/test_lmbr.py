@@ -105,3 +105,4 @@ def test_a_robust_fit_keeps_the_history_of_every_irls_pass():
     # each pass records its epochs (one that stops early records all but its stopped epoch)
     assert model.fit_info_["epochs"] - IRLS_PASSES <= n <= model.fit_info_["epochs"]
     assert n > 30 // IRLS_PASSES
+    assert model.fit_info_["epochs_asked"] == 30 and model.fit_info_["epochs"] <= 30

@@ -310,6 +310,9 @@ def describe_fit(fit_info: dict[str, Any]) -> str:
     if status == 1:
         return f"stopped at epoch {epochs}: gradient below min_grad"
     if status == 0 and message.startswith("maximum"):
+        asked = fit_info.get("epochs_asked", epochs)
+        if epochs is not None and asked is not None and epochs < asked:  # an IRLS pass before the last stopped
+            return f"ran {epochs} of its {asked} epochs (an earlier reweighting pass stopped before its share)"
         return f"ran all {epochs} epochs"
     return message
 

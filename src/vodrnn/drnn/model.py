@@ -365,8 +365,8 @@ class DRNN(HyperParameters):
     ------------------------------
     weights_ : (P,) parameter vector; x_scaler_, y_scaler_ : :class:`Scaler`;
     network_ : :class:`Network`; history_ : dict of per-epoch arrays (every IRLS pass, in order);
-    fit_info_ : dict (status, message, epochs, gamma, alpha, beta, E_D, E_W, samples, windows,
-    irls_passes, shrink, validation; downweighted with ``robust``); shrink_ : the validated
+    fit_info_ : dict (status, message, epochs, epochs_asked, gamma, alpha, beta, E_D, E_W, samples,
+    windows, irls_passes, shrink, validation; downweighted with ``robust``); shrink_ : the validated
     shrink (1 without ``validate``).
     """
 
@@ -478,8 +478,8 @@ class DRNN(HyperParameters):
         S = objective.S
         self._set_result(result, {k: np.concatenate([h[k] for h in histories]) for k in result.history},
                          len(Y), 0 if S is None else S.shape[0] - len(Y))
-        self.fit_info_.update({"epochs": done, "irls_passes": passes, "shrink": self.shrink_,
-                               "validation": validation})
+        self.fit_info_.update({"epochs": done, "epochs_asked": self.epochs, "irls_passes": passes,
+                               "shrink": self.shrink_, "validation": validation})
         if self.robust:
             self.fit_info_["downweighted"] = int(np.sum(weights < 0.5))
         return self
