@@ -226,3 +226,21 @@ def test_a_reader_that_leaves_early_ends_the_table_quietly(pair, unbuffered):
     proc.stdout.close()  # the reader is gone before the child writes anything
     err = proc.stderr.read().decode()
     assert proc.wait() == 141 and err == ""
+
+
+def test_trajectory_plot_breaks_its_curves_where_the_estimate_skips_a_stretch(tmp_path, shipped_poses_dir,
+                                                                             monkeypatch):
+    import matplotlib.axes
+
+    gt = read_poses(shipped_poses_dir / "05.txt")[:300]
+    kept = np.r_[0:100, 250:300]  # lost tracking for 150 frames: no chord across them
+    write_poses(tmp_path / "05.txt", gt[kept], frames=kept)
+    drawn = []
+    plot = matplotlib.axes.Axes.plot
+    monkeypatch.setattr(matplotlib.axes.Axes, "plot", lambda self, *a, **k: drawn.append(a) or plot(self, *a, **k))
+    assert main(["eval", "--gt", str(shipped_poses_dir), "--est", str(tmp_path), "--plots", str(tmp_path / "p")]) == 0
+    # the first four long curves: top view and height, of the ground truth and of the estimate
+    curves = [a for a in drawn if len(a) >= 2 and np.ndim(a[0]) == 1 and len(a[0]) > 100][:4]
+    assert len(curves) == 4
+    for x, y, *_ in curves:
+        assert np.count_nonzero(np.isnan(x)) == 1 and len(x) == len(kept) + 1  # one break, after frame 99

@@ -187,7 +187,7 @@ def write_plots(folder: PathLike, result: FileEvaluation) -> list[Path]:
     for name, ev in result.sequences.items():
         traj, seg = folder / f"{name}_trajectory.png", folder / f"{name}_segments.png"
         title = f"sequence {name} (alignment: {result.alignment.value})"
-        plots.plot_trajectories(traj, ev.gt, {"estimate": ev.est}, title=title)
+        plots.plot_trajectories(traj, ev.gt, {"estimate": ev.est}, title=title, frames=ev.frames)
         plots.plot_segment_errors(seg, {"estimate": ev.segments}, title=title)
         written += [traj, seg]
     return written

@@ -28,9 +28,28 @@ def _save(fig: plt.Figure, path: PathLike) -> None:
     plt.close(fig)
 
 
+#: A stretch between two poses more than this many times the median frame step apart (frames
+#: without an estimate: lost tracking) breaks a curve instead of being drawn as a straight chord.
+GAP_FACTOR = 10
+
+
+def _gap_breaks(frames: NDArray[np.int64] | None) -> NDArray[np.intp]:
+    """Indices i where a curve through poses i and i+1 crosses a gap (see :data:`GAP_FACTOR`)."""
+    if frames is None or len(frames) < 3:
+        return np.zeros(0, dtype=np.intp)
+    step = np.diff(np.asarray(frames))
+    return np.flatnonzero(step > max(1, GAP_FACTOR * np.median(step)))
+
+
+def _broken(values: NDArray[np.float64], breaks: NDArray[np.intp]) -> NDArray[np.float64]:
+    """``values`` (N,) as a float array with a NaN after each index in ``breaks`` (matplotlib breaks a line there)."""
+    return np.insert(np.asarray(values, dtype=np.float64), breaks + 1, np.nan)
+
+
 def plot_trajectories(path: PathLike, gt: NDArray[np.float64],
                       estimates: Mapping[str, NDArray[np.float64]], title: str = "",
-                      colours: Mapping[str, str] | None = None) -> None:
+                      colours: Mapping[str, str] | None = None,
+                      frames: NDArray[np.int64] | None = None) -> None:
     """Top view (x right, z forward) and height profile of the ground truth and named estimates.
 
     Poses (N, 4, 4) T_wc [m] in the world frame of the ground truth (KITTI's: the camera of the
@@ -38,16 +57,21 @@ def plot_trajectories(path: PathLike, gt: NDArray[np.float64],
     height (-y) against the distance driven along the ground truth: a drift up or down, which
     the top view cannot show, is often most of a monocular VO's position error.
     ``colours`` maps an estimate's name to a matplotlib colour (default: the colour cycle).
+    ``frames`` (N,): the dataset frame of each pose (of ``gt`` and of every estimate); where the
+    estimates skip a stretch (:data:`GAP_FACTOR`), the curves break there (default: no break).
     """
     colours = colours or {}
+    breaks = _gap_breaks(frames)
     fig, (ax, ax_h) = plt.subplots(2, 1, figsize=(6, 8.4), gridspec_kw={"height_ratios": [3, 1]})
     driven = path_distances(gt[:, :3, 3])
-    ax.plot(gt[:, 0, 3], gt[:, 2, 3], label="ground truth", **_GT_STYLE)
-    ax_h.plot(driven, -gt[:, 1, 3], **_GT_STYLE)
+    ax.plot(_broken(gt[:, 0, 3], breaks), _broken(gt[:, 2, 3], breaks), label="ground truth", **_GT_STYLE)
+    ax_h.plot(_broken(driven, breaks), _broken(-gt[:, 1, 3], breaks), **_GT_STYLE)
     for name, T in estimates.items():
-        ax.plot(T[:, 0, 3], T[:, 2, 3], label=name, linewidth=1.4, color=colours.get(name))
         n = min(len(T), len(driven))
-        ax_h.plot(driven[:n], -T[:n, 1, 3], linewidth=1.4, color=colours.get(name))
+        cut = breaks[breaks < n - 1]
+        ax.plot(_broken(T[:n, 0, 3], cut), _broken(T[:n, 2, 3], cut), label=name, linewidth=1.4,
+                color=colours.get(name))
+        ax_h.plot(_broken(driven[:n], cut), _broken(-T[:n, 1, 3], cut), linewidth=1.4, color=colours.get(name))
     ax.plot(gt[0, 0, 3], gt[0, 2, 3], "ko", markersize=4, label="start")
     ax.set_xlabel("x [m] (right of the sequence's first camera)")
     ax.set_ylabel("z [m] (ahead of the sequence's first camera)")
