@@ -53,9 +53,9 @@ def plot_trajectories(path: PathLike, gt: NDArray[np.float64],
     """Top view (x right, z forward) and height profile of the ground truth and named estimates.
 
     Poses (N, 4, 4) T_wc [m] in the world frame of the ground truth (KITTI's: the camera of the
-    sequence's first frame, y down; a test part that starts later is drawn where it lies in it).  Under the top view, the
-    height (-y) against the distance driven along the ground truth: a drift up or down, which
-    the top view cannot show, is often most of a monocular VO's position error.
+    sequence's first frame, y down; a test part that starts later is drawn where it lies in it).
+    Under the top view, the height (-y) against the distance driven along the ground truth: a drift
+    up or down, which the top view cannot show, is often most of a monocular VO's position error.
     ``colours`` maps an estimate's name to a matplotlib colour (default: the colour cycle).
     ``frames`` (N,): the dataset frame of each pose (of ``gt`` and of every estimate); where the
     estimates skip a stretch (:data:`GAP_FACTOR`), the curves break there (default: no break).
