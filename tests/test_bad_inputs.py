@@ -403,7 +403,7 @@ def test_train_and_correct_commands_on_a_run_folder(tiny_dataset, tmp_path, caps
     assert main(["train", "--runs", str(out), "--gt", str(tiny_dataset / "kitti" / "poses"), "--split",
                  str(tiny_dataset / "tiny_split.toml"), "--epochs", "4", "--model", str(model)]) == 0
     printed = capsys.readouterr().out
-    assert "ran all 4 epochs" in printed or "stopped at epoch" in printed
+    assert "ran all 4 epochs" in printed or "stopped in epoch" in printed
     assert model.is_file()
     assert main(["correct", "--runs", str(out), "--model", str(model)]) == 0
     assert (out / "drnn_poses" / "07.txt").is_file()
@@ -434,7 +434,7 @@ def test_early_stop_is_said_in_words_and_noticed(tmp_path):
     from vodrnn.run.train import train_correctors
 
     assert describe_fit({"status": 2, "epochs": 1094, "message": "mu exceeded mu_max"}) == \
-        "stopped at epoch 1094: no step lowered the objective (mu above 1e10)"
+        "stopped in epoch 1094: no step lowered the objective (mu above 1e10)"
     assert describe_fit({"status": 0, "epochs": 300, "message": "maximum number of epochs reached"}) == \
         "ran all 300 epochs"
     # a robust fit's last reweighting pass ran its share, an earlier one stopped before its own
@@ -449,7 +449,7 @@ def test_early_stop_is_said_in_words_and_noticed(tmp_path):
     with threadpool_limits(1):
         models, records = train_correctors(RunFolder(tmp_path), ("drnn3",), {"epochs": 300}, data, workers=1,
                                            notice=notices.append)
-    assert records["drnn3"]["epochs"] < 300 and records["drnn3"]["stop"].startswith("stopped at epoch")
+    assert records["drnn3"]["epochs"] < 300 and records["drnn3"]["stop"].startswith("stopped in epoch")
     assert notices == [f"drnn3: {records['drnn3']['stop']}"]
     again, records = train_correctors(RunFolder(tmp_path), ("drnn3",), {"epochs": 300}, data, workers=1)
     assert records["drnn3"]["reused"] and np.array_equal(again["drnn3"].predict(X), models["drnn3"].predict(X))

@@ -6,7 +6,7 @@ log file, a pipe, CI) a plain line when an item starts, at most one every
 counts and the time: no carriage returns, no escape codes.  Bars and lines appear on the first
 report only, so a command that fails before any work prints none.
 
-A callback may be given a ``message`` (e.g. the optimiser's "stopped at epoch 1094: no step
+A callback may be given a ``message`` (e.g. the optimiser's "stopped in epoch 1094: no step
 lowered the objective (mu above 1e10)"): the item ends there and says why, instead of a frozen
 "73% 1094/1500".
 """

@@ -298,7 +298,8 @@ def increment_only() -> list[str]:
 
 
 def describe_fit(fit_info: dict[str, Any]) -> str:
-    """Why a fit stopped, in words for people: ``stopped at epoch 1094: no step lowered the objective (mu above 1e10)``.
+    """Why a fit stopped, in words for people: ``stopped in epoch 1094: no step lowered the objective
+    (mu above 1e10)``: epoch 1094 computed its Jacobian and took no step, so 1093 epochs ran in full.
 
     Reaching trainbr's mu_max is its usual end: even the most damped step, a short gradient
     step, no longer lowers the objective (a minimum, to the precision of the arithmetic).
@@ -306,9 +307,9 @@ def describe_fit(fit_info: dict[str, Any]) -> str:
     status, epochs = fit_info.get("status"), fit_info.get("epochs")
     message = str(fit_info.get("message", "fitted"))
     if status == 2:  # lmbr's mu_max, which DRNN keeps at its default
-        return f"stopped at epoch {epochs}: no step lowered the objective (mu above 1e10)"
+        return f"stopped in epoch {epochs}: no step lowered the objective (mu above 1e10)"
     if status == 1:
-        return f"stopped at epoch {epochs}: gradient below min_grad"
+        return f"stopped in epoch {epochs}: gradient below min_grad"
     if status == 0 and message.startswith("maximum"):
         asked = fit_info.get("epochs_asked", epochs)
         if epochs is not None and asked is not None and epochs < asked:  # an IRLS pass before the last stopped
