@@ -47,8 +47,7 @@ def _stage(progress: StageProgress | None, stage: str) -> Callable[..., None] | 
         return None
     if not takes_message(progress, 5):
         return lambda item, done, total: progress(stage, item, done, total)
-    return lambda item, done, total, message=None: (
-        progress(stage, item, done, total) if message is None else progress(stage, item, done, total, message))
+    return lambda item, done, total, message=None: progress(stage, item, done, total, message)
 
 
 def _now() -> str:

@@ -154,6 +154,10 @@ def train_correctors(folder: RunFolder, names: tuple[str, ...], options: dict[st
     with folder.lock():
         done = {name: _cached(folder, name, keys[name], params[name], notice) for name in names}
         jobs = {name: (name, options, data.X, data.Y, data.groups, data.folds) for name in names if done[name] is None}
+        labels = {name: progress_label(name, params[name], data.folds) for name in names}
+        last: dict[str, tuple[int, int]] = {}  # the last (done, total) each training reported
+        shows_stop = progress is not None and takes_message(progress, 4)
+
         def keep(name: str, result: tuple[Corrector, dict[str, Any]]) -> None:  # on disk as soon as it is done
             model, record = result
             stale = folder.corrected_folder(name)  # written by `vodrnn correct` with the model replaced here
@@ -170,10 +174,6 @@ def train_correctors(folder: RunFolder, names: tuple[str, ...], options: dict[st
                 progress(labels[name], *last[name], record["stop"])
             else:
                 tell(notice, f"{name}: {record['stop']}")
-
-        labels = {name: progress_label(name, params[name], data.folds) for name in names}
-        last: dict[str, tuple[int, int]] = {}  # the last (done, total) each training reported
-        shows_stop = progress is not None and takes_message(progress, 4)
 
         def report(name: str, epochs: int, total: int) -> None:
             last[name] = (epochs, total)

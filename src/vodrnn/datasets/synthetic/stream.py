@@ -25,6 +25,12 @@ FRAME_INTERVAL = 0.1
 GROUND_TRUTHS = ("given", "rendered")
 
 
+def check_ground_truth(ground_truth: str) -> None:
+    """ValueError unless ``ground_truth`` is one of :data:`GROUND_TRUTHS`."""
+    if ground_truth not in GROUND_TRUTHS:
+        raise ValueError(f"ground_truth must be one of {GROUND_TRUTHS}, got {ground_truth!r}")
+
+
 def true_camera(calibration: Calibration, image_size: tuple[int, int], nuisances: Nuisances) -> TrueCamera:
     """The camera that forms the images: the nominal ``calibration`` changed by ``nuisances``
     (focal scale, principal-point offset, radial distortion), ``image_size`` (w, h) [px]."""
@@ -164,8 +170,7 @@ def render_sequence(poses: NDArray[np.float64], calibration: Calibration, image_
         the pose as KITTI's GPS/IMU would have measured it (``nuisances.gt_rotation_noise_deg``;
         the images are rendered from the true poses).
     """
-    if ground_truth not in GROUND_TRUTHS:
-        raise ValueError(f"ground_truth must be one of {GROUND_TRUTHS}, got {ground_truth!r}")
+    check_ground_truth(ground_truth)
     frames = range(len(poses)) if frames is None else frames
     if len(frames) == 0:
         return

@@ -34,7 +34,7 @@ from vodrnn.datasets.kitti import SYNTH_PARTIAL, Calibration, write_calib, write
 from vodrnn.datasets.synthetic.nuisances import DEFAULT, Nuisances
 from vodrnn.datasets.synthetic.path import CAMERA_HEIGHT
 from vodrnn.datasets.synthetic.renderer import check_camera
-from vodrnn.datasets.synthetic.stream import FRAME_INTERVAL, GROUND_TRUTHS, render_sequence, true_camera
+from vodrnn.datasets.synthetic.stream import FRAME_INTERVAL, check_ground_truth, render_sequence, true_camera
 from vodrnn.datasets.synthetic.world import world_parameters
 from vodrnn.errors import InputError
 from vodrnn.fileio import atomic_path, write_json_atomic, write_text_atomic
@@ -122,9 +122,9 @@ def write_sequence(root: str | os.PathLike[str], seq: str, poses: NDArray[np.flo
     frames = range(len(poses)) if frames is None else frames
     if len(frames) == 0:
         raise InputError("no frames to render (empty --frames range)")
-    if ground_truth not in GROUND_TRUTHS:
-        raise ValueError(f"ground_truth must be one of {GROUND_TRUTHS}, got {ground_truth!r}")
-    check_camera(true_camera(calibration, image_size, nuisances))
+    check_ground_truth(ground_truth)  # here: render_sequence, a generator, checks only when first iterated
+    camera = true_camera(calibration, image_size, nuisances)
+    check_camera(camera)
     seq_dir = root / "sequences" / seq
     image_dir = seq_dir / "image_0"
     for folder in (root, root / "sequences", seq_dir, image_dir, root / "poses"):
@@ -159,14 +159,13 @@ def write_sequence(root: str | os.PathLike[str], seq: str, poses: NDArray[np.flo
     write_calib(seq_dir / "calib.txt", kitti_projections(calibration))
     write_text_atomic(seq_dir / "times.txt", "".join(f"{FRAME_INTERVAL * i:.6e}\n" for i in range(len(frames))))
     write_poses(root / "poses" / f"{seq}.txt", gt)
-    true_K = nuisances.true_intrinsics(calibration.K)
     meta = {
         "generator": "vodrnn synth", "version": __version__, "code": describe(), "seed": seed, "sequence": seq,
         "source": source, "poses_sha256": poses_digest(poses), "ground_truth": ground_truth,
         "frames": {"start": frames.start, "stop": frames.stop, "step": frames.step},
         "image_size": list(image_size), "camera_height_m": CAMERA_HEIGHT,
         "frame_interval_s": FRAME_INTERVAL,
-        "nominal_K": calibration.K.tolist(), "true_K": true_K.tolist(),
+        "nominal_K": calibration.K.tolist(), "true_K": camera.K.tolist(),
         "nuisances": nuisances.to_dict(), "world": world_parameters(), "png_compression": PNG_COMPRESSION,
     }
     write_json_atomic(seq_dir / "synth.json", meta)
