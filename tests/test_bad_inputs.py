@@ -6,6 +6,7 @@ tiny synthetic KITTI rendered once for the module).
 
 from __future__ import annotations
 
+import re
 import shutil
 from pathlib import Path
 
@@ -515,3 +516,43 @@ def test_correct_runs_refuses_times(tmp_path, capsys):
     # --times dates TUM trajectories of --est; with --runs it was ignored without a word (exit 0)
     assert main(["correct", "--runs", str(tmp_path), "--model", str(tmp_path / "m.npz"), "--times", str(tmp_path)]) == 2
     one_line_error(capsys, "--times goes with --est")
+
+
+@pytest.mark.parametrize("name", ["drnn", "affine"])
+@pytest.mark.parametrize("edit, message", [
+    (lambda h, a: ({**h, "fit_info": {**h["fit_info"], "shrink": "x"}}, a), "bad .*header"),
+    (lambda h, a: ({**h, "fit_info": {**h["fit_info"], "shrink": float("nan")}}, a), "shrink nan is not a number in"),
+    (lambda h, a: ({**h, "fit_info": [1, 2]}, a), "bad .*header"),
+    (lambda h, a: (h, {k: v.astype(str) for k, v in a.items()}), "not numbers"),
+])
+def test_edited_model_files_are_one_line(tmp_path, capsys, name, edit, message):
+    from vodrnn.drnn._store import MODEL_FORMAT
+    from vodrnn.drnn.correctors import make_corrector
+    from vodrnn.store import load_npz, save_npz
+
+    rng = np.random.default_rng(0)
+    X = rng.normal(0, 1e-2, (60, 11))
+    make_corrector(name, epochs=2).fit(X, 0.9 * X[:, :3]).save(tmp_path / "m.npz")
+    header, arrays = load_npz(tmp_path / "m.npz", MODEL_FORMAT, "model")
+    header.pop("format")
+    save_npz(tmp_path / "edited.npz", MODEL_FORMAT, *edit(header, arrays))
+    (tmp_path / "logs").mkdir()
+    # were: a traceback and exit 1, or (a NaN shrink) a trajectory of NaN written with exit 0
+    assert main(["correct", "--runs", str(tmp_path), "--model", str(tmp_path / "edited.npz")]) == 2
+    assert re.search(message, one_line_error(capsys, "edited.npz: "))
+
+
+def test_a_network_whose_output_gain_is_zero_is_refused(tmp_path):
+    from vodrnn.drnn._store import MODEL_FORMAT
+    from vodrnn.drnn.correctors import load_corrector, make_corrector
+    from vodrnn.errors import InputError
+    from vodrnn.store import load_npz, save_npz
+
+    rng = np.random.default_rng(0)
+    X = rng.normal(0, 1e-2, (60, 11))
+    make_corrector("drnn", epochs=2).fit(X, 0.9 * X[:, :3]).save(tmp_path / "m.npz")
+    header, arrays = load_npz(tmp_path / "m.npz", MODEL_FORMAT, "model")
+    header.pop("format")
+    save_npz(tmp_path / "zero.npz", MODEL_FORMAT, header, {**arrays, "y_gain": np.zeros(3)})
+    with pytest.raises(InputError, match="'y_gain' missing, not numbers, non-finite or zero"):
+        load_corrector(tmp_path / "zero.npz")  # was: every prediction inf

@@ -76,3 +76,55 @@ def test_set_params_checks_values_as_init_does():
         make_corrector("drnn").set_params(activation="relu")
     with pytest.raises(ValueError, match="loss must be"):
         make_corrector("affine").set_params(loss="huber")
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda: make_corrector("drnn", epochs=0), "epochs must be an integer >= 1, got 0"),
+    (lambda: make_corrector("drnn", hidden=0), "hidden must be an integer >= 1"),
+    (lambda: make_corrector("drnn", hidden="30"), "hidden must be an integer >= 1, got '30'"),
+    (lambda: make_corrector("drnn", epochs=2.5), "epochs must be an integer"),
+    (lambda: make_corrector("drnn").set_params(windows=(0,)), "windows entry must be an integer >= 1"),
+    (lambda: make_corrector("drnn").set_params(input_columns=()), "input_columns must name at least one"),
+    (lambda: make_corrector("drnn").set_params(window_weight=float("nan")), "window_weight must be a finite"),
+    (lambda: make_corrector("affine").set_params(input_columns=(-1,)), "input_columns entry must be an integer >= 0"),
+    (lambda: make_corrector("affine").set_params(context=(0.0,)), "context time constants must be >= 1"),
+    (lambda: make_corrector("affine").set_params(context=(0.5,)), "context time constants must be >= 1"),
+])
+def test_hyper_parameter_values_are_checked_as_given(make, message):
+    # were: an untrained network reported as fitted (epochs 0), ZeroDivisionError (context 0), numpy errors
+    with pytest.raises(ValueError, match=message):
+        make()
+
+
+def test_numpy_numbers_as_hyper_parameters_give_a_model_that_saves(rows, tmp_path):
+    X, Y = rows
+    model = make_corrector("drnn", hidden=np.int64(4), epochs=np.int64(2), seed=np.int32(1)).fit(X, Y)
+    assert type(model.get_params()["hidden"]) is int
+    model.save(tmp_path / "m.npz")  # was: TypeError (int64 not JSON serialisable) after the whole fit
+
+
+@pytest.mark.parametrize("name", ["drnn", "affine", "drnn_drift", "drnn3", "affine_drift"])
+def test_groups_and_folds_of_the_wrong_length_are_refused(name, rows):
+    X, Y = rows
+    model = make_corrector(name, epochs=2)
+    for option in ("groups", "folds"):  # were ignored without a word, or a numpy broadcast error
+        with pytest.raises(ValueError, match=f"{name}.fit: {option} must have one label a row of X, 120, got "
+                                             r"shape \(50,\)"):
+            model.fit(X, Y, **{option: np.zeros(50, int)})
+
+
+@pytest.mark.parametrize("name", ["drnn3", "affine_drift"])
+def test_validation_says_what_it_needs(name, rows):
+    X, Y = rows
+    model = make_corrector(name, epochs=2)
+    with pytest.raises(ValueError, match=f"{name}.fit: leaving fold 0 out for validation keeps 1 training row"):
+        model.fit(X[:2], Y[:2], folds=[0, 1])  # was: "needs at least 2 training rows, got 1" of 2 given
+    with pytest.raises(ValueError, match=f"{name}.fit: validation .* Y needs 3 columns, got 1"):
+        model.fit(X, Y[:, :1])  # was: a reshape error inside the validation
+
+
+@pytest.mark.parametrize("name", ["affine", "affine_robust", "affine_drift", "drnn"])
+def test_predict_of_no_rows_is_an_empty_answer(name, rows):
+    X, Y = rows
+    model = make_corrector(name, epochs=2).fit(X, Y)
+    assert model.predict(X[:0]).shape == (0, 3)  # the affine maps raised a reshape error

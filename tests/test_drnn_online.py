@@ -46,3 +46,16 @@ def test_the_context_is_what_one_row_at_a_time_predict_gets_wrong(stream):
     np.testing.assert_allclose(online.step(X[0]), corrector.predict(X[:1])[0], atol=1e-12)
     with pytest.raises(ValueError, match=r"step takes one frame's inputs \(D,\)"):
         online.step(X[:2])
+
+
+def test_an_online_corrector_needs_a_fitted_one_and_the_increment():
+    from vodrnn.drnn.checks import NotFittedError
+    from vodrnn.drnn.correctors import make_corrector
+    from vodrnn.drnn.online import OnlineCorrector
+
+    with pytest.raises(NotFittedError, match="affine is not fitted"):  # was: AttributeError 'context_'
+        OnlineCorrector(make_corrector("affine"))
+    X = np.random.default_rng(0).normal(0, 1e-2, (60, 11))
+    online = OnlineCorrector(make_corrector("affine").fit(X, X[:, :3]))
+    with pytest.raises(ValueError, match="the VO's rotation increment first"):
+        online.step(np.zeros(2), ok=False)  # was: returned [0, 0] as a frame's increment

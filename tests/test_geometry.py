@@ -59,6 +59,13 @@ def test_integrate_checks_shapes():
         g.integrate(np.zeros((3, 3)), np.zeros((2, 3)), np.ones(3))
 
 
+def test_integrate_refuses_a_step_length_that_is_not_a_number():
+    # a VO run with scale="gt" reports its step length as None; it used to make every later pose NaN
+    for scales in ([None], [np.nan]):
+        with pytest.raises(ValueError, match="step lengths must be finite numbers"):
+            g.integrate(np.zeros((1, 3)), [[0.0, 0.0, 1.0]], scales)
+
+
 @settings(deadline=None)
 @given(st.integers(0, 1000), st.booleans())
 def test_umeyama_recovers_similarity(seed, with_scale):

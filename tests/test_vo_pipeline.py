@@ -204,6 +204,14 @@ def test_a_wrong_image_is_refused_before_any_state_changes(seq):
         assert got.status == want.status
 
 
+def test_a_frame_the_detector_fails_on_does_not_fix_the_sequence_size(seq):
+    vo = MonocularVO(seq.calibration, VOConfig(detector="orb"))
+    with pytest.raises(cv2.error):
+        vo.step(np.zeros((1, 1), np.uint8))  # too small for ORB's pyramid
+    assert vo.step(seq.image(0)) is None  # was: refused as not of the 1x1 px of the failed frame
+    assert vo.step(seq.image(1)).status == FrameStatus.OK
+
+
 def test_running_twice_gives_the_same_log(seq):
     vo = MonocularVO(seq.calibration, VOConfig(scale="camera-height"))
     first = vo.run(seq, frames=range(0, 5))

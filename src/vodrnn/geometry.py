@@ -143,6 +143,9 @@ def integrate(
     n = R_rel.shape[0]
     if d.shape != (n, 3) or s.shape != (n,):
         raise ValueError(f"integrate: {n} rotations, {d.shape} directions, {s.shape} scales")
+    if not (np.all(np.isfinite(s)) and np.all(np.isfinite(d)) and np.all(np.isfinite(R_rel))):
+        raise ValueError("integrate: rotations, directions and step lengths must be finite numbers "
+                         "(a VO run with scale='gt' leaves the step length, None, to the caller)")
     T0 = np.eye(4) if start is None else np.asarray(start, dtype=np.float64)
     R = np.empty((n + 1, 3, 3))
     R[0] = T0[:3, :3]

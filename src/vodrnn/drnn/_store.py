@@ -26,11 +26,23 @@ def load_model(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, 
 
 
 def require(path: str | os.PathLike[str], arrays: dict[str, NDArray[Any]],
-            shapes: dict[str, tuple[int, ...]]) -> None:
-    """Check that ``arrays`` holds finite arrays of the given shapes, else :class:`InputError`."""
+            shapes: dict[str, tuple[int, ...]], nonzero: tuple[str, ...] = ()) -> None:
+    """Check that ``arrays`` holds finite real arrays of the given shapes, with no zero in the
+    arrays named in ``nonzero`` (gains a prediction divides by), else :class:`InputError`."""
     for name, shape in shapes.items():
         arr = arrays.get(name)
-        if arr is None or arr.shape != shape or not np.all(np.isfinite(arr)):
-            got = None if arr is None else arr.shape
-            raise InputError(f"{path}: model array {name!r} missing, non-finite or of shape {got}, "
-                             f"expected {shape}")
+        real = arr is not None and arr.dtype.kind in "biuf"
+        if not real or arr.shape != shape or not np.all(np.isfinite(arr)) or (name in nonzero and np.any(arr == 0)):
+            got = None if arr is None else f"{arr.dtype} {arr.shape}"
+            zero = " or zero" if name in nonzero else ""
+            raise InputError(f"{path}: model array {name!r} missing, not numbers, non-finite{zero} or of shape "
+                             f"{got}, expected {shape}")
+
+
+def shrink(value: Any) -> float:
+    """A model header's shrink towards the VO as a float in [0, 1]; ValueError otherwise (a NaN
+    shrink would make every prediction NaN)."""
+    s = float(value)
+    if not 0.0 <= s <= 1.0:
+        raise ValueError(f"shrink {value!r} is not a number in [0, 1]")
+    return s

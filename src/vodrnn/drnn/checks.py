@@ -9,6 +9,7 @@ silently broadcast answer of the wrong shape.
 
 from __future__ import annotations
 
+import numbers
 from typing import Any
 
 import numpy as np
@@ -45,6 +46,53 @@ def training_arrays(X: ArrayLike, Y: ArrayLike, what: str, min_columns: int = 3)
     if X.shape[1] < min_columns:
         raise ValueError(f"{what}: X needs at least {min_columns} columns, got {X.shape[1]}")
     return X, Y
+
+
+def row_labels(labels: ArrayLike | None, rows: int, name: str, what: str) -> NDArray[Any] | None:
+    """``labels`` (M,) of the ``rows`` training rows (``groups``, ``folds``) as an array, or None;
+    ValueError unless it is 1-D with one label a row."""
+    if labels is None:
+        return None
+    L = np.asarray(labels)
+    if L.ndim != 1 or len(L) != rows:
+        raise ValueError(f"{what}: {name} must have one label a row of X, {rows}, got shape {L.shape}")
+    return L
+
+
+def validation_folds(folds: NDArray[Any], Y: FloatArray, what: str) -> None:
+    """ValueError unless leave-one-fold-out validation can run on ``folds`` (M,) of targets Y
+    (M, O): Y holds the rotation increments (O = 3; the shrink blends them with the VO's), and
+    leaving out any one fold keeps :data:`MIN_ROWS` rows to train on."""
+    if Y.shape[1] != 3:
+        raise ValueError(f"{what}: validation shrinks towards the VO's rotation increments, so Y needs "
+                         f"3 columns, got {Y.shape[1]}")
+    names, counts = np.unique(folds, return_counts=True)
+    kept = len(folds) - counts  # rows left to train on when each fold is held out
+    if len(names) > 1 and kept.min() < MIN_ROWS:
+        raise ValueError(f"{what}: leaving fold {names[kept.argmin()]} out for validation keeps {kept.min()} "
+                         f"training row(s), fewer than {MIN_ROWS}: give more rows or fewer, larger folds")
+
+
+def integer(value: Any, name: str, minimum: int) -> int:
+    """``value`` as an int (an integral number, not a bool) of at least ``minimum``; ValueError otherwise."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def non_negative(value: Any, name: str) -> float:
+    """``value`` as a finite float >= 0; ValueError otherwise."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not np.isfinite(value) or value < 0:
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    return float(value)
+
+
+def columns(values: Any, name: str) -> tuple[int, ...]:
+    """Column indices (non-empty, each an integer >= 0) as a tuple; ValueError otherwise."""
+    out = tuple(integer(c, f"{name} entry", 0) for c in values)
+    if not out:
+        raise ValueError(f"{name} must name at least one column")
+    return out
 
 
 def input_array(X: ArrayLike, what: str, columns: int, exact: bool = False) -> FloatArray:

@@ -44,7 +44,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vodrnn.drnn import _store, drift
-from vodrnn.drnn.checks import input_array, require_fitted, training_arrays
+from vodrnn.drnn.checks import (columns, input_array, integer, non_negative, require_fitted, row_labels,
+                                 training_arrays, validation_folds)
 from vodrnn.drnn.estimator import HyperParameters
 from vodrnn.drnn.lmbr import Progress
 from vodrnn.drnn.model import DRNN, IRLS_PASSES, KIND as MLP_KIND, block_folds
@@ -131,12 +132,14 @@ class AffineCorrector(HyperParameters):
                  context: tuple[float, ...] = (), validate: bool = False) -> None:
         if loss not in ("linear", "cauchy"):
             raise ValueError(f"loss must be 'linear' or 'cauchy', got {loss!r}")
-        self.input_columns = tuple(int(c) for c in input_columns)
-        self.name = name
+        self.input_columns = columns(input_columns, "input_columns")
+        self.name = str(name)
         self.loss = loss
-        self.windows = tuple(int(w) for w in windows)
-        self.window_weight = float(window_weight)
-        self.context = tuple(float(t) for t in context)
+        self.windows = tuple(integer(w, "windows entry", 1) for w in windows)
+        self.window_weight = non_negative(window_weight, "window_weight")
+        self.context = tuple(non_negative(t, "context entry") for t in context)
+        if any(t < 1.0 for t in self.context):  # c_k = (1 - 1/tau) c_{k-1} + xi_{k-1} / tau
+            raise ValueError(f"context time constants must be >= 1 frame, got {list(self.context)}")
         self.validate = bool(validate)
 
     @property
@@ -160,7 +163,8 @@ class AffineCorrector(HyperParameters):
 
     def _rows(self, X: FloatArray, C: ArrayLike) -> FloatArray:
         """Design rows ``[x_sel, c, 1]`` of inputs X (M, D) and their context C (M, 3 len(context))."""
-        return np.hstack([X[:, list(self.input_columns)], np.asarray(C, dtype=np.float64).reshape(len(X), -1),
+        C = np.asarray(C, dtype=np.float64)
+        return np.hstack([X[:, list(self.input_columns)], C if C.ndim == 2 else C.reshape(len(X), -1),
                           np.ones((len(X), 1))])
 
     def _solve(self, F: FloatArray, Y: FloatArray, groups: NDArray[np.int64], window_weight: float) -> FloatArray:
@@ -178,8 +182,11 @@ class AffineCorrector(HyperParameters):
         """Fit on inputs X (M, D) (X[:, :3] = xi_vo [rad]) and the ground-truth increments Y (M, O)
         [rad] (O = 3); ``groups`` (M,) gap-free segments, ``folds`` (M,) training parts
         (see :meth:`Corrector.fit`).  Returns self."""
-        X, Y = training_arrays(X, Y, f"{self.name}.fit", self._columns())
-        g = np.zeros(len(X), dtype=np.int64) if groups is None else np.asarray(groups)
+        what = f"{self.name}.fit"
+        X, Y = training_arrays(X, Y, what, self._columns())
+        g = row_labels(groups, len(X), "groups", what)
+        g = np.zeros(len(X), dtype=np.int64) if g is None else g
+        folds = row_labels(folds, len(X), "folds", what)
         configs = [(self.window_weight if self.windows else 0.0, self.context)]
         if progress is not None:
             progress(0, 1)  # it starts now (a progress line times the fit from here to progress(1, 1))
@@ -187,7 +194,8 @@ class AffineCorrector(HyperParameters):
         self.fit_info_ = {"status": 0, "message": f"{self.loss} least squares solved", "epochs": 1,
                           "samples": len(X)}
         if self.validate:
-            f = np.asarray(folds) if folds is not None else block_folds(len(X))
+            f = folds if folds is not None else block_folds(len(X))
+            validation_folds(f, Y, what)
             configs = [(ww, ctx) for ww in (WINDOW_WEIGHTS if self.windows else (0.0,))
                        for ctx in ({(), self.context} if self.context else {()})]
             best, segments = None, drift.fold_groups(g, f)
@@ -247,8 +255,10 @@ class AffineCorrector(HyperParameters):
                         float(p.get("window_weight", 1.0)), tuple(p.get("context", ())),
                         bool(p.get("validate", False)))
             info = dict(header.get("fit_info") or {"shrink": 1.0, "window_weight": 0.0, "context": []})
-            model.shrink_, model.window_weight_ = float(info["shrink"]), float(info["window_weight"])
+            model.shrink_, model.window_weight_ = _store.shrink(info["shrink"]), float(info["window_weight"])
             model.context_ = tuple(float(t) for t in info["context"])
+            if not all(t >= 1.0 for t in model.context_):  # NaN too
+                raise ValueError(f"context time constants {list(model.context_)} are not all >= 1 frame")
             n_out = int(header["n_out"])
         except (KeyError, TypeError, ValueError) as exc:
             raise InputError(f"{path}: bad affine-corrector header ({exc})") from None

@@ -36,7 +36,8 @@ import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
 from vodrnn.drnn import _store
-from vodrnn.drnn.checks import input_array, require_fitted, training_arrays
+from vodrnn.drnn.checks import (columns, input_array, integer, non_negative, require_fitted, row_labels,
+                                 training_arrays, validation_folds)
 from vodrnn.drnn.estimator import HyperParameters
 from vodrnn.drnn.gram import KronGram
 from vodrnn.drnn.lmbr import HISTORY_KEYS, TRAINBR_MU, TRAINLM_MU, LMBRResult, Progress, lmbr
@@ -380,20 +381,20 @@ class DRNN(HyperParameters):
             raise ValueError(f"activation must be one of {ACTIVATIONS}, got {activation!r}")
         if normalisation not in NORMALISATIONS:
             raise ValueError(f"normalisation must be one of {NORMALISATIONS}, got {normalisation!r}")
-        self.hidden = hidden
+        self.hidden = integer(hidden, "hidden", 1)
         self.activation = activation
-        self.epochs = epochs
+        self.epochs = integer(epochs, "epochs", 1)
         self.normalisation = normalisation
-        self.windows = tuple(int(w) for w in windows)
-        self.window_weight = window_weight
-        self.regularise = regularise
-        self.input_columns = None if input_columns is None else tuple(int(c) for c in input_columns)
-        self.seed = seed
-        self.min_grad = min_grad
-        self.name = name
+        self.windows = tuple(integer(w, "windows entry", 1) for w in windows)
+        self.window_weight = non_negative(window_weight, "window_weight")
+        self.regularise = bool(regularise)
+        self.input_columns = None if input_columns is None else columns(input_columns, "input_columns")
+        self.seed = integer(seed, "seed", 0)
+        self.min_grad = non_negative(min_grad, "min_grad")
+        self.name = str(name)
         self.robust = bool(robust)
         self.validate = bool(validate)
-        self.validation_epochs = int(validation_epochs)
+        self.validation_epochs = integer(validation_epochs, "validation_epochs", 1)
 
     def get_params(self, deep: bool = True) -> dict[str, Any]:
         """Hyper-parameters as given to ``__init__`` (JSON-serialisable; ``deep``: no nested estimators)."""
@@ -433,13 +434,17 @@ class DRNN(HyperParameters):
         """
         from vodrnn.drnn import drift  # drift builds on window_matrix of this module
 
-        X, Y = training_arrays(X, Y, f"{self.name}.fit", self._columns(None))
+        what = f"{self.name}.fit"
+        X, Y = training_arrays(X, Y, what, self._columns(None))
         Xs = self._select(X)
-        labels = np.zeros(len(Y), dtype=np.int64) if groups is None else np.asarray(groups)
+        labels = row_labels(groups, len(Y), "groups", what)
+        labels = np.zeros(len(Y), dtype=np.int64) if labels is None else labels
+        folds = row_labels(folds, len(Y), "folds", what)
         self.shrink_, validation = 1.0, None
         offset, total = 0, self.epochs  # progress runs over the validation folds' epochs, then the fit's
         if self.validate:
-            f = np.asarray(folds) if folds is not None else block_folds(len(Y))
+            f = folds if folds is not None else block_folds(len(Y))
+            validation_folds(f, Y, what)
             fold_epochs = min(self.validation_epochs, self.epochs)
             n_folds = len(np.unique(f))
             n_folds = n_folds if n_folds > 1 else 0  # one part: nothing held out (loso_predictions)
@@ -527,19 +532,20 @@ class DRNN(HyperParameters):
             params["windows"] = tuple(params["windows"])
             model = cls(**params)
             net = Network(int(header["n_in"]), model.hidden, int(header["n_out"]), model.activation)
+            fit_info = dict(header.get("fit_info", {}))
+            shrink = _store.shrink(fit_info.get("shrink", 1.0))
         except (KeyError, TypeError, ValueError) as exc:
             raise InputError(f"{path}: bad DRNN header ({exc})") from None
         _store.require(path, arrays, {"weights": (net.n_params,), "x_center": (net.n_in,),
                                       "x_gain": (net.n_in,), "y_center": (net.n_out,),
-                                      "y_gain": (net.n_out,)})
+                                      "y_gain": (net.n_out,)}, nonzero=("x_gain", "y_gain"))
         model.network_ = net
         model.weights_ = arrays["weights"]
         clip = np.inf if model.normalisation == "minmax" else _ROBUST_CLIP
         model.x_scaler_ = Scaler(arrays["x_center"], arrays["x_gain"], clip)
         model.y_scaler_ = Scaler(arrays["y_center"], arrays["y_gain"])
         model.history_ = {k: arrays.get(f"history_{k}", np.zeros(0)) for k in HISTORY_KEYS}
-        model.fit_info_ = dict(header.get("fit_info", {}))
-        model.shrink_ = float(model.fit_info_.get("shrink", 1.0))
+        model.fit_info_, model.shrink_ = fit_info, shrink
         return model
 
     def save(self, path: str | os.PathLike[str]) -> None:

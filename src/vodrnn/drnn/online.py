@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vodrnn.drnn.checks import require_fitted
 from vodrnn.drnn.correctors import ROTATION_COLUMNS, AffineCorrector, Corrector
 
 FloatArray = NDArray[np.float64]
@@ -36,6 +37,7 @@ class OnlineCorrector:
     """
 
     def __init__(self, corrector: Corrector) -> None:
+        require_fitted(corrector, "fit_info_")
         self.corrector = corrector
         # the only correctors with a causal context: affine maps fitted with one
         self._affine = corrector if isinstance(corrector, AffineCorrector) and corrector.context_ else None
@@ -61,8 +63,9 @@ class OnlineCorrector:
             keeps the VO's increment, ``x[:3]``, and the context starts again after it.
         """
         row = np.asarray(x, dtype=np.float64)
-        if row.ndim != 1:
-            raise ValueError(f"step takes one frame's inputs (D,), got shape {row.shape}")
+        if row.ndim != 1 or len(row) < len(ROTATION_COLUMNS):
+            raise ValueError(f"step takes one frame's inputs (D,), the VO's rotation increment first, "
+                             f"got shape {row.shape}")
         if not ok or not np.all(np.isfinite(row)):
             self.reset()
             return row[:3].copy()

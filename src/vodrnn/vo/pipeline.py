@@ -199,7 +199,9 @@ class MonocularVO:
         """
         image = self._checked(image)
         with opencv_threads(self.threads):
-            return self._step(image)
+            result = self._step(image)
+        self._shape = image.shape  # a frame that raised does not fix the sequence's size
+        return result
 
     def _checked(self, image: NDArray[np.uint8]) -> NDArray[np.uint8]:
         """The image as (H, W) uint8, or ValueError naming what is wrong with it."""
@@ -212,7 +214,6 @@ class MonocularVO:
         if self._shape is not None and gray.shape != self._shape:
             raise ValueError(f"image of {gray.shape[1]}x{gray.shape[0]} px, but this sequence's frames are "
                              f"{self._shape[1]}x{self._shape[0]} px (reset() starts a new sequence)")
-        self._shape = gray.shape
         return gray
 
     def _step(self, image: NDArray[np.uint8]) -> FrameResult | None:
