@@ -249,7 +249,7 @@ def test_a_sequence_given_twice_and_an_interrupted_synth_folder(tmp_path, capsys
 def test_mixed_image_sizes_name_the_file(tmp_path, capsys):
     root = make_dataset(tmp_path / "kitti", sizes=[(64, 48)] * 3 + [(80, 48)] + [(64, 48)] * 2)
     assert main(["vo", "--dataset", str(root), "--seq", "06", "--out", str(tmp_path / "o")]) == 2
-    one_line_error(capsys, "000003.png: image of 80x48 px, but 000000.png and the ones before are 64x48 px")
+    one_line_error(capsys, "000003.png: image of 80x48 px, but 000000.png to 000002.png are 64x48 px")
 
 
 def test_a_standstill_is_not_a_lost_frame():
@@ -556,3 +556,73 @@ def test_a_network_whose_output_gain_is_zero_is_refused(tmp_path):
     save_npz(tmp_path / "zero.npz", MODEL_FORMAT, header, {**arrays, "y_gain": np.zeros(3)})
     with pytest.raises(InputError, match="'y_gain' missing, not numbers, non-finite or zero"):
         load_corrector(tmp_path / "zero.npz")  # was: every prediction inf
+
+
+@pytest.mark.parametrize("seq", ["06/", "../06", "/tmp/06", "6 "])
+def test_a_sequence_name_is_not_a_path(tmp_path, capsys, seq):
+    root = make_dataset(tmp_path / "kitti")
+    # was: files written outside OUT/logs (an absolute name: into the dataset itself)
+    assert main(["vo", "--dataset", str(root), "--seq", seq, "--scale", "camera-height",
+                 "--out", str(tmp_path / "o")]) == 2
+    one_line_error(capsys, f"--seq {seq!r}: a sequence name is letters, digits, _ or -")
+    assert not (tmp_path / "o").exists() and sorted(p.name for p in (root / "sequences").iterdir()) == ["06"]
+    assert main(["vo", "--dataset", str(root), "--seq", "6", "--out", str(tmp_path / "o")]) == 2
+    one_line_error(capsys, "sequences/6: sequence folder not found (sequences there: 06)")
+
+
+def _rewrite(path: Path, data: bytes) -> Path:
+    path.write_bytes(data)
+    return path
+
+
+@pytest.mark.parametrize("spoil, message", [
+    (lambda p: _rewrite(p, cv2.imencode(".jpg", np.zeros((48, 64), np.uint8))[1].tobytes()),
+     "not a PNG image"),
+    (lambda p: _rewrite(p, b""), "not a PNG image"),
+    (lambda p: _rewrite(p, p.read_bytes()[:-20]), "truncated PNG (it does not end with the IEND chunk)"),
+    (lambda p: cv2.imwrite(str(p), np.zeros((48, 64), np.uint16)), "a 16-bit PNG; the VO reads 8-bit images"),
+])
+def test_an_image_that_cannot_be_read_whole_is_found_before_any_work(tmp_path, capsys, spoil, message):
+    root = make_dataset(tmp_path / "kitti")
+    image = root / "sequences" / "06" / "image_0" / "000003.png"
+    spoil(image)
+    # were: found when decoded, mid-run (a JPEG of another size: a traceback), or never (16 bits: >> 8)
+    assert main(["vo", "--dataset", str(root), "--seq", "06", "--out", str(tmp_path / "o")]) == 2
+    one_line_error(capsys, f"{image}: {message}")
+    assert not (tmp_path / "o").exists()
+
+
+def test_calibration_and_times_that_do_not_fit_are_refused(tmp_path, capsys):
+    root = make_dataset(tmp_path / "kitti")
+    calib = root / "sequences" / "06" / "calib.txt"
+    calib.write_text(CALIB + CALIB.replace(" 100 ", " 50 "))  # which focal length was meant?
+    assert main(["vo", "--dataset", str(root), "--seq", "06", "--out", str(tmp_path / "o")]) == 2
+    one_line_error(capsys, f"{calib}:2: P0 given again (first on line 1)")
+    calib.write_text(CALIB)
+    (root / "sequences" / "06" / "image_0" / "000006.png").mkdir()
+    assert main(["vo", "--dataset", str(root), "--seq", "06", "--out", str(tmp_path / "o")]) == 2
+    one_line_error(capsys, "000006.png: a folder, not an image")
+    (root / "sequences" / "06" / "image_0" / "000006.png").rmdir()
+    for image in (root / "sequences" / "06" / "image_0").glob("*.png"):  # 20x10 px: cx, cy outside
+        cv2.imwrite(str(image), np.zeros((10, 20), np.uint8))
+    assert main(["vo", "--dataset", str(root), "--seq", "06", "--out", str(tmp_path / "o")]) == 2
+    one_line_error(capsys, "calib.txt: principal point (", ") px is outside the 20x10 px images of")
+    times = root / "sequences" / "06" / "times.txt"
+    times.write_text("0.0\n0.1\n0.2\n0.15\n0.4\n0.5\n")
+    assert main(["vo", "--dataset", str(root), "--seq", "06", "--out", str(tmp_path / "o")]) == 2
+    one_line_error(capsys, f"{times}:4: 0.15 s does not follow 0.2 s (timestamps must increase)")
+
+
+@pytest.mark.parametrize("make", ["file as logs", "folder as trajectory"])
+def test_run_subfolders_that_cannot_be_written_are_found_before_any_work(tmp_path, capsys, make):
+    root = make_dataset(tmp_path / "kitti", black=False)
+    out = tmp_path / "o"
+    (out / "vo_poses").mkdir(parents=True)
+    if make == "file as logs":
+        (out / "logs").write_text("")
+    else:
+        (out / "vo_poses" / "06.txt").mkdir()
+    # were: a traceback after the VO had run (and a trajectory left without its log)
+    assert main(["vo", "--dataset", str(root), "--seq", "06", "--out", str(out)]) == 2
+    one_line_error(capsys, str(out))
+    assert not (out / "vo_poses" / "06.txt").is_file()

@@ -133,6 +133,34 @@ def test_truncated_image_is_an_error_naming_the_file(small_root, tmp_path, capsy
     assert code == 2 and "000003.png" in err and "Traceback" not in err
 
 
+def test_an_image_edited_to_the_same_size_runs_the_vo_again(small_root, tmp_path):
+    import cv2
+
+    image = small_root / "sequences" / "06" / "image_0" / "000002.png"
+    pixels = cv2.imread(str(image), cv2.IMREAD_GRAYSCALE)
+    stored = [cv2.IMWRITE_PNG_COMPRESSION, 0]  # uncompressed: any edit keeps the file's size
+    cv2.imwrite(str(image), pixels, stored)
+    out = tmp_path / "out"
+    first = run_vo(small_root, "06", VOConfig(), out, frames=FrameRange(0, 4))
+    size = image.stat().st_size
+    edited = pixels.copy()
+    edited[:40, :40] = 255 - edited[:40, :40]  # a corner inverted
+    cv2.imwrite(str(image), edited, stored)
+    assert image.stat().st_size == size
+    notices = []
+    # was reused without a word: the images were known by their names and sizes only
+    again = run_stage(KittiSource(small_root, ["06"]), {"06": FrameRange(0, 4)}, VOConfig(), RunFolder(out), 1,
+                      notice=notices.append)["06"]
+    assert len(notices) == 1 and "source.images" in notices[0] and "running the VO on 06 again" in notices[0]
+    assert not np.array_equal(again.rotvec, first.rotvec)
+    copy = tmp_path / "copy"  # a copied dataset (other files, the same bytes) is the same input
+    shutil.copytree(small_root, copy)
+    notices.clear()
+    reused = run_stage(KittiSource(copy, ["06"]), {"06": FrameRange(0, 4)}, VOConfig(), RunFolder(out), 1,
+                       notice=notices.append)["06"]
+    assert notices == [] and np.array_equal(reused.rotvec, again.rotvec)
+
+
 def test_missing_image_after_listing_is_reported(small_root, tmp_path):
     seq = Sequence(small_root, "06")
     seq.image_paths[2].unlink()

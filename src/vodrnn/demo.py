@@ -102,7 +102,7 @@ def run_demo(out: PathLike, config: PathLike = "demo", progress: StageProgress |
         raise InputError(f"configuration {cfg.name!r}: the split needs sequence(s) {', '.join(missing)} "
                          "that no [[demo.stretch]] renders")
     folder = RunFolder(out)
-    folder.check_writable()
+    folder.check_writable(split_sequences(cfg.split))
     from vodrnn.parallel import cluster_session
 
     # the folder first (another run holding it stops this one before Ray starts), then one Ray

@@ -96,7 +96,7 @@ def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, prog
     sequences = split_sequences(config.split)
     require_sequences(source, sequences)
     config.split.check_lengths(source.n_frames)
-    folder.check_writable()
+    folder.check_writable(sequences)
     names = tuple(n for n in config.correctors if source.has_moments or not make_corrector(n).needs_moments)
     skipped = {n: f"reads the feature moments, which are not in {source.description}"
                for n in config.correctors if n not in names}

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import re
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
@@ -76,11 +75,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from vodrnn.cli._progress import progress_bar
-    from vodrnn.datasets.kitti import KITTI_CAMERAS, Calibration, kitti_camera, read_poses
+    from vodrnn.datasets.kitti import KITTI_CAMERAS, Calibration, check_sequence_name, kitti_camera, read_poses
     from vodrnn.datasets.synthetic import load_kitti_trajectory, load_nuisances, require_renderer, write_sequence
 
-    if not re.fullmatch(r"[A-Za-z0-9_-]+", args.seq):
-        raise InputError(f"--seq {args.seq!r}: a sequence name is letters, digits, _ or - (it names a folder)")
+    check_sequence_name(args.seq, "--seq")
     nuisances = load_nuisances(args.nuisance)
     if args.kitti_trajectory:
         poses, source = load_kitti_trajectory(args.kitti_trajectory), f"KITTI ground truth {args.kitti_trajectory}"

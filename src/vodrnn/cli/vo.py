@@ -41,6 +41,10 @@ def run(args: argparse.Namespace) -> int:
     from vodrnn.run.vo import run_vo
     from vodrnn.vo.config import VOConfig, detector_preset
 
+    from vodrnn.datasets.kitti import check_sequence_name
+
+    for seq in args.seq:
+        check_sequence_name(seq, "--seq")
     twice = sorted({seq for seq in args.seq if args.seq.count(seq) > 1})
     if twice:
         raise InputError(f"--seq {' '.join(args.seq)}: {', '.join(twice)} given twice")
@@ -56,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"--scale: {exc}") from None
     source = KittiSource(args.dataset, args.seq, need_poses=config.scale == "gt")  # camera-height needs none
     folder = RunFolder(args.out)
-    folder.check_writable()
+    folder.check_writable(args.seq)
     # one bar over every sequence: its total known from the start, not growing as sequences start
     lengths = {seq: len((args.frames or FrameRange()).resolve(source.n_frames(seq),
                                                                 f"{source.description}, sequence {seq}"))

@@ -116,15 +116,20 @@ def _read_lines(path: PathLike) -> list[str]:
 
 
 def read_calib(path: PathLike) -> Calibration:
-    """Read a KITTI ``calib.txt`` (``P0:`` required, ``P1..P3`` and ``Tr:`` optional)."""
+    """Read a KITTI ``calib.txt`` (``P0:`` required, ``P1..P3`` and ``Tr:`` optional; a name
+    given twice is an InputError: which of the two was meant cannot be told)."""
     projections: dict[str, NDArray[np.float64]] = {}
     Tr = None
+    first_line: dict[str, int] = {}
     for lineno, line in enumerate(_read_lines(path), start=1):
         if not line.strip():
             continue
         key, sep, rest = line.partition(":")
         if not sep:
             raise located(path, lineno, "expected 'NAME: 12 numbers'")
+        if key.strip() in first_line:
+            raise located(path, lineno, f"{key.strip()} given again (first on line {first_line[key.strip()]})")
+        first_line[key.strip()] = lineno
         values = _parse_floats(path, lineno, rest)
         if values.size != 12:
             raise located(path, lineno, f"{key.strip()} has {values.size} numbers, expected 12")
@@ -167,16 +172,29 @@ def write_calib(path: PathLike, projections: dict[str, NDArray[np.float64]]) -> 
 
 
 def read_times(path: PathLike) -> NDArray[np.float64]:
-    """Read ``times.txt``: one timestamp [s] a line."""
-    out = []
+    """Read ``times.txt``: one timestamp [s] a line, each later than the one before."""
+    out: list[float] = []
     for lineno, line in enumerate(_read_lines(path), start=1):
         if not line.strip():
             continue
         values = _parse_floats(path, lineno, line)
         if values.size != 1:
             raise located(path, lineno, f"{values.size} numbers, expected 1")
-        out.append(values[0])
+        if out and not values[0] > out[-1]:
+            raise located(path, lineno, f"{values[0]:g} s does not follow {out[-1]:g} s (timestamps must increase)")
+        out.append(float(values[0]))
     return np.asarray(out, dtype=np.float64)
+
+
+#: What a sequence name may hold: it names folders and files (``sequences/NN``, ``logs/NN.npz``).
+SEQUENCE_NAME = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def check_sequence_name(name: str, label: str = "sequence") -> None:
+    """InputError unless ``name`` is letters, digits, ``_`` or ``-`` (no path: ``06/``, ``../x``
+    and absolute names would put files outside the folders they belong in)."""
+    if not SEQUENCE_NAME.fullmatch(name):
+        raise InputError(f"{label} {name!r}: a sequence name is letters, digits, _ or - (it names a folder)")
 
 
 @dataclass(frozen=True)
@@ -332,11 +350,14 @@ class Sequence:
     """
 
     def __init__(self, root: PathLike, seq: str) -> None:
+        check_sequence_name(seq)
         self.root = Path(root)
         self.name = seq
         self.path = self.root / "sequences" / seq
         if not self.path.is_dir():
-            raise InputError(f"{self.path}: sequence folder not found")
+            there = sorted(p.name for p in (self.root / "sequences").glob("*") if p.is_dir())
+            listed = f" (sequences there: {', '.join(there[:12])}{', ...' if len(there) > 12 else ''})" if there else ""
+            raise InputError(f"{self.path}: sequence folder not found{listed}")
         if (self.path / SYNTH_PARTIAL).is_file():
             raise InputError(f"{self.path}: an interrupted vodrnn synth left it half-written (synth.partial); "
                              "render it again")
@@ -347,6 +368,9 @@ class Sequence:
         self.image_paths = sorted(self.image_dir.glob("*.png"))
         if not self.image_paths:
             raise InputError(f"{self.image_dir}: no .png images")
+        folders = [p for p in self.image_paths if p.is_dir()]
+        if folders:
+            raise InputError(f"{folders[0]}: a folder, not an image")
         check_numbering(self.image_dir, self.image_paths)
         times_path = self.path / "times.txt"
         self.times = read_times(times_path) if times_path.exists() else None

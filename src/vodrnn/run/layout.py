@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import os
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,10 +39,17 @@ class RunFolder:
     def __init__(self, root: PathLike) -> None:
         object.__setattr__(self, "root", Path(root))
 
-    def check_writable(self) -> None:
-        """Fail early (one line) when the folder could not be made or written; makes nothing
-        (it is made when its first file is written, so a run stopped by bad input leaves none)."""
+    def check_writable(self, sequences: Iterable[str] = ()) -> None:
+        """Fail early (one line) when the folder, its ``logs/``, ``vo_poses/`` and ``models/``, or
+        the log and trajectory files of ``sequences`` could not be made or written (a read-only
+        subfolder, a file where a folder belongs or the reverse); makes nothing (the folder is made
+        when its first file is written, so a run stopped by bad input leaves none)."""
         check_writable(self.root, folder=True)
+        for sub in ("logs", "vo_poses", "models"):
+            check_writable(self.root / sub, folder=True)
+        for seq in sequences:
+            check_writable(self.log(seq))
+            check_writable(self.vo_poses(seq))
 
     @contextlib.contextmanager
     def lock(self, read_only: bool = False) -> Iterator[None]:

@@ -40,6 +40,8 @@ from vodrnn.vo.log import VOLog
 PathLike = str | os.PathLike[str]
 FloatArray = NDArray[np.float64]
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+#: The last chunk of every complete PNG file (length 0, "IEND", its CRC).
+_PNG_END = b"\x00\x00\x00\x00IEND\xaeB`\x82"
 
 
 class VOJob(Protocol):
@@ -131,31 +133,41 @@ def _synth_record(folder: Path) -> dict[str, Any] | None:
     return meta if isinstance(meta, dict) and meta.get("generator") == "vodrnn synth" else None
 
 
-def png_size(path: Path) -> tuple[int, int] | None:
-    """(width, height) [px] from a PNG file's header, or None if it is not a PNG; InputError if unreadable."""
+def png_size(path: Path) -> tuple[int, int]:
+    """(width, height) [px] of a complete 8-bit PNG file, from its header and its last chunk (no
+    decoding); InputError naming the file if it is unreadable, not a PNG, not 8 bits a channel
+    or cut short (no IEND chunk at its end)."""
     try:
         with open(path, "rb") as fh:
-            head = fh.read(24)
+            head = fh.read(26)
+            fh.seek(0, os.SEEK_END)
+            fh.seek(max(fh.tell() - len(_PNG_END), 0))
+            tail = fh.read()
     except OSError as exc:  # e.g. a symbolic link to a file that is gone
         raise InputError(f"{path}: cannot read image ({exc.strerror})") from None
-    if len(head) < 24 or head[:8] != _PNG_SIGNATURE or head[12:16] != b"IHDR":
-        return None
+    if len(head) < 26 or head[:8] != _PNG_SIGNATURE or head[12:16] != b"IHDR":
+        raise InputError(f"{path}: not a PNG image (a KITTI sequence's image_0 holds PNG files)")
+    if head[24] != 8:
+        raise InputError(f"{path}: a {head[24]}-bit PNG; the VO reads 8-bit images (KITTI's)")
+    if tail != _PNG_END:
+        raise InputError(f"{path}: truncated PNG (it does not end with the IEND chunk)")
     return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
 
 
-def _check_sizes(seq: KittiSequence) -> None:
-    """All images of ``seq`` have the size of the first (read from the PNG headers: no decoding)."""
-    first = None
-    for path in seq.image_paths:
+def _check_images(seq: KittiSequence) -> None:
+    """Every image of ``seq`` is a complete 8-bit PNG of one size, with the calibration's principal
+    point inside it (read from the files' headers and ends: no decoding)."""
+    paths = seq.image_paths
+    w, h = png_size(paths[0])
+    for k, path in enumerate(paths[1:], start=1):
         size = png_size(path)
-        if size is None:
-            continue  # not a PNG: decoding will say so, naming the file
-        if first is None:
-            first = (path, size)
-        elif size != first[1]:
-            raise InputError(f"{path}: image of {size[0]}x{size[1]} px, but {first[0].name} and the ones "
-                             f"before are {first[1][0]}x{first[1][1]} px (all images of a sequence must "
-                             "have one size)")
+        if size != (w, h):
+            raise InputError(f"{path}: image of {size[0]}x{size[1]} px, but {paths[0].name} to {paths[k - 1].name} "
+                             f"are {w}x{h} px (all images of a sequence must have one size)")
+    cx, cy = seq.calibration.K[:2, 2]
+    if not (0 < cx < w and 0 < cy < h):
+        raise InputError(f"{seq.path / 'calib.txt'}: principal point ({cx:g}, {cy:g}) px is outside the "
+                         f"{w}x{h} px images of {seq.image_dir}")
 
 
 def run_images(job: "KittiVOJob | SyntheticVOJob", report: Callable[[int, int], None] | None) -> VOLog:
@@ -228,11 +240,12 @@ class KittiSource:
 
             sequences = list_sequences(self.root)
         self._seqs: dict[str, KittiSequence] = {}
+        self._identities: dict[tuple[str, int, int], dict[str, Any]] = {}
         problems = []
         for name in sequences:
             try:
                 seq = KittiSequence(self.root, name)
-                _check_sizes(seq)
+                _check_images(seq)
             except InputError as exc:
                 problems.append(str(exc))
                 continue
@@ -269,13 +282,19 @@ class KittiSource:
         return self.sequence(seq).poses
 
     def identity(self, seq: str, frames: range) -> dict[str, Any]:
-        """Sequence name, frames and digests of calib.txt, the pose file and the images' names and sizes."""
-        s = self.sequence(seq)
-        listing = [(p.name, p.stat().st_size) for p in s.image_paths[frames.start:frames.stop]]
-        return {"kind": "kitti", "sequence": seq, "frames": [frames.start, frames.stop],
+        """Sequence name, frames and digests of calib.txt, the pose file and the images (names and
+        contents: an image edited in place, even to the same size, is a new input; a copied
+        dataset is the same one).  Computed once a sequence and range (the images are read)."""
+        key = (seq, frames.start, frames.stop)
+        if key not in self._identities:
+            s = self.sequence(seq)
+            listing = [(p.name, file_digest(p)) for p in s.image_paths[frames.start:frames.stop]]
+            self._identities[key] = {
+                "kind": "kitti", "sequence": seq, "frames": [frames.start, frames.stop],
                 "calib": file_digest(s.path / "calib.txt"),
                 "poses": None if s.pose_path is None else file_digest(s.pose_path),
                 "images": fingerprint({"listing": listing})}
+        return self._identities[key]
 
     def frames_origin(self, seq: str, first: int, last: int) -> str:
         """See :meth:`Source.frames_origin`: a sequence rendered by ``vodrnn synth`` names its origin."""
