@@ -325,3 +325,52 @@ def test_the_report_counts_the_frames_that_the_other_vo_did_not_update(run_input
     part = json.loads((out / "results.json").read_text())["test_parts"]["03"]
     assert part["uncorrected"] == len(held)
     assert "left to the VO" in (out / "report.md").read_text()
+
+
+def test_outputs_never_overwrite_the_inputs(run_inputs, capsys):
+    tmp, gt_dir, est_dir = run_inputs
+    kept = (est_dir / "04.txt").read_bytes()
+    # were: exit 0 with the trajectory replaced by the JSON figures, or by the model's zip archive
+    assert main(["eval", "--gt", str(gt_dir / "04.txt"), "--est", str(est_dir / "04.txt"),
+                 "--json", str(est_dir / "04.txt")]) == 2
+    assert "--json" in _error_line(capsys) and (est_dir / "04.txt").read_bytes() == kept
+    assert main(["train", "--est", str(est_dir), "--gt", str(gt_dir), "--split", str(tmp / "two.toml"),
+                 "--corrector", "affine", "--model", str(est_dir / "04.txt")]) == 2
+    assert "is the --est folder's trajectory name" in _error_line(capsys)
+    assert (est_dir / "04.txt").read_bytes() == kept
+    # an experiment on the trajectories a run wrote, into that run: it rewrote them on every rerun
+    run = tmp / "run"
+    assert main(["experiment", "--trajectories", str(est_dir), "--gt", str(gt_dir), "--config",
+                 str(tmp / "cfg.toml"), "--out", str(run)]) == 0
+    capsys.readouterr()
+    assert main(["experiment", "--trajectories", str(run / "vo_poses"), "--gt", str(gt_dir), "--config",
+                 str(tmp / "cfg.toml"), "--out", str(run)]) == 2
+    assert "is in --out's vo_poses/, which the run writes" in _error_line(capsys)
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda text: "\ufeff" + text, None),  # a byte-order mark (Windows tools write one): read
+    (lambda text: text.replace("e+00", "e+0_0", 1), "non-numeric value"),  # was read as e+00
+    (lambda text: "".join(f"{1317384587000000000 + 100_000_000 * k} {line}\n"
+                          for k, line in enumerate(text.splitlines())), "is not a frame number"),
+    (lambda text: text.replace(text.split()[3], "5.5e+283", 1), "beyond 1e+09 m: not a trajectory in metres"),
+])
+def test_trajectory_text_that_only_looks_numeric(run_inputs, capsys, tmp_path, edit, message):
+    _, gt_dir, est_dir = run_inputs
+    path = est_dir / "04.txt"
+    path.write_text(edit(path.read_text()), encoding="utf-8")
+    # a timestamp as frame index was a MemoryError in correct; 1e283 m gave inf figures in eval
+    code = main(["eval", "--gt", str(gt_dir / "04.txt"), "--est", str(path)])
+    if message is None:
+        assert code == 0
+        capsys.readouterr()
+    else:
+        assert code == 2 and message in _error_line(capsys)
+
+
+def test_a_file_given_for_a_folder_says_so(run_inputs, capsys, tmp_path):
+    tmp, gt_dir, est_dir = run_inputs
+    assert main(["train", "--est", str(est_dir / "04.txt"), "--gt", str(gt_dir), "--split", str(tmp / "two.toml"),
+                 "--corrector", "affine", "--model", str(tmp_path / "m.npz")]) == 2
+    # was: "--est folder not found" for a file that is there
+    assert "--est is a file; give a folder (it needs a folder of NN.txt or NN.tum)" in _error_line(capsys)

@@ -122,6 +122,31 @@ def check_writable(path: str | os.PathLike[str], folder: bool = False, label: st
     return target
 
 
+def check_not_input(path: str | os.PathLike[str], inputs: dict[str, str | os.PathLike[str] | None],
+                    label: str) -> None:
+    """InputError if the output file ``path`` would overwrite one of ``inputs`` (option -> a file,
+    or a folder of trajectories ``NN.txt`` / ``NN.tum``): that file itself, or a trajectory's name
+    in that folder."""
+    target = Path(path).resolve()
+    for option, given in inputs.items():
+        if given is None:
+            continue
+        source = Path(given).resolve()
+        if target == source or (source.is_dir() and target.parent == source and target.suffix in (".txt", ".tum")):
+            what = "file" if target == source else "folder's trajectory name"
+            raise InputError(f"{label} {path}: is the {option} {what}; give the output a file of its own")
+
+
+def require_folder(path: str | os.PathLike[str], label: str, holding: str) -> Path:
+    """``path`` as a Path if it is a folder, else an InputError saying whether it is missing or a
+    file (``label``: the option, ``holding``: what the folder should hold)."""
+    folder = Path(path)
+    if folder.is_dir():
+        return folder
+    state = "is a file; give a folder" if folder.exists() else "folder not found"
+    raise InputError(f"{folder}: {label} {state} (it needs a folder of {holding})")
+
+
 @contextlib.contextmanager
 def folder_lock(folder: str | os.PathLike[str], read_only: bool = False) -> Iterator[None]:
     """Hold ``folder`` for this process (all its threads) while the block runs.

@@ -29,7 +29,7 @@ from vodrnn.drnn.correct import predict_runs
 from vodrnn.drnn.correctors import Corrector
 from vodrnn.drnn.inputs import TrainingSet, gt_increments, segment_labels, stack
 from vodrnn.errors import InputError
-from vodrnn.fileio import write_json_atomic
+from vodrnn.fileio import require_folder, write_json_atomic
 from vodrnn.geometry import check_poses, integrate, matrix_to_rotvec, relative_poses
 from vodrnn.splits import Part, Split
 
@@ -134,9 +134,7 @@ def correct_folder(est_dir: PathLike, corrector: Corrector, out_dir: PathLike, g
     run's (:class:`~vodrnn.errors.InputError`, before anything is written).
     """
     check_corrector(corrector, f"{corrector.name} model")
-    est_dir = Path(est_dir)
-    if not est_dir.is_dir():
-        raise InputError(f"{est_dir}: --est folder not found")
+    est_dir = require_folder(est_dir, "--est", "NN.txt or NN.tum")
     names = sequence_names(est_dir)
     if not names:
         raise no_trajectories(est_dir)

@@ -35,10 +35,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from vodrnn.evaluation.files import evaluate_files, format_table, write_json, write_plots
     from vodrnn.errors import InputError
-    from vodrnn.fileio import check_writable
+    from vodrnn.fileio import check_not_input, check_writable
 
     if args.json:  # before the work: a bad output path must not cost the table
         check_writable(args.json, label="--json")
+        check_not_input(args.json, {"--est": args.est, "--gt": args.gt, "--times": args.times}, "--json")
     if args.plots:
         check_writable(args.plots, folder=True, label="--plots")
         if args.json and Path(args.json).resolve() == Path(args.plots).resolve():

@@ -53,6 +53,13 @@ def run(args: argparse.Namespace) -> int:
     if args.trajectories is not None:
         from vodrnn.run.trajectory_source import TrajectorySource
 
+        est = Path(args.trajectories).resolve()
+        for sub in ("vo_poses", "logs", "models"):  # the run writes there: its input would change under it
+            written = (Path(args.out) / sub).resolve()
+            if est == written or written in est.parents:
+                raise InputError(f"--trajectories {args.trajectories}: is in --out's {sub}/, which the run "
+                                 "writes; copy the trajectories elsewhere or give another --out")
+
         source = TrajectorySource(args.trajectories, args.gt, split_sequences(config.split), args.times)
         notes = list(source.warnings)
         for line in notes:

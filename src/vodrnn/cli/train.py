@@ -40,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
     from vodrnn.cli._progress import progress_bar
     from vodrnn.drnn.correctors import CORRECTORS, increment_only, make_corrector
     from vodrnn.errors import InputError
-    from vodrnn.fileio import check_writable
+    from vodrnn.fileio import check_not_input, check_writable, require_folder
     from vodrnn.run.config import TrainingOptions
     from vodrnn.run.correct import load_logs
     from vodrnn.run.layout import RunFolder
@@ -53,10 +53,10 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--corrector: {unknown_key_message(args.corrector, CORRECTORS)}"
                          .replace("unknown key", "unknown corrector"))
     model_path = check_writable(args.model, label="--model")  # before any work
+    check_not_input(model_path, {"--est": args.est, "--gt": args.gt}, "--model")
     if args.times is not None and args.est is None:
         raise InputError("--times goes with --est (it dates TUM trajectories)")
-    if not Path(args.gt).is_dir():
-        raise InputError(f"{args.gt}: ground-truth folder not found (--gt needs a folder of NN.txt)")
+    require_folder(args.gt, "--gt", "ground-truth NN.txt")
     split = get_split(args.split)
     corrector = make_corrector(args.corrector)
     given = {k: v for k, v in (("epochs", args.epochs), ("seed", args.seed)) if v is not None}
@@ -70,8 +70,7 @@ def run(args: argparse.Namespace) -> int:
         if args.est is not None:
             from vodrnn.run.trajectory_source import TrajectorySource, trajectory_logs
 
-            if not Path(args.est).is_dir():
-                raise InputError(f"{args.est}: --est folder not found (it needs a folder of NN.txt or NN.tum)")
+            require_folder(args.est, "--est", "NN.txt or NN.tum")
 
             source = TrajectorySource(args.est, args.gt, sorted({p.sequence for p in split.train}), args.times)
             logs, gt = trajectory_logs(source), source

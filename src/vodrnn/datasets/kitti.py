@@ -97,6 +97,9 @@ def kitti_camera(seq: str) -> tuple[Calibration, tuple[int, int]]:
 
 
 def _parse_floats(path: PathLike, lineno: int, text: str) -> NDArray[np.float64]:
+    grouped = next((tok for tok in text.split() if "_" in tok), None)
+    if grouped is not None:  # float() reads "1_0" as 10 (Python's digit grouping): a corrupted number
+        raise located(path, lineno, f"non-numeric value {grouped!r}")
     try:
         values = np.array([float(tok) for tok in text.split()], dtype=np.float64)
     except ValueError as exc:
@@ -108,7 +111,7 @@ def _parse_floats(path: PathLike, lineno: int, text: str) -> NDArray[np.float64]
 
 def _read_lines(path: PathLike) -> list[str]:
     try:
-        return Path(path).read_text(encoding="utf-8").splitlines()
+        return Path(path).read_text(encoding="utf-8-sig").splitlines()  # a byte-order mark (Windows tools) is read
     except FileNotFoundError:
         raise InputError(f"{path}: file not found") from None
     except (OSError, UnicodeDecodeError) as exc:
@@ -211,6 +214,22 @@ class PoseFile:
     frames: NDArray[np.int64]
 
 
+#: Largest frame index of a 13-column pose file: 11 days of a 10 Hz camera (a larger one is a
+#: timestamp in the frame column).
+MAX_FRAME = 10_000_000
+#: Largest distance [m] of a pose from the origin: a million kilometres (beyond, the squares of
+#: the evaluation overflow; no vehicle trajectory comes near).
+MAX_POSITION_M = 1e9
+
+
+def check_position(path: PathLike, lineno: int, t: NDArray[np.float64]) -> None:
+    """Raise an :class:`InputError` naming ``path:lineno`` if the position ``t`` (3,) [m] is beyond
+    :data:`MAX_POSITION_M`."""
+    if not np.max(np.abs(t)) <= MAX_POSITION_M:
+        raise located(path, lineno, f"position {np.max(np.abs(t)):.3g} m from the origin, beyond "
+                                    f"{MAX_POSITION_M:g} m: not a trajectory in metres")
+
+
 def check_rotation(path: PathLike, lineno: int, R: NDArray[np.float64]) -> None:
     """Raise an :class:`InputError` naming ``path:lineno`` unless ``R`` (3, 3) is a rotation."""
     err = float(np.max(np.abs(R.T @ R - np.eye(3))))
@@ -245,6 +264,10 @@ def _pose_lines(path: PathLike, lines: list[tuple[int, str]]) -> PoseFile:
         if ncols == 13:
             if values[0] != int(values[0]) or values[0] < 0:
                 raise located(path, lineno, f"frame index {float(values[0]):g} is not a non-negative integer")
+            if values[0] > MAX_FRAME:
+                raise located(path, lineno, f"frame index {float(values[0]):g} is not a frame number (a 13-column "
+                                            "file starts with the frame; a timestamped trajectory is TUM: 8 columns, "
+                                            "dated by times.txt)")
             frame = int(values[0])
             if frames and frame <= frames[-1]:
                 raise located(path, lineno, f"frame index {frame} does not increase")
@@ -254,6 +277,7 @@ def _pose_lines(path: PathLike, lines: list[tuple[int, str]]) -> PoseFile:
         T = np.eye(4)
         T[:3, :] = values.reshape(3, 4)
         check_rotation(path, lineno, T[:3, :3])
+        check_position(path, lineno, T[:3, 3])
         poses.append(T)
         frames.append(frame)
     if not poses:

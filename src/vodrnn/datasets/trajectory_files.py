@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from vodrnn.datasets.kitti import _data_lines, _parse_floats, _pose_lines, read_times
+from vodrnn.datasets.kitti import _data_lines, _parse_floats, _pose_lines, check_position, read_times
 from vodrnn.errors import InputError, located
 from vodrnn.fileio import write_text_atomic
 from vodrnn.geometry import ROTATION_TOLERANCE
@@ -139,6 +139,8 @@ def read_trajectory(path: PathLike, times: PathLike | FloatArray | None = None,
     bad = np.flatnonzero(np.abs(norm - 1.0) > ROTATION_TOLERANCE)
     if bad.size:
         raise located(path, linenos[bad[0]], f"quaternion norm {norm[bad[0]]:.4f}, expected 1")
+    for lineno, t in zip(linenos, V[:, 1:4]):
+        check_position(path, lineno, t)
     from scipy.spatial.transform import Rotation  # 0.5 s to import: only for TUM files
 
     poses = np.tile(np.eye(4), (len(V), 1, 1))
@@ -167,9 +169,11 @@ def _associate(path: PathLike, linenos: list[int], stamps: FloatArray,
         raise InputError(f"{path}: a TUM trajectory needs the sequence's times.txt to find its frames "
                          "(--times ROOT: the KITTI root with sequences/NN/times.txt)")
     t = read_times(times) if isinstance(times, (str, os.PathLike)) else np.asarray(times, dtype=np.float64)
-    if t.size == 0 or np.any(np.diff(t) <= 0):
-        raise InputError(f"{times if isinstance(times, (str, os.PathLike)) else 'times'}: "
-                         f"timestamps must be increasing")
+    where = times if isinstance(times, (str, os.PathLike)) else "times"
+    if t.size == 0:
+        raise InputError(f"{where}: no timestamps")
+    if np.any(np.diff(t) <= 0):  # an array given (a file is checked line by line as it is read)
+        raise InputError(f"{where}: timestamps must be increasing")
     right = np.clip(np.searchsorted(t, stamps), 1, len(t) - 1) if len(t) > 1 else np.zeros(len(stamps), int)
     left = np.maximum(right - 1, 0)
     frames = np.where(np.abs(t[left] - stamps) <= np.abs(t[right] - stamps), left, right)

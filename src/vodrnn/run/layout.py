@@ -40,13 +40,15 @@ class RunFolder:
         object.__setattr__(self, "root", Path(root))
 
     def check_writable(self, sequences: Iterable[str] = ()) -> None:
-        """Fail early (one line) when the folder, its ``logs/``, ``vo_poses/`` and ``models/``, or
-        the log and trajectory files of ``sequences`` could not be made or written (a read-only
-        subfolder, a file where a folder belongs or the reverse); makes nothing (the folder is made
-        when its first file is written, so a run stopped by bad input leaves none)."""
+        """Fail early (one line) when the folder, its subfolders and report files, or the log and
+        trajectory files of ``sequences`` could not be made or written (a read-only subfolder, a
+        file where a folder belongs or the reverse); makes nothing (the folder is made when its
+        first file is written, so a run stopped by bad input leaves none)."""
         check_writable(self.root, folder=True)
-        for sub in ("logs", "vo_poses", "models"):
+        for sub in ("logs", "vo_poses", "models", "figures"):
             check_writable(self.root / sub, folder=True)
+        for name in ("results.json", "report.md", "index.html"):
+            check_writable(self.root / name)
         for seq in sequences:
             check_writable(self.log(seq))
             check_writable(self.vo_poses(seq))

@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from vodrnn.errors import InputError
 from vodrnn.evaluation.metrics import scale_mismatch
+from vodrnn.fileio import require_folder
 from vodrnn.run.cache import file_digest
 from vodrnn.vo.log import MOMENT_NAMES, FrameStatus, VOLog
 
@@ -99,9 +100,8 @@ class TrajectorySource:
         from vodrnn.datasets.trajectory_files import no_trajectories, read_sequence, sequence_names
 
         self.est, self.gt = Path(est), Path(gt)
-        for folder, what in ((self.est, "--trajectories"), (self.gt, "--gt")):
-            if not folder.is_dir():
-                raise InputError(f"{folder}: {what} folder not found")
+        require_folder(self.est, "--trajectories", "NN.txt or NN.tum")
+        require_folder(self.gt, "--gt", "ground-truth NN.txt")
         if sequences is None:
             sequences = sequence_names(self.est)
             if not sequences:
