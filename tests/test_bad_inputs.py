@@ -504,6 +504,8 @@ def test_dangling_image_link_is_one_line(tmp_path, capsys):
     (["eval", "--gt", "g", "--est", "e", "--align", "9dof"], "argument --align: invalid choice: '9dof'"),
     (["vo"], "the following arguments are required: --dataset, --seq, --out"),
     (["frob"], "invalid choice: 'frob'"),
+    (["vo", "--dataset", "d", "--seq", "06", "--out", "o", "--bogus"],  # was said by vodrnn, not vodrnn vo
+     "vodrnn vo: error: unrecognized arguments: --bogus (options: vodrnn vo --help)"),
 ])
 def test_argument_errors_are_one_line_too(capsys, argv, needle):
     assert main(argv) == 2

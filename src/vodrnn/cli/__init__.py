@@ -95,6 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMANDS:
         importlib.import_module(f"vodrnn.cli.{name}").register(sub)
+    for command in sub.choices.values():
+        command.set_defaults(command_parser=command)
     return parser
 
 
@@ -114,8 +116,11 @@ def main(argv: list[str] | None = None) -> int:
     A user error (:class:`~vodrnn.errors.InputError`) is printed on one line and
     gives exit code 2, as argparse does for bad arguments.
     """
+    parser = build_parser()
     try:
-        args = build_parser().parse_args(_join_dash_values(sys.argv[1:] if argv is None else list(argv)))
+        args, extra = parser.parse_known_args(_join_dash_values(sys.argv[1:] if argv is None else list(argv)))
+        if extra:  # said by the sub-command that was given them, with its own --help
+            args.command_parser.error(f"unrecognized arguments: {' '.join(extra)}")
     except SystemExit as exc:  # --help, --version, or argparse's own usage error (exit 2)
         return exc.code if isinstance(exc.code, int) else 2
     try:
