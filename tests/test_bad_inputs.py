@@ -506,6 +506,8 @@ def test_dangling_image_link_is_one_line(tmp_path, capsys):
     (["frob"], "invalid choice: 'frob'"),
     (["vo", "--dataset", "d", "--seq", "06", "--out", "o", "--bogus"],  # was said by vodrnn, not vodrnn vo
      "vodrnn vo: error: unrecognized arguments: --bogus (options: vodrnn vo --help)"),
+    (["--bogus", "vo", "--dataset", "d", "--seq", "06", "--out", "o"],
+     "vodrnn: error: unrecognized arguments: --bogus (options: vodrnn --help)"),
 ])
 def test_argument_errors_are_one_line_too(capsys, argv, needle):
     assert main(argv) == 2
@@ -581,8 +583,8 @@ def _rewrite(path: Path, data: bytes) -> Path:
     (lambda p: _rewrite(p, cv2.imencode(".jpg", np.zeros((48, 64), np.uint8))[1].tobytes()),
      "not a PNG image"),
     (lambda p: _rewrite(p, b""), "not a PNG image"),
-    (lambda p: _rewrite(p, p.read_bytes()[:-20]), "truncated PNG (it does not end with the IEND chunk)"),
-    (lambda p: cv2.imwrite(str(p), np.zeros((48, 64), np.uint16)), "a 16-bit PNG; the VO reads 8-bit images"),
+    (lambda p: _rewrite(p, p.read_bytes()[:-20]), "truncated PNG (no IEND chunk at its end)"),
+    (lambda p: cv2.imwrite(str(p), np.zeros((48, 64), np.uint16)), "a 16-bit PNG; the VO reads images of up to 8 bits"),
 ])
 def test_an_image_that_cannot_be_read_whole_is_found_before_any_work(tmp_path, capsys, spoil, message):
     root = make_dataset(tmp_path / "kitti")
@@ -592,6 +594,17 @@ def test_an_image_that_cannot_be_read_whole_is_found_before_any_work(tmp_path, c
     assert main(["vo", "--dataset", str(root), "--seq", "06", "--out", str(tmp_path / "o")]) == 2
     one_line_error(capsys, f"{image}: {message}")
     assert not (tmp_path / "o").exists()
+
+
+def test_every_png_of_up_to_8_bits_is_an_image(tmp_path, capsys):
+    root = make_dataset(tmp_path / "kitti", black=False)
+    images = sorted((root / "sequences" / "06" / "image_0").glob("*.png"))
+    gray = cv2.imread(str(images[1]), cv2.IMREAD_GRAYSCALE)
+    cv2.imwrite(str(images[1]), cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR))  # 8-bit colour
+    cv2.imwrite(str(images[2]), (gray > 127).astype(np.uint8), [cv2.IMWRITE_PNG_BILEVEL, 1])  # 1 bit
+    images[3].write_bytes(images[3].read_bytes() + b"appended by some tool")  # bytes after IEND
+    assert main(["vo", "--dataset", str(root), "--seq", "06", "--out", str(tmp_path / "o")]) == 0
+    capsys.readouterr()
 
 
 def test_calibration_and_times_that_do_not_fit_are_refused(tmp_path, capsys):
@@ -626,5 +639,6 @@ def test_run_subfolders_that_cannot_be_written_are_found_before_any_work(tmp_pat
         (out / "vo_poses" / "06.txt").mkdir()
     # were: a traceback after the VO had run (and a trajectory left without its log)
     assert main(["vo", "--dataset", str(root), "--seq", "06", "--out", str(out)]) == 2
-    one_line_error(capsys, str(out))
-    assert not (out / "vo_poses" / "06.txt").is_file()
+    line = one_line_error(capsys, str(out))
+    assert ("is a file; give a folder" if make == "file as logs" else "is a folder; give a file name") in line
+    assert [p for p in out.rglob("*") if p.is_file()] == ([out / "logs"] if make == "file as logs" else [])  # no work

@@ -101,6 +101,7 @@ def test_numpy_numbers_as_hyper_parameters_give_a_model_that_saves(rows, tmp_pat
     model = make_corrector("drnn", hidden=np.int64(4), epochs=np.int64(2), seed=np.int32(1)).fit(X, Y)
     assert type(model.get_params()["hidden"]) is int
     model.save(tmp_path / "m.npz")  # was: TypeError (int64 not JSON serialisable) after the whole fit
+    assert make_corrector("drnn", seed=None).get_params()["seed"] is None  # a fresh start each fit
 
 
 @pytest.mark.parametrize("name", ["drnn", "affine", "drnn_drift", "drnn3", "affine_drift"])

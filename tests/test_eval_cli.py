@@ -71,6 +71,11 @@ def test_misnamed_trajectories_are_named_in_the_error(tmp_path, pair, capsys):
     out = capsys.readouterr().out
     assert out.splitlines()[2].startswith("04 ") and "note: not read from the estimate folder: 00_pred.txt, " \
         "01_pred.txt, 02_pred.txt, 03_pred.txt (a folder's trajectories are NN.txt or NN.tum" in out
+    other = tmp_path / "short"  # 4.txt for 04.txt: was "GT/4.txt: not found", as if the ground truth lacked it
+    write_poses(other / "4.txt", read_poses(f"{pair[2]}/04.txt"))
+    assert main(["eval", "--gt", pair[2], "--est", str(other)]) == 2
+    _one_line_error(capsys, f"4.txt: not found (the ground truth of {other / '4.txt'}); the estimate's name must be "
+                    "the ground truth's (04.txt)")
 
 
 def _one_line_error(capsys, *needles):
@@ -212,6 +217,13 @@ def test_tum_estimates_are_dated_by_times_txt(tmp_path, shipped_poses_dir, capsy
     _one_line_error(capsys, "sequences/kf/times.txt: not found", "--seqs NN")
     assert main(one + ["--seqs", "04"]) == 0
     assert capsys.readouterr().out.splitlines()[2].split()[1:] == outs[0].split()[1:]
+    # the same for TUM lines in a .txt file (ORB-SLAM's KeyFrameTrajectory.txt): was a bare "file not found"
+    (tmp_path / "kf.tum").rename(tmp_path / "KeyFrameTrajectory.txt")
+    assert main([*one[:4], str(tmp_path / "KeyFrameTrajectory.txt"), *one[5:]]) == 2
+    _one_line_error(capsys, "sequences/KeyFrameTrajectory/times.txt: not found", "--seqs NN")
+    (tmp_path / "root" / "sequences" / "KeyFrameTrajectory" / "times.txt").mkdir(parents=True)
+    assert main([*one[:4], str(tmp_path / "KeyFrameTrajectory.txt"), *one[5:]]) == 2
+    _one_line_error(capsys, "KeyFrameTrajectory/times.txt: a folder, not the sequence's times.txt")
 
 
 @pytest.mark.parametrize("unbuffered", ["", "1"])

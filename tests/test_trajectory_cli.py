@@ -334,6 +334,8 @@ def test_outputs_never_overwrite_the_inputs(run_inputs, capsys):
     assert main(["eval", "--gt", str(gt_dir / "04.txt"), "--est", str(est_dir / "04.txt"),
                  "--json", str(est_dir / "04.txt")]) == 2
     assert "--json" in _error_line(capsys) and (est_dir / "04.txt").read_bytes() == kept
+    assert main(["eval", "--gt", str(gt_dir), "--est", str(est_dir), "--json", str(est_dir / "summary.txt")]) == 0
+    capsys.readouterr()  # a file beside the trajectories that is not named like one is no input
     assert main(["train", "--est", str(est_dir), "--gt", str(gt_dir), "--split", str(tmp / "two.toml"),
                  "--corrector", "affine", "--model", str(est_dir / "04.txt")]) == 2
     assert "is the --est folder's trajectory name" in _error_line(capsys)

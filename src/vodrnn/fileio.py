@@ -125,14 +125,15 @@ def check_writable(path: str | os.PathLike[str], folder: bool = False, label: st
 def check_not_input(path: str | os.PathLike[str], inputs: dict[str, str | os.PathLike[str] | None],
                     label: str) -> None:
     """InputError if the output file ``path`` would overwrite one of ``inputs`` (option -> a file,
-    or a folder of trajectories ``NN.txt`` / ``NN.tum``): that file itself, or a trajectory's name
-    in that folder."""
+    or a folder of trajectories ``NN.txt`` / ``NN.tum``, digits before the suffix): that file
+    itself, or a trajectory's name in that folder."""
     target = Path(path).resolve()
     for option, given in inputs.items():
         if given is None:
             continue
         source = Path(given).resolve()
-        if target == source or (source.is_dir() and target.parent == source and target.suffix in (".txt", ".tum")):
+        named = target.suffix in (".txt", ".tum") and target.stem.isdigit()
+        if target == source or (source.is_dir() and target.parent == source and named):
             what = "file" if target == source else "folder's trajectory name"
             raise InputError(f"{label} {path}: is the {option} {what}; give the output a file of its own")
 

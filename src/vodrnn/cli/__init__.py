@@ -117,10 +117,12 @@ def main(argv: list[str] | None = None) -> int:
     gives exit code 2, as argparse does for bad arguments.
     """
     parser = build_parser()
+    tokens = _join_dash_values(sys.argv[1:] if argv is None else list(argv))
     try:
-        args, extra = parser.parse_known_args(_join_dash_values(sys.argv[1:] if argv is None else list(argv)))
-        if extra:  # said by the sub-command that was given them, with its own --help
-            args.command_parser.error(f"unrecognized arguments: {' '.join(extra)}")
+        args, extra = parser.parse_known_args(tokens)
+        if extra:  # said by the command they were given to (vodrnn's own or a sub-command's), with its --help
+            given_to_vodrnn = tokens.index(extra[0]) < tokens.index(args.command)
+            (parser if given_to_vodrnn else args.command_parser).error(f"unrecognized arguments: {' '.join(extra)}")
     except SystemExit as exc:  # --help, --version, or argparse's own usage error (exit 2)
         return exc.code if isinstance(exc.code, int) else 2
     try:

@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.json:  # before the work: a bad output path must not cost the table
         check_writable(args.json, label="--json")
-        check_not_input(args.json, {"--est": args.est, "--gt": args.gt, "--times": args.times}, "--json")
+        check_not_input(args.json, {"--est": args.est, "--gt": args.gt}, "--json")
     if args.plots:
         check_writable(args.plots, folder=True, label="--plots")
         if args.json and Path(args.json).resolve() == Path(args.plots).resolve():

@@ -374,7 +374,7 @@ class DRNN(HyperParameters):
     def __init__(self, hidden: int = 30, activation: str = "logsig", epochs: int = 1500,
                  normalisation: str = "minmax", windows: tuple[int, ...] = (),
                  window_weight: float = 1.0, regularise: bool = True,
-                 input_columns: tuple[int, ...] | None = None, seed: int = 0,
+                 input_columns: tuple[int, ...] | None = None, seed: int | None = 0,
                  min_grad: float = 1e-7, name: str = "drnn", robust: bool = False,
                  validate: bool = False, validation_epochs: int = 100) -> None:
         if activation not in ACTIVATIONS:
@@ -389,7 +389,7 @@ class DRNN(HyperParameters):
         self.window_weight = non_negative(window_weight, "window_weight")
         self.regularise = bool(regularise)
         self.input_columns = None if input_columns is None else columns(input_columns, "input_columns")
-        self.seed = integer(seed, "seed", 0)
+        self.seed = None if seed is None else integer(seed, "seed", 0)  # None: a fresh start each fit
         self.min_grad = non_negative(min_grad, "min_grad")
         self.name = str(name)
         self.robust = bool(robust)

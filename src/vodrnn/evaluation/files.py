@@ -68,7 +68,10 @@ def pair_files(gt: PathLike, est: PathLike, seqs: list[str] | None = None) -> di
     for name in names:
         g = gt / f"{name}.txt"
         if not g.is_file():
-            raise InputError(f"{g}: not found")
+            alike = sorted(p.name for p in gt.glob("*.txt") if p.stem.isdigit() and int(p.stem) == int(name)) \
+                if name.isdigit() else []
+            hint = f"; the estimate's name must be the ground truth's ({alike[0]})" if alike else ""
+            raise InputError(f"{g}: not found (the ground truth of {sequence_file(est, name)}){hint}")
         pairs[name] = (g, sequence_file(est, name))
     return pairs
 
@@ -86,10 +89,15 @@ def evaluate_files(gt: PathLike, est: PathLike, seqs: list[str] | None = None,
     for name, (g, e) in pair_files(gt, est, seqs).items():
         gt_poses = read_poses(g)  # every frame: a ground truth that skips frames is refused
         times_file = None if times is None else Path(times) / "sequences" / name / "times.txt"
-        if times_file is not None and e.suffix == ".tum" and not times_file.is_file():
+        if times_file is not None and times_file.is_dir():
+            raise InputError(f"{times_file}: a folder, not the sequence's times.txt")
+        try:
+            est_file = read_trajectory(e, times_file)
+        except InputError as exc:  # a TUM file (named .tum or not) dated by a times.txt that is not there
+            if times_file is None or times_file.exists() or not str(exc).startswith(str(times_file)):
+                raise
             raise InputError(f"{times_file}: not found (it dates {e}, taken as sequence {name!r}: "
-                             "--seqs NN names the sequence of a single file)")
-        est_file = read_trajectory(e, times_file)
+                             "--seqs NN names the sequence of a single file)") from None
         est_file.check_within(len(gt_poses), g)
         if len(est_file.frames) < 2:
             raise InputError(f"{e}: at least two poses are needed")

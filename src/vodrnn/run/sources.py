@@ -42,6 +42,8 @@ FloatArray = NDArray[np.float64]
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 #: The last chunk of every complete PNG file (length 0, "IEND", its CRC).
 _PNG_END = b"\x00\x00\x00\x00IEND\xaeB`\x82"
+#: How far from a PNG file's end its IEND chunk is looked for [bytes] (some writers append bytes).
+_PNG_END_WITHIN = 1024
 
 
 class VOJob(Protocol):
@@ -134,23 +136,23 @@ def _synth_record(folder: Path) -> dict[str, Any] | None:
 
 
 def png_size(path: Path) -> tuple[int, int]:
-    """(width, height) [px] of a complete 8-bit PNG file, from its header and its last chunk (no
-    decoding); InputError naming the file if it is unreadable, not a PNG, not 8 bits a channel
-    or cut short (no IEND chunk at its end)."""
+    """(width, height) [px] of a complete PNG file of at most 8 bits a channel, from its header and
+    its end (no decoding); InputError naming the file if it is unreadable, not a PNG, of 16 bits
+    a channel or cut short (no IEND chunk near its end)."""
     try:
         with open(path, "rb") as fh:
             head = fh.read(26)
             fh.seek(0, os.SEEK_END)
-            fh.seek(max(fh.tell() - len(_PNG_END), 0))
+            fh.seek(max(fh.tell() - _PNG_END_WITHIN, 0))
             tail = fh.read()
     except OSError as exc:  # e.g. a symbolic link to a file that is gone
         raise InputError(f"{path}: cannot read image ({exc.strerror})") from None
     if len(head) < 26 or head[:8] != _PNG_SIGNATURE or head[12:16] != b"IHDR":
         raise InputError(f"{path}: not a PNG image (a KITTI sequence's image_0 holds PNG files)")
-    if head[24] != 8:
-        raise InputError(f"{path}: a {head[24]}-bit PNG; the VO reads 8-bit images (KITTI's)")
-    if tail != _PNG_END:
-        raise InputError(f"{path}: truncated PNG (it does not end with the IEND chunk)")
+    if head[24] > 8:  # OpenCV would keep the top 8 bits of 16: a 12-bit camera's images lose 4
+        raise InputError(f"{path}: a {head[24]}-bit PNG; the VO reads images of up to 8 bits (KITTI's are 8)")
+    if _PNG_END not in tail:
+        raise InputError(f"{path}: truncated PNG (no IEND chunk at its end)")
     return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
 
 
