@@ -157,6 +157,10 @@ def test_an_estimate_that_does_not_move_cannot_be_scaled(tmp_path, shipped_poses
     assert main(args + ["--align", align]) == 2
     _one_line_error(capsys, f"{tmp_path / 'est.txt'}: alignment {align}: the estimate does not move")
     assert main(args + ["--align", "6dof"]) == 0  # a rotation and translation can still be fitted
+    capsys.readouterr()
+    assert main(args) == 0  # unaligned, the warning no longer suggests the scaling it would then refuse
+    out = capsys.readouterr().out
+    assert "the estimate does not move" in out and "--align scale" not in out
 
 
 def test_pooled_row_and_notes_for_figures_a_sequence_lacks(tmp_path, shipped_poses_dir, capsys):

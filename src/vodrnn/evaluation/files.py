@@ -162,7 +162,9 @@ def _notes(result: FileEvaluation, table: dict) -> list[str]:
                 notes.append(f"note: {name}: the estimate has {m['frames']:.0f} of the {n_gt} frames; its figures "
                              "are of those")
         ratio = None if result.alignment.scales else scale_mismatch(ev.gt[:, :3, 3], ev.est[:, :3, 3])
-        if ratio is not None:
+        if ratio == 0.0:  # no scale to fit: the scaling alignments refuse it
+            notes.append(f"warning: {name}: the estimate does not move (all its positions are equal)")
+        elif ratio is not None:
             notes.append(f"warning: {name}: the estimate's path is {ratio:.2f} times the ground truth's over the "
                          "same frames (a trajectory known only up to scale?): its translation figures are "
                          "unaligned; --align scale (or scale_7dof, 7dof) scales it")
