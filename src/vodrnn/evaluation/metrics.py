@@ -3,9 +3,9 @@
 Pure functions on arrays, no I/O.  The semantics follow the KITTI odometry devkit
 and the widely used kitti-odom-eval toolbox, in double precision: the figures agree
 with the double-precision tools (kitti-odom-eval, evo) to rounding and with the
-devkit's C++ program, which computes in single precision, to about 1e-5 relative
-(a float path distance ends a few segments one frame later; ``acos`` in float is
-coarse near 0):
+devkit's C++ program, which keeps distances, errors and sums in single precision, to
+about 1e-4 relative (ORB-SLAM2's 00: r_rel 8.6e-5; a float path distance ends a few
+segments one frame later; ``acos`` in float is coarse near 0):
 
 1. Both trajectories are expressed relative to the first *estimated* frame
    (``T_0^-1 T_k`` for the estimate and for the ground truth at that frame).
