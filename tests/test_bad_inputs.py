@@ -73,6 +73,9 @@ def make_dataset(root: Path, seq: str = "06", sizes: list[tuple[int, int]] | Non
     ("[vo]\nransac_threshold = -1.0\n", "[vo] ransac_threshold must be positive"),
     ("[vo]\nransac_threshold = nan\n", "[vo] ransac_threshold must be a finite number, got nan"),
     ("[vo]\nseed = true\n", "[vo] seed must be a whole number, got true"),
+    ("[vo]\nklt_window = 2\n", "[vo] klt_window must be >= 3 px, got 2"),  # were: an OpenCV error mid-run
+    ("[vo]\nseed = 9223372036854775807\n", "[vo] seed must be below 2^31"),
+    ("[training]\nhidden = 100000000\n", "hidden (100000000) must be at most 1000"),  # a MemoryError after the VO
     ("[training]\nhidden = 0\n", "hidden (0) must be >= 1"),
     ('correctors = ["drnn", "drnn"]\n', "correctors lists a name twice"),
     ("training = 5\n", "[training] must be a table of key = value lines, got 5"),
@@ -99,6 +102,27 @@ def experiment_with_split(tmp_path, split: str, dataset: Path, config: str = "")
                  "--out", str(tmp_path / "o")])
 
 
+def test_synth_refuses_a_trajectory_too_long_to_lay_out(tmp_path, capsys):
+    poses = np.array([make_pose(np.eye(3), [0.0, 0.0, 1e8 * i]) for i in range(10)])  # 900,000 km
+    write_poses(tmp_path / "far.txt", poses)
+    # was: 12 GB of road stations, then the renderer killed and a traceback
+    assert main(["synth", "--poses", str(tmp_path / "far.txt"), "--seq", "00", "--out", str(tmp_path / "o"),
+                 "--size", "160x48", "--intrinsics", "90,90,80,24"]) == 2
+    one_line_error(capsys, "the trajectory is 900,000 km long; synth renders paths of up to 1,000 km")
+    assert not (tmp_path / "o").exists()
+
+
+def test_the_demo_checks_its_split_before_it_renders(tmp_path, capsys):
+    (tmp_path / "s.toml").write_text('[[train]]\nsequence = "07"\nstop = 0.6\n[[test]]\nsequence = "07"\n'
+                                     'start = 0.99\n')
+    (tmp_path / "c.toml").write_text('split = "s.toml"\ncorrectors = ["affine"]\n[demo]\n[[demo.stretch]]\n'
+                                     'trajectory = "07"\nframes = [0, 30]\n')
+    # was: the 30 frames rendered (and left in OUT/dataset) before the error
+    assert main(["demo", "--config", str(tmp_path / "c.toml"), "--out", str(tmp_path / "o"), "--keep-dataset"]) == 2
+    one_line_error(capsys, "test part 07 0.99..1 holds 0 of the 30 frames of sequence 07")
+    assert not (tmp_path / "o").exists()
+
+
 def test_a_part_without_a_frame_pair_fails_before_the_vo(tmp_path, capsys, monkeypatch):
     root = make_dataset(tmp_path / "kitti")  # sequence 06, 6 frames
     assert experiment_with_split(tmp_path, '[[train]]\nsequence = "06"\nstop = 0.8\n'
@@ -119,13 +143,27 @@ def test_bad_split_file(tmp_path, capsys):
     one_line_error(capsys, "[train[0]] part 00 needs 0 <= start < stop <= 1")
     assert experiment_with_split(tmp_path, '[[train]]\nsequense = "00"\n[[test]]\nsequence = "00"\n', tmp_path) == 2
     one_line_error(capsys, "unknown key 'sequense' (did you mean 'sequence'?)")
+    # a name that is a path wrote logs and trajectories outside the run folder (over an input, too)
+    assert experiment_with_split(tmp_path, '[[train]]\nsequence = "00"\nstop = 0.5\n[[test]]\n'
+                                 'sequence = "../gt/00"\nstart = 0.5\n', tmp_path) == 2
+    one_line_error(capsys, "[test[0]] sequence '../gt/00': a sequence name is letters, digits, _ or -")
+    # two test parts of one sequence: the first was evaluated, then its row overwritten by the second
+    assert experiment_with_split(tmp_path, '[[train]]\nsequence = "00"\nstop = 0.2\n[[test]]\nsequence = "00"\n'
+                                 'start = 0.3\nstop = 0.5\n[[test]]\nsequence = "00"\nstart = 0.6\n', tmp_path) == 2
+    one_line_error(capsys, "sequence 00 has 2 test parts; a split tests each sequence on one part")
 
 
 def test_bad_nuisance_file(tmp_path, capsys):
-    (tmp_path / "n.toml").write_text("blur_taps = 0\n")
-    assert main(["synth", "--kitti-trajectory", "04", "--seq", "04", "--out", str(tmp_path / "o"),
-                 "--nuisance", str(tmp_path / "n.toml")]) == 2
-    one_line_error(capsys, "n.toml: focal_scale must be > 0 and blur_taps >= 1")
+    for text, message in (("blur_taps = 0\n", "blur_taps must be 1 to 64, got 0"),
+                          ("blur_taps = 9223372036854775807\n", "blur_taps must be 1 to 64"),  # was: GLSL error
+                          ("focal_scale = 0.0\n", "focal_scale must be > 0, got 0"),
+                          ('base = ["none"]\n', "base = ['none'], expected 'default' or 'none'"),  # a traceback
+                          ("focal_scale = 1e-6\n", "the rendering camera's focal length"),  # one grey value
+                          ("principal_offset_px = [1e4, 0.0]\n", "with the nuisances' principal_offset_px is outside")):
+        (tmp_path / "n.toml").write_text(text)
+        assert main(["synth", "--kitti-trajectory", "04", "--seq", "04", "--out", str(tmp_path / "o"),
+                     "--nuisance", str(tmp_path / "n.toml")]) == 2
+        one_line_error(capsys, "n.toml" if "principal" not in message and "rendering" not in message else "", message)
     (tmp_path / "n.toml").write_text("moving_cars_per_km = 1e9\n")  # would fill the memory with cars
     assert main(["synth", "--kitti-trajectory", "04", "--seq", "04", "--out", str(tmp_path / "o"),
                  "--nuisance", str(tmp_path / "n.toml")]) == 2
@@ -190,6 +228,7 @@ def test_synth_refuses_a_file_where_it_writes_a_folder(tmp_path, capsys):
     (["--size", "4096x4096"], "margin for the lens distortion at its corners: a scene of"),
     (["--size", "640.5x192"], "--size '640.5x192': expected WxH in whole pixels"),
     (["--intrinsics", "10,10,600,180"], "above the renderer's 8192; give a smaller image (--size) or a longer"),
+    (["--size", "160x48", "--intrinsics", "1e-300,1e-300,80,24"], "the rendering camera's focal length"),  # NaN
 ])
 def test_bad_synth_camera(tmp_path, capsys, options, message):
     assert main(["synth", "--kitti-trajectory", "04", "--seq", "04", "--out", str(tmp_path / "o"), *options]) == 2

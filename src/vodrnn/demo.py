@@ -101,6 +101,8 @@ def run_demo(out: PathLike, config: PathLike = "demo", progress: StageProgress |
     if missing:
         raise InputError(f"configuration {cfg.name!r}: the split needs sequence(s) {', '.join(missing)} "
                          "that no [[demo.stretch]] renders")
+    lengths = {s.trajectory: len(s.frames) for s in demo.stretches}
+    cfg.split.check_lengths(lengths.__getitem__)  # before any rendering (--keep-dataset renders first)
     folder = RunFolder(out)
     folder.check_writable(split_sequences(cfg.split))
     from vodrnn.parallel import cluster_session

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vodrnn.datasets.kitti import SEQUENCE_NAME
 from vodrnn.errors import InputError
 from vodrnn.tables import check_keys, from_table
 
@@ -51,6 +52,9 @@ class Part:
     stop: float = 1.0
 
     def __post_init__(self) -> None:
+        if not SEQUENCE_NAME.fullmatch(self.sequence):  # it names files: logs/NN.npz, EST/NN.txt
+            raise ValueError(f"sequence {self.sequence!r}: a sequence name is letters, digits, _ or - "
+                             "(it names a folder)")
         if not 0.0 <= self.start < self.stop <= 1.0:
             raise ValueError(f"part {self.sequence} needs 0 <= start < stop <= 1, got {self.start}, {self.stop}")
 
@@ -111,6 +115,11 @@ def split_from_table(data: Any, where: str, default_name: str) -> Split:
         raise InputError(f"{where}: name must be a string, got {name!r}")
     split = Split(name, _parts(where, data.get("train"), "train"), _parts(where, data.get("test"), "test"))
     _check_disjoint(split, where)
+    tested = [part.sequence for part in split.test]
+    twice = sorted({seq for seq in tested if tested.count(seq) > 1})
+    if twice:  # Table I, results.json and the figures have one row, entry and name a sequence
+        raise InputError(f"{where}: sequence {twice[0]} has {tested.count(twice[0])} test parts; a split tests "
+                         "each sequence on one part")
     return split
 
 

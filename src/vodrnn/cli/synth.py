@@ -99,9 +99,10 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--seq {args.seq!r} is not a KITTI sequence 00-10: give both --size and --intrinsics")
     if not all(16 <= side <= MAX_IMAGE_SIDE for side in size):
         raise InputError(f"--size {size[0]}x{size[1]}: each side must be 16 to {MAX_IMAGE_SIDE} px")
-    cx, cy = calibration.K[0, 2], calibration.K[1, 2]
-    if not (0 < cx < size[0] and 0 < cy < size[1]):
-        raise InputError(f"principal point ({cx:g}, {cy:g}) px is outside the {size[0]}x{size[1]} image")
+    for (cx, cy), which in ((calibration.K[:2, 2], ""),
+                            (nuisances.true_intrinsics(calibration.K)[:2, 2], " with the nuisances' principal_offset_px")):
+        if not (0 < cx < size[0] and 0 < cy < size[1]):
+            raise InputError(f"principal point ({cx:g}, {cy:g}) px{which} is outside the {size[0]}x{size[1]} image")
     _say_departure(poses, frames, args.seq, args.ground_truth, notice_printer("synth"))
     require_renderer()
     with progress_bar(f"synth {args.seq}") as progress:

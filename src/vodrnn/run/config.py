@@ -43,6 +43,11 @@ CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
 _TOP_KEYS = ("name", "split", "correctors", "training", "vo", "demo")
 
 
+#: Most hidden units of a network trained by LM-BR: its normal equations have about
+#: (15 hidden)^2 entries for 11 inputs (1000 units: 1.8 GB); the paper uses 30.
+MAX_HIDDEN = 1000
+
+
 @dataclass(frozen=True)
 class TrainingOptions:
     """Options of every network corrector (the affine ones have none).
@@ -51,7 +56,7 @@ class TrainingOptions:
     ----------
     epochs : maximum LM-BR epochs (1500 in the paper), >= 1.
     seed : seed of the weight initialisation, >= 0.
-    hidden : hidden units (30 in the paper), >= 1.
+    hidden : hidden units (30 in the paper), 1 to :data:`MAX_HIDDEN`.
     activation : ``"logsig"`` (paper) or ``"tanh"``.
     """
 
@@ -64,6 +69,8 @@ class TrainingOptions:
         if self.epochs < 1 or self.hidden < 1 or self.seed < 0:
             raise ValueError(f"epochs ({self.epochs}) and hidden ({self.hidden}) must be >= 1 "
                              f"and seed ({self.seed}) >= 0")
+        if self.hidden > MAX_HIDDEN:  # LM's normal equations grow with the square of the weights
+            raise ValueError(f"hidden ({self.hidden}) must be at most {MAX_HIDDEN}")
         if self.activation not in ("logsig", "tanh"):
             raise ValueError(f"activation {self.activation!r} is not 'logsig' or 'tanh'")
 

@@ -141,6 +141,11 @@ class VOConfig:
         bad = [k for k in positive if getattr(self, k) <= 0] + [k for k in not_negative if getattr(self, k) < 0]
         if bad:
             raise ValueError(f"{', '.join(bad)} must be {'positive' if bad[0] in positive else '>= 0'}")
+        if self.klt_window < 3:  # OpenCV's Lucas-Kanade needs a window of more than 2 px
+            raise ValueError(f"klt_window must be >= 3 px, got {self.klt_window}")
+        too_big = [k for k in ("seed", "ransac_max_iters") if getattr(self, k) >= 2 ** 31]
+        if too_big:  # OpenCV takes them as C ints
+            raise ValueError(f"{too_big[0]} must be below 2^31, got {getattr(self, too_big[0])}")
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON/TOML-compatible dict (the grid as a list).

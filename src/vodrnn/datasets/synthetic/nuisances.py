@@ -58,6 +58,10 @@ from vodrnn.geometry import rotvec_to_matrix
 from vodrnn.tables import from_table, to_table
 
 
+#: Most samples along a pixel's path during the exposure: one per half pixel of path, so 64 cover
+#: a blur of 32 px (the shader unrolls its loop to this many).
+MAX_BLUR_TAPS = 64
+
 #: Most oncoming cars a kilometre: bumper to bumper (about 5 m a car) in both lanes. More would
 #: only fill memory with meshes.
 MAX_MOVING_CARS_PER_KM = 400.0
@@ -86,8 +90,10 @@ class Nuisances:
         values = [getattr(self, f.name) for f in dataclasses.fields(self)]
         if not np.all(np.isfinite(np.hstack(values).astype(float))):
             raise ValueError("nuisance parameters must be finite")
-        if self.focal_scale <= 0 or self.blur_taps < 1:
-            raise ValueError("focal_scale must be > 0 and blur_taps >= 1")
+        if self.focal_scale <= 0:
+            raise ValueError(f"focal_scale must be > 0, got {self.focal_scale:g}")
+        if not 1 <= self.blur_taps <= MAX_BLUR_TAPS:
+            raise ValueError(f"blur_taps must be 1 to {MAX_BLUR_TAPS}, got {self.blur_taps}")
         negative = [k for k in ("noise_read_dn", "noise_shot", "exposure_time_s", "gain_log_sigma",
                                 "gain_correlation_frames", "vignetting", "haze_distance_m",
                                 "moving_cars_per_km") if getattr(self, k) < 0]
@@ -177,6 +183,6 @@ def load_nuisances(spec: str | os.PathLike[str]) -> Nuisances:
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise InputError(f"{path}: cannot read nuisance TOML ({exc})") from None
     base_name = data.pop("base", "none")
-    if base_name not in PRESETS:
+    if not isinstance(base_name, str) or base_name not in PRESETS:
         raise InputError(f"{path}: base = {base_name!r}, expected 'default' or 'none'")
     return from_table(Nuisances, {**to_table(PRESETS[base_name]), **data}, str(path))

@@ -209,10 +209,21 @@ def scene_margin(camera: TrueCamera) -> int:
     return int(np.ceil(shift)) + 8
 
 
+#: Longest focal length [px] the renderer takes: a field of view of about 0.02 deg across
+#: 4096 px (longer is a unit mistake, not a lens).
+MAX_FOCAL_PX = 1e7
+
+
 def check_camera(camera: TrueCamera) -> None:
-    """InputError when the scene image of ``camera`` would exceed :data:`MAX_SCENE_SIDE`: a
-    field of view so wide (a short focal length, a frame far off the principal point) that the
-    radial distortion polynomial runs away at the corners."""
+    """InputError when ``camera`` cannot form an image: a focal length outside 1 to
+    :data:`MAX_FOCAL_PX` px, or a scene image (the frame and the margin its distortion needs)
+    beyond :data:`MAX_SCENE_SIDE`: a field of view so wide (a short focal length, a frame far off
+    the principal point) that the radial distortion polynomial runs away at the corners.  (A
+    principal point outside the frame is an off-centre crop of a wider camera, which it allows.)"""
+    fx, fy = np.diag(camera.K)[:2]
+    if not (1.0 <= fx <= MAX_FOCAL_PX and 1.0 <= fy <= MAX_FOCAL_PX):
+        raise InputError(f"the rendering camera's focal length ({fx:g}, {fy:g}) px is outside 1 to "
+                         f"{MAX_FOCAL_PX:g} px (the intrinsics times the nuisances' focal_scale)")
     pad = scene_margin(camera)
     side = max(camera.width, camera.height) + 2 * pad
     if side > MAX_SCENE_SIDE:

@@ -49,6 +49,9 @@ PNG_COMPRESSION = 1
 PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, PNG_COMPRESSION,
               cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE,
               cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB]
+#: Longest trajectory [m] synth renders: the world's road is laid a station a metre along the whole
+#: path (about 220 bytes a metre), and KITTI's longest sequence is 5 km.
+MAX_PATH_M = 1_000_000.0
 #: KITTI's stereo baseline [m], used for the nominal P1..P3 (camera 0 is the one rendered).
 _BASELINES = {"P0": 0.0, "P1": -0.54, "P2": 0.06, "P3": -0.48}
 #: ``Tr`` of calib.txt, velodyne to camera 0: the synthetic world has no lidar, so this is the
@@ -125,6 +128,10 @@ def write_sequence(root: str | os.PathLike[str], seq: str, poses: NDArray[np.flo
     check_ground_truth(ground_truth)  # here: render_sequence, a generator, checks only when first iterated
     camera = true_camera(calibration, image_size, nuisances)
     check_camera(camera)
+    length = float(np.sum(np.linalg.norm(np.diff(np.asarray(poses)[:, :3, 3], axis=0), axis=1)))
+    if length > MAX_PATH_M:  # the world is laid along the whole path, a station a metre
+        raise InputError(f"the trajectory is {length / 1000:,.0f} km long; synth renders paths of up to "
+                         f"{MAX_PATH_M / 1000:,.0f} km (a pose file in millimetres?)")
     seq_dir = root / "sequences" / seq
     image_dir = seq_dir / "image_0"
     for folder in (root, root / "sequences", seq_dir, image_dir, root / "poses"):
