@@ -681,3 +681,18 @@ def test_run_subfolders_that_cannot_be_written_are_found_before_any_work(tmp_pat
     line = one_line_error(capsys, str(out))
     assert ("is a file; give a folder" if make == "file as logs" else "is a folder; give a file name") in line
     assert [p for p in out.rglob("*") if p.is_file()] == ([out / "logs"] if make == "file as logs" else [])  # no work
+
+
+def test_configuration_messages_name_what_is_wrong(tmp_path, capsys):
+    (tmp_path / "c.toml").write_text('split = "nope.toml"\n')
+    assert main(["experiment", "--dataset", str(tmp_path), "--config", str(tmp_path / "c.toml"),
+                 "--out", str(tmp_path / "o")]) == 2  # was only "nope.toml: cannot read split file"
+    one_line_error(capsys, "c.toml: split = 'nope.toml': ", "nope.toml: cannot read split file")
+    assert main(["experiment", "--dataset", str(tmp_path), "--config", "demo_split", "--out", str(tmp_path / "o")]) == 2
+    one_line_error(capsys, "demo_split: configuration not found (shipped ones: demo, paper)")  # was read as one
+    (tmp_path / "d.toml").write_text('[demo]\n[[demo.stretch]]\ntrajectroy = "07"\nframes = [0, 40]\n')
+    assert main(["demo", "--config", str(tmp_path / "d.toml"), "--out", str(tmp_path / "o")]) == 2
+    one_line_error(capsys, "[[demo.stretch]] 1 unknown key 'trajectroy' (did you mean 'trajectory'?)")
+    assert main(["synth", "--kitti-trajectory", "7", "--seq", "07", "--out", str(tmp_path / "o")]) == 2
+    one_line_error(capsys, "no shipped KITTI trajectory '7' (known: 00-10); did you mean '07'?")
+    assert not (tmp_path / "o").exists()

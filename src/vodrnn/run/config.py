@@ -183,8 +183,12 @@ def _demo(where: str, folder: Path, data: Any) -> DemoOptions:
     stretches = []
     for i, item in enumerate(items):
         label = f"{where}: [[demo.stretch]] {i + 1}"
-        if not isinstance(item, dict) or set(item) != {"trajectory", "frames"}:
-            raise InputError(f"{label} needs exactly the keys trajectory and frames, got {item!r}")
+        if not isinstance(item, dict):
+            raise InputError(f"{label} must be a table of trajectory and frames, got {item!r}")
+        check_keys(item, ("trajectory", "frames"), label)  # a misspelt key gets a did-you-mean
+        missing = [k for k in ("trajectory", "frames") if k not in item]
+        if missing:
+            raise InputError(f"{label} needs {' and '.join(missing)}")
         name = item["trajectory"]
         if name not in KITTI_TRAJECTORIES:
             raise InputError(f"{label}: trajectory {name!r} is not a shipped KITTI trajectory (00-10)")
@@ -197,9 +201,10 @@ def _demo(where: str, folder: Path, data: Any) -> DemoOptions:
 
 
 def config_path(spec: PathLike) -> Path:
-    """The file a configuration spec names: a path, or a shipped name ("paper", "demo")."""
+    """The file a configuration spec names: a path, or a shipped name ("paper", "demo"; the
+    shipped split files are not configurations)."""
     path = Path(spec)
-    if not path.suffix and (CONFIG_DIR / f"{spec}.toml").is_file():
+    if not path.suffix and "split" not in str(spec) and (CONFIG_DIR / f"{spec}.toml").is_file():
         return CONFIG_DIR / f"{spec}.toml"
     return path
 
@@ -222,7 +227,12 @@ def load_config(spec: PathLike) -> ExperimentConfig:
     for key, value in (("name", name), ("split", split_spec)):
         if not isinstance(value, str):
             raise InputError(f"{where}: {key} must be a string, got {value!r}")
-    split = get_split(split_spec if split_spec == "paper" else str(path.parent / split_spec))
+    if not split_spec.strip():
+        raise InputError(f"{where}: split must name a split file or 'paper', got {split_spec!r}")
+    try:
+        split = get_split(split_spec if split_spec == "paper" else str(path.parent / split_spec))
+    except InputError as exc:  # say which configuration named it (a relative path is relative to it)
+        raise InputError(f"{where}: split = {split_spec!r}: {exc}") from None
     training = from_table(TrainingOptions, data.get("training", {}), where, "training")
     vo = VOConfig.from_dict(data.get("vo", {}), where, "vo")
     correctors = _correctors(where, data.get("correctors", ["drnn"]), training)

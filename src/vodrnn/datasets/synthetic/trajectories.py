@@ -37,7 +37,9 @@ def load_kitti_trajectory(name: str) -> NDArray[np.float64]:
     (N, 4, 4) float64 T_wc [m], world = KITTI's first camera frame of the sequence.
     """
     if name not in KITTI_TRAJECTORIES:
-        raise InputError(f"no shipped KITTI trajectory {name!r} (known: 00-10)")
+        alike = f"{int(name):02d}" if name.isdigit() and f"{int(name):02d}" in KITTI_TRAJECTORIES else None
+        hint = f"; did you mean {alike!r}?" if alike else ""
+        raise InputError(f"no shipped KITTI trajectory {name!r} (known: 00-10){hint}")
     with resources.files("vodrnn.data").joinpath(_DATA_FILE).open("rb") as fh:
         with np.load(fh, allow_pickle=False) as data:
             rows = data[name].astype(np.float64)
