@@ -220,7 +220,10 @@ def test_synth_refuses_a_file_where_it_writes_a_folder(tmp_path, capsys):
 
 @pytest.mark.parametrize("options, message", [
     (["--size", "100000x100000"], "--size 100000x100000: each side must be 16 to 4096 px"),
-    (["--intrinsics", "700,700,5000,180"], "principal point (5000, 180) px is outside the 1226x370 image"),
+    (["--intrinsics", "700,700,5000,180"], "the principal point of --intrinsics (5000, 180) px is outside the "
+                                           "1226x370 image"),
+    (["--size", "160x48"], "the principal point of KITTI 04's calibration (601.887, 183.11) px is outside the "
+                           "160x48 image; give --intrinsics for a camera of that size"),
     (["--size", "nanx300"], "--size 'nanx300': expected WxH"),
     (["--intrinsics", "inf,700,600,180"], "--intrinsics 'inf,700,600,180': expected FX,FY,CX,CY"),
     (["--seq", "../x"], "--seq '../x': a sequence name is letters, digits, _ or -"),

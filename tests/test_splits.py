@@ -72,3 +72,11 @@ def test_adjacent_parts_share_no_frame(tmp_path):
     split = load_split(path)
     n = 4541
     assert split.train[0].frame_range(n)[1] == split.test[0].frame_range(n)[0]
+
+
+def test_a_json_split_gives_each_key_once(tmp_path):
+    path = tmp_path / "s.json"
+    path.write_text('{"train": [{"sequence": "04"}], "test": [{"sequence": "10", "start": 0.8}], '
+                    '"train": [{"sequence": "10", "start": 0.8}]}')
+    with pytest.raises(InputError, match=r"s.json: not a valid split file \(key 'train' given twice\)"):
+        load_split(path)  # was: the second "train" taken without a word (TOML refuses it)

@@ -136,12 +136,22 @@ def _check_disjoint(split: Split, where: str) -> None:
                                  f"({b.sequence}, {b.start:g}-{b.stop:g}) overlap: {why}")
 
 
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """A JSON object whose keys are each given once (TOML refuses a repeated key; JSON would keep
+    the last without a word); ValueError otherwise."""
+    keys = [key for key, _ in pairs]
+    twice = sorted({key for key in keys if keys.count(key) > 1})
+    if twice:
+        raise ValueError(f"key {twice[0]!r} given twice")
+    return dict(pairs)
+
+
 def load_split(path: str | os.PathLike[str]) -> Split:
     """Read a split from a ``.toml`` or ``.json`` file (format in the module docstring)."""
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
-        data = json.loads(text) if p.suffix.lower() == ".json" else tomllib.loads(text)
+        data = json.loads(text, object_pairs_hook=_unique_keys) if p.suffix.lower() == ".json" else tomllib.loads(text)
     except OSError as exc:
         raise InputError(f"{path}: cannot read split file ({exc.strerror})") from None
     except (ValueError, UnicodeDecodeError) as exc:  # JSONDecodeError and TOMLDecodeError

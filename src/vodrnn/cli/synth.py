@@ -99,10 +99,13 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--seq {args.seq!r} is not a KITTI sequence 00-10: give both --size and --intrinsics")
     if not all(16 <= side <= MAX_IMAGE_SIDE for side in size):
         raise InputError(f"--size {size[0]}x{size[1]}: each side must be 16 to {MAX_IMAGE_SIDE} px")
+    given = "--intrinsics" if args.intrinsics else f"KITTI {args.seq}'s calibration"
     for (cx, cy), which in ((calibration.K[:2, 2], ""),
                             (nuisances.true_intrinsics(calibration.K)[:2, 2], " with the nuisances' principal_offset_px")):
         if not (0 < cx < size[0] and 0 < cy < size[1]):
-            raise InputError(f"principal point ({cx:g}, {cy:g}) px{which} is outside the {size[0]}x{size[1]} image")
+            raise InputError(f"the principal point of {given} ({cx:g}, {cy:g}) px{which} is outside the "
+                             f"{size[0]}x{size[1]} image" + ("" if args.intrinsics else
+                                                             "; give --intrinsics for a camera of that size"))
     _say_departure(poses, frames, args.seq, args.ground_truth, notice_printer("synth"))
     require_renderer()
     with progress_bar(f"synth {args.seq}") as progress:
