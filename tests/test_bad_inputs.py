@@ -699,3 +699,10 @@ def test_configuration_messages_name_what_is_wrong(tmp_path, capsys):
     assert main(["synth", "--kitti-trajectory", "7", "--seq", "07", "--out", str(tmp_path / "o")]) == 2
     one_line_error(capsys, "no shipped KITTI trajectory '7' (known: 00-10); did you mean '07'?")
     assert not (tmp_path / "o").exists()
+
+
+def test_a_demo_nuisance_file_that_cannot_be_read_names_the_configuration(tmp_path, capsys):
+    (tmp_path / "d.toml").write_text('[demo]\nnuisance = "nope.toml"\n[[demo.stretch]]\ntrajectory = "07"\n'
+                                     'frames = [0, 40]\n')
+    assert main(["demo", "--config", str(tmp_path / "d.toml"), "--out", str(tmp_path / "o")]) == 2
+    one_line_error(capsys, "d.toml: [demo] nuisance = 'nope.toml': ", "nope.toml: nuisance file not found")

@@ -189,3 +189,13 @@ def test_a_missing_image_or_a_name_that_is_not_a_frame_number_is_named(tmp_path)
     (image_dir / "000003.png").unlink()  # frames 0..2 and the five poses of 0..4
     with pytest.raises(InputError, match="5 poses for 3 images"):
         kitti.Sequence(tmp_path, "00")
+
+
+def test_calib_lines_of_other_kitti_files_do_not_block_a_run(tmp_path):
+    path = tmp_path / "calib.txt"
+    p0 = "P0: 700 0 600 0 0 700 180 0 0 0 1 0\n"
+    path.write_text(p0 + "R0_rect: 1 0 0 0 1 0 0 0 1\n")  # was: "R0_rect has 9 numbers, expected 12"
+    assert kitti.read_calib(path).K[0, 0] == 700
+    path.write_text(p0 + "P1: 1 2 3\n")  # the odometry's own matrices still need their 12 numbers
+    with pytest.raises(InputError, match="calib.txt:2: P1 has 3 numbers, expected 12"):
+        kitti.read_calib(path)

@@ -119,8 +119,10 @@ def _read_lines(path: PathLike) -> list[str]:
 
 
 def read_calib(path: PathLike) -> Calibration:
-    """Read a KITTI ``calib.txt`` (``P0:`` required, ``P1..P3`` and ``Tr:`` optional; a name
-    given twice is an InputError: which of the two was meant cannot be told)."""
+    """Read a KITTI ``calib.txt`` (``P0:`` required, ``P1..P3`` and ``Tr:`` optional, 12 numbers
+    each; other names, e.g. ``R0_rect:`` of KITTI's raw data, are read as numbers and kept with
+    the projections if they hold 12, else skipped; a name given twice is an InputError: which of
+    the two was meant cannot be told)."""
     projections: dict[str, NDArray[np.float64]] = {}
     Tr = None
     first_line: dict[str, int] = {}
@@ -134,6 +136,8 @@ def read_calib(path: PathLike) -> Calibration:
             raise located(path, lineno, f"{key.strip()} given again (first on line {first_line[key.strip()]})")
         first_line[key.strip()] = lineno
         values = _parse_floats(path, lineno, rest)
+        if values.size != 12 and key.strip() not in ("P0", "P1", "P2", "P3", "Tr"):
+            continue  # not one of the odometry's matrices (R0_rect: 9 numbers): not used
         if values.size != 12:
             raise located(path, lineno, f"{key.strip()} has {values.size} numbers, expected 12")
         M = values.reshape(3, 4)

@@ -197,7 +197,11 @@ def _demo(where: str, folder: Path, data: Any) -> DemoOptions:
         stretches.append(Stretch(name, frames))
     if len({s.trajectory for s in stretches}) != len(stretches):
         raise InputError(f"{where}: [[demo.stretch]] uses a trajectory twice (each is one sequence)")
-    return DemoOptions(seed, nuisance, load_nuisances(spec), tuple(stretches))
+    try:
+        nuisances = load_nuisances(spec)
+    except InputError as exc:  # say which configuration named it (a relative path is relative to it)
+        raise InputError(f"{where}: [demo] nuisance = {nuisance!r}: {exc}") from None
+    return DemoOptions(seed, nuisance, nuisances, tuple(stretches))
 
 
 def config_path(spec: PathLike) -> Path:
