@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vodrnn.datasets.kitti import SEQUENCE_NAME
+from vodrnn.datasets.kitti import check_sequence_name
 from vodrnn.errors import InputError
 from vodrnn.tables import check_keys, from_table
 
@@ -52,9 +52,7 @@ class Part:
     stop: float = 1.0
 
     def __post_init__(self) -> None:
-        if not SEQUENCE_NAME.fullmatch(self.sequence):  # it names files: logs/NN.npz, EST/NN.txt
-            raise ValueError(f"sequence {self.sequence!r}: a sequence name is letters, digits, _ or - "
-                             "(it names a folder)")
+        check_sequence_name(self.sequence)  # it names files: logs/NN.npz, EST/NN.txt
         if not 0.0 <= self.start < self.stop <= 1.0:
             raise ValueError(f"part {self.sequence} needs 0 <= start < stop <= 1, got {self.start}, {self.stop}")
 

@@ -34,6 +34,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the VO on every requested sequence; returns the exit code."""
     from vodrnn.cli._progress import progress_bar
+    from vodrnn.datasets.kitti import check_sequence_name
     from vodrnn.errors import InputError
     from vodrnn.run.layout import RunFolder
     from vodrnn.run.sources import KittiSource
@@ -41,9 +42,7 @@ def run(args: argparse.Namespace) -> int:
     from vodrnn.run.vo import run_vo
     from vodrnn.vo.config import VOConfig, detector_preset
 
-    from vodrnn.datasets.kitti import check_sequence_name
-
-    for seq in args.seq:
+    for seq in args.seq:  # here for the option's name (the source checks them too)
         check_sequence_name(seq, "--seq")
     twice = sorted({seq for seq in args.seq if args.seq.count(seq) > 1})
     if twice:

@@ -87,6 +87,15 @@ def non_negative(value: Any, name: str) -> float:
     return float(value)
 
 
+def time_constants(values: Any, name: str) -> tuple[float, ...]:
+    """Time constants [frames] of a causal exponential mean (``a = 1 / tau`` in (0, 1]) as a tuple
+    of floats, each finite and >= 1; ValueError otherwise."""
+    out = tuple(non_negative(t, f"{name} entry") for t in values)
+    if any(t < 1.0 for t in out):  # c_k = (1 - 1/tau) c_{k-1} + xi_{k-1} / tau
+        raise ValueError(f"{name} time constants must be >= 1 frame, got {list(out)}")
+    return out
+
+
 def columns(values: Any, name: str) -> tuple[int, ...]:
     """Column indices (non-empty, each an integer >= 0) as a tuple; ValueError otherwise."""
     out = tuple(integer(c, f"{name} entry", 0) for c in values)

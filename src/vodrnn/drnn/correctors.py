@@ -45,7 +45,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from vodrnn.drnn import _store, drift
 from vodrnn.drnn.checks import (columns, input_array, integer, non_negative, require_fitted, row_labels,
-                                 training_arrays, validation_folds)
+                                 time_constants, training_arrays, validation_folds)
 from vodrnn.drnn.estimator import HyperParameters
 from vodrnn.drnn.lmbr import Progress
 from vodrnn.drnn.model import DRNN, IRLS_PASSES, KIND as MLP_KIND, block_folds
@@ -137,9 +137,7 @@ class AffineCorrector(HyperParameters):
         self.loss = loss
         self.windows = tuple(integer(w, "windows entry", 1) for w in windows)
         self.window_weight = non_negative(window_weight, "window_weight")
-        self.context = tuple(non_negative(t, "context entry") for t in context)
-        if any(t < 1.0 for t in self.context):  # c_k = (1 - 1/tau) c_{k-1} + xi_{k-1} / tau
-            raise ValueError(f"context time constants must be >= 1 frame, got {list(self.context)}")
+        self.context = time_constants(context, "context")
         self.validate = bool(validate)
 
     @property
@@ -256,9 +254,7 @@ class AffineCorrector(HyperParameters):
                         bool(p.get("validate", False)))
             info = dict(header.get("fit_info") or {"shrink": 1.0, "window_weight": 0.0, "context": []})
             model.shrink_, model.window_weight_ = _store.shrink(info["shrink"]), float(info["window_weight"])
-            model.context_ = tuple(float(t) for t in info["context"])
-            if not all(t >= 1.0 for t in model.context_):  # NaN too
-                raise ValueError(f"context time constants {list(model.context_)} are not all >= 1 frame")
+            model.context_ = time_constants(info["context"], "context")
             n_out = int(header["n_out"])
         except (KeyError, TypeError, ValueError) as exc:
             raise InputError(f"{path}: bad affine-corrector header ({exc})") from None
