@@ -230,6 +230,8 @@ def test_synth_refuses_a_file_where_it_writes_a_folder(tmp_path, capsys):
     # a frame far off the principal point, or a very short focal length: the distortion runs away
     (["--size", "4096x4096"], "margin for the lens distortion at its corners: a scene of"),
     (["--size", "640.5x192"], "--size '640.5x192': expected WxH in whole pixels"),
+    (["--size", "1e3x370"], "--size '1e3x370': expected WxH in whole pixels"),  # float() read it as 1000
+    (["--size", "1000,370"], "--size '1000,370': expected WxH in whole pixels"),
     (["--intrinsics", "10,10,600,180"], "above the renderer's 8192; give a smaller image (--size) or a longer"),
     (["--size", "160x48", "--intrinsics", "1e-300,1e-300,80,24"], "the rendering camera's focal length"),  # NaN
 ])

@@ -23,3 +23,5 @@ def test_invalid_values_are_rejected():
         VOConfig(grid=(0, 3))
     with pytest.raises(ValueError):
         VOConfig(detect_scale=1.5)
+    with pytest.raises(ValueError, match=r"detect_scale 0.001 must be in \[0.1, 1\]"):
+        VOConfig(detector="orb", detect_scale=0.001)  # resized to 1x0 px: an OpenCV error mid-run

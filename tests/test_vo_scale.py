@@ -125,6 +125,9 @@ def test_toml_scale_and_bad_value_names_the_file(tmp_path):
     path = tmp_path / "vo.toml"
     path.write_text('[vo]\nscale = "camera-height"\ncamera_height = 1.5\n')
     assert VOConfig.from_toml(path) == VOConfig(scale="camera-height", camera_height=1.5)
+    path.write_text('[vo]\nscale = "camera-height=2"\ncamera_height = 1.5\n')  # 2 was used without a word
+    with pytest.raises(InputError, match="give two camera heights"):
+        VOConfig.from_toml(path)
     path.write_text('[vo]\nscale = "sonar"\n')
     with pytest.raises(InputError, match=str(path)):
         VOConfig.from_toml(path)
@@ -196,8 +199,11 @@ def test_cli_scale_option(kitti_snippet, tmp_path, capsys):
         shutil.copy(src / "image_0" / f"{i:06d}.png", dst / "image_0" / f"{i:06d}.png")
     (dst / "times.txt").write_text("".join(f"{0.1 * i:.1f}\n" for i in range(8)))
     out = tmp_path / "out"
+    config = tmp_path / "vo.toml"
+    config.write_text('scale = "camera-height"\ncamera_height = 1.5\n')
+    # the option's height replaces the file's
     assert main(["vo", "--dataset", str(root), "--seq", "06", "--scale", "camera-height=1.7",
-                 "--out", str(out), "--workers", "1"]) == 0
+                 "--config", str(config), "--out", str(out), "--workers", "1"]) == 0
     log = VOLog.load(RunFolder(out).log("06"))
     assert log.header["scale"] == "camera_height" and log.header["camera_height_m"] == 1.7
     assert log.header["config"]["scale"] == "camera-height"  # the options are part of the cache key

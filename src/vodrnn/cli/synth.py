@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
@@ -88,10 +89,10 @@ def run(args: argparse.Namespace) -> int:
                                                    minimum=1)
     calibration, size = kitti_camera(args.seq) if args.seq in KITTI_CAMERAS else (None, None)
     if args.size:
-        w, h = _numbers(args.size, 2, "--size", "WxH, e.g. 640x192")
-        if not (w.is_integer() and h.is_integer()):
+        sides = re.fullmatch(r"([0-9]+)x([0-9]+)", args.size)  # digits only: not 1e2, 640.0 or 640,192
+        if not sides:
             raise InputError(f"--size {args.size!r}: expected WxH in whole pixels, e.g. 640x192")
-        size = (int(w), int(h))
+        size = (int(sides[1]), int(sides[2]))
     if args.intrinsics:
         fx, fy, cx, cy = _numbers(args.intrinsics, 4, "--intrinsics", "FX,FY,CX,CY")
         calibration = Calibration.from_intrinsics(fx, fy, cx, cy)

@@ -18,6 +18,9 @@ DETECTORS = ("klt", "orb", "sift", "akaze")
 SCALES = ("gt", "camera-height")
 #: KITTI camera 0's height above the road [m]: the default of the camera-height scale.
 KITTI_CAMERA_HEIGHT = CAMERA_HEIGHT_M
+#: Smallest ``detect_scale``: a KITTI frame at a tenth is 124x37 px, as coarse as detection makes sense
+#: (smaller images leave OpenCV's detectors nothing to work on, or no image at all).
+MIN_DETECT_SCALE = 0.1
 
 
 @dataclass(frozen=True)
@@ -38,7 +41,7 @@ class VOConfig:
     klt_levels : pyramid levels above the full image.
     fb_threshold : forward-backward tracking error above which a track is dropped [px].
     detect_scale : descriptor back ends detect on the image resized by this factor
-        (positions are mapped back to full resolution) [1].
+        (positions are mapped back to full resolution), 0.1 to 1 [1].
     ratio : Lowe ratio test for descriptor matching (0 disables it).
     ransac_threshold : MSAC inlier threshold (Sampson distance) [px].
     ransac_confidence : MSAC confidence.
@@ -78,7 +81,8 @@ class VOConfig:
     scale : where the step lengths come from, one of SCALES: ``"gt"`` the ground
         truth (paper protocol), ``"camera-height"`` the road and the camera height
         (:class:`~vodrnn.vo.scale.CameraHeightScale`; no ground truth needed).
-        ``"camera-height=H"`` is accepted and sets ``camera_height``.
+        ``"camera-height=H"`` is accepted and sets ``camera_height`` (which must then be left at
+        its default or equal H).
     camera_height : camera height above the road [m] (``scale = "camera-height"``).
     """
 
@@ -117,9 +121,13 @@ class VOConfig:
             raise ValueError(f"scale {self.scale!r} is not one of 'gt', 'camera-height', 'camera-height=H'")
         if height:
             try:
-                object.__setattr__(self, "camera_height", float(height))
+                value = float(height)
             except ValueError:
                 raise ValueError(f"scale {self.scale!r}: camera height {height!r} is not a number") from None
+            if self.camera_height not in (KITTI_CAMERA_HEIGHT, value):  # not left at its default
+                raise ValueError(f"scale {self.scale!r} and camera_height {self.camera_height!r} give two camera "
+                                 "heights; give one of them")
+            object.__setattr__(self, "camera_height", value)
         object.__setattr__(self, "scale", scale)
         if isinstance(self.camera_height, bool) or not (isinstance(self.camera_height, (int, float)) and 0.1 <= self.camera_height <= 10.0):
             raise ValueError(f"camera_height {self.camera_height!r} must be a number in [0.1, 10] m")
@@ -128,8 +136,8 @@ class VOConfig:
             raise ValueError(f"detector {self.detector!r} is not one of {', '.join(DETECTORS)}")
         if self.corner not in ("fast", "shi-tomasi"):
             raise ValueError(f"corner {self.corner!r} is not 'fast' or 'shi-tomasi'")
-        if not 0.0 < self.detect_scale <= 1.0:
-            raise ValueError(f"detect_scale {self.detect_scale} must be in (0, 1]")
+        if not MIN_DETECT_SCALE <= self.detect_scale <= 1.0:
+            raise ValueError(f"detect_scale {self.detect_scale} must be in [{MIN_DETECT_SCALE:g}, 1]")
         if self.n_features < 8 or len(self.grid) != 2 or min(self.grid) < 1:
             raise ValueError("n_features must be >= 8 and the grid at least 1x1")
         if not 0.0 < self.ransac_confidence < 1.0 or not 0.0 <= self.ratio < 1.0:
