@@ -157,6 +157,8 @@ def test_bad_nuisance_file(tmp_path, capsys):
     for text, message in (("blur_taps = 0\n", "blur_taps must be 1 to 64, got 0"),
                           ("blur_taps = 9223372036854775807\n", "blur_taps must be 1 to 64"),  # was: GLSL error
                           ("focal_scale = 0.0\n", "focal_scale must be > 0, got 0"),
+                          ("gain_log_sigma = 1e3\n", "gain_log_sigma 1000 is above 2"),  # exp() overflow warnings
+                          ("vignetting = 1.5\n", "vignetting 1.5 is above 1"),
                           ('base = ["none"]\n', "base = ['none'], expected 'default' or 'none'"),  # a traceback
                           ("focal_scale = 1e-6\n", "the rendering camera's focal length"),  # one grey value
                           ("principal_offset_px = [1e4, 0.0]\n", "with the nuisances' principal_offset_px is outside")):

@@ -19,8 +19,8 @@ with its physical cause:
   rotation during the exposure (KITTI's Flea2 shutter time was adjusted dynamically up to
   2 ms, Geiger et al. 2013); ``blur_taps`` samples along each pixel's path.
 - ``gain_log_sigma``, ``gain_correlation_frames``: auto-exposure/gain changing with
-  scene brightness (sun and shade), an AR(1) process on the log gain.
-- ``vignetting``: relative light fall-off at the image corners (lens optics).
+  scene brightness (sun and shade), an AR(1) process on the log gain (sigma at most 2).
+- ``vignetting``: relative light fall-off at the image corners (lens optics), 0 to 1.
 - ``haze_distance_m``: aerial perspective: light scattered by the air between the
   scene and the camera lowers the contrast of distant objects by 1/e over this
   distance (0 = clear air), so distant facades give fewer strong corners.  KITTI
@@ -62,6 +62,10 @@ from vodrnn.tables import from_table, to_table
 #: a blur of 32 px (the shader unrolls its loop to this many).
 MAX_BLUR_TAPS = 64
 
+#: Largest ``gain_log_sigma``: a gain that varies by a factor e^2 (7.4) at one sigma already
+#: saturates or blackens whole frames; far beyond it exp() overflows.
+MAX_GAIN_LOG_SIGMA = 2.0
+
 #: Most oncoming cars a kilometre: bumper to bumper (about 5 m a car) in both lanes. More would
 #: only fill memory with meshes.
 MAX_MOVING_CARS_PER_KM = 400.0
@@ -101,6 +105,11 @@ class Nuisances:
             negative.append("gt_rotation_noise_deg")
         if negative:
             raise ValueError(f"{', '.join(negative)} must be >= 0")
+        if self.gain_log_sigma > MAX_GAIN_LOG_SIGMA:
+            raise ValueError(f"gain_log_sigma {self.gain_log_sigma:g} is above {MAX_GAIN_LOG_SIGMA:g} (a gain "
+                             f"varying by a factor {np.exp(MAX_GAIN_LOG_SIGMA):.1f} at one sigma)")
+        if self.vignetting > 1:
+            raise ValueError(f"vignetting {self.vignetting:g} is above 1 (the corners would get negative light)")
         if self.moving_cars_per_km > MAX_MOVING_CARS_PER_KM:
             raise ValueError(f"moving_cars_per_km {self.moving_cars_per_km:g} is above {MAX_MOVING_CARS_PER_KM:g} "
                              "(a standing queue in every lane of a two-lane road)")
