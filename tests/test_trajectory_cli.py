@@ -191,6 +191,33 @@ def test_train_and_correct_one_step_each(run_inputs, capsys):
     assert drift[-1] < 0.1 * drift_vo[-1]  # the planted bias is removed on the keyframes too
 
 
+def test_a_full_disk_is_one_line_and_the_record_says_the_folder_is_incomplete(run_inputs, capsys, monkeypatch):
+    import errno
+
+    import vodrnn.trajectories
+
+    tmp, gt_dir, est_dir = run_inputs
+    model, out = tmp / "affine.npz", tmp / "fixed"
+    assert main(["train", "--est", str(est_dir), "--gt", str(gt_dir), "--split", str(tmp / "two.toml"),
+                 "--corrector", "affine", "--model", str(model)]) == 0
+    write = vodrnn.trajectories.write_poses
+
+    def full_after_one(path, *args):
+        if path.name == "04.txt":
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        write(path, *args)
+
+    monkeypatch.setattr(vodrnn.trajectories, "write_poses", full_after_one)
+    assert main(["correct", "--est", str(est_dir), "--model", str(model), "--out", str(out)]) == 1
+    assert _error_line(capsys).startswith("vodrnn correct: error: [Errno 28] No space left on device: ")
+    record = json.loads((out / "vodrnn_correct.json").read_text())
+    assert record["complete"] is False and (out / "03.txt").is_file() and not (out / "04.txt").exists()
+    monkeypatch.setattr(vodrnn.trajectories, "write_poses", write)
+    assert main(["correct", "--est", str(est_dir), "--model", str(model), "--out", str(out)]) == 0  # finishes it
+    assert json.loads((out / "vodrnn_correct.json").read_text())["complete"] is True
+    assert (out / "04.txt").is_file()
+
+
 def test_correct_refuses_a_moment_model_and_bad_trajectories(run_inputs, capsys, tmp_path):
     tmp, gt_dir, est_dir = run_inputs
     from vodrnn.drnn.correctors import make_corrector

@@ -129,7 +129,8 @@ def correct_folder(est_dir: PathLike, corrector: Corrector, out_dir: PathLike, g
     0, 1, ... and 13 (frame index first) otherwise.
     Each corrected trajectory starts at the VO's first pose or, with ``gt_dir``, at the
     ground-truth pose of its first frame (``gt_dir/NN.txt``).  ``out_dir`` gets
-    :data:`CORRECT_RECORD` beside them; it may not be ``est_dir``, nor hold trajectories of
+    :data:`CORRECT_RECORD` beside them (``"complete": false`` until the last one is written); it may
+    not be ``est_dir``, nor hold trajectories of
     its own unless an earlier ``correct_folder`` wrote them, nor other sequences than this
     run's (:class:`~vodrnn.errors.InputError`, before anything is written).
     """
@@ -152,11 +153,12 @@ def correct_folder(est_dir: PathLike, corrector: Corrector, out_dir: PathLike, g
             start = gt_poses[trajectory.frames[0]]
         corrected = correct_trajectory(poses, corrector, start)[trajectory.frames - trajectory.frames[0]]
         work.append((name, trajectory, corrected))
-    # the record first: a run stopped while writing leaves a folder that the next run may finish
-    write_json_atomic(out_dir / CORRECT_RECORD, {
-        "written_by": f"vodrnn {__version__} correct", "corrector": corrector.name,
-        "est": str(est_dir.resolve()), "gt": None if gt_dir is None else str(Path(gt_dir).resolve()),
-        "sequences": names})
+    # the record first, marked incomplete until the last file is written: a run stopped while writing
+    # leaves a folder that the next run may finish, and that says it may hold an earlier run's files
+    record = {"written_by": f"vodrnn {__version__} correct", "corrector": corrector.name,
+              "est": str(est_dir.resolve()), "gt": None if gt_dir is None else str(Path(gt_dir).resolve()),
+              "sequences": names, "complete": False}
+    write_json_atomic(out_dir / CORRECT_RECORD, record)
     written = []
     for name, trajectory, poses in work:
         tum = trajectory.stamps is not None
@@ -167,6 +169,7 @@ def correct_folder(est_dir: PathLike, corrector: Corrector, out_dir: PathLike, g
         else:
             write_poses(path, poses, trajectory.frames)
         written.append(path)
+    write_json_atomic(out_dir / CORRECT_RECORD, {**record, "complete": True})
     return written
 
 

@@ -9,6 +9,7 @@ modules are imported by ``func``), so ``vodrnn --help`` is quick.
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import os
 import signal
@@ -24,6 +25,9 @@ from vodrnn.errors import InputError
 
 #: Sub-command modules, in the order ``vodrnn --help`` lists them.
 COMMANDS = ["demo", "experiment", "synth", "vo", "train", "correct", "eval"]
+#: Failures of the storage rather than of vodrnn (a full disk or quota, a read-only or locked file):
+#: one line and exit code 1 instead of a traceback.
+STORAGE_ERRORS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM)
 #: Options whose value may start with "-" (so that "--frames -5:10" reaches our own check).
 _DASH_VALUES = ("--frames",)
 
@@ -114,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``vodrnn`` console script; returns the exit code.
 
     A user error (:class:`~vodrnn.errors.InputError`) is printed on one line and
-    gives exit code 2, as argparse does for bad arguments.
+    gives exit code 2, as argparse does for bad arguments; a storage failure
+    (:data:`STORAGE_ERRORS`) one line and exit code 1.
     """
     parser = build_parser()
     tokens = _join_dash_values(sys.argv[1:] if argv is None else list(argv))
@@ -146,6 +151,11 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # the reader of our output left (vodrnn eval ... | head): stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nothing more to flush at exit
         return 128 + signal.SIGPIPE
+    except OSError as exc:
+        if exc.errno not in STORAGE_ERRORS:
+            raise  # a bug's traceback stays
+        print(f"vodrnn {args.command}: error: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":
