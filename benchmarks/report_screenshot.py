@@ -28,6 +28,7 @@ from vodrnn.datasets.synthetic.trajectories import load_kitti_trajectory
 from vodrnn.evaluation.report import PartResult, format_table, write_report
 from vodrnn.evaluation.spread import format_aggregate, write_aggregate_report
 from vodrnn.geometry import integrate, matrix_to_rotvec, relative_poses
+from vodrnn.splits import PAPER_SPLIT, split_table
 
 CHROMIUM = "/usr/bin/chromium"
 #: Test parts: sequence, first dataset frame, frame count.
@@ -74,12 +75,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, default=Path("/tmp/report_shot"),
                     help="folder of the reports and screenshots (default /tmp/report_shot)")
-    ap.add_argument("--split", default="paper", help="split name in the configuration ('paper' shows "
-                                                     "the paper's Table I beside ours; default paper)")
+    ap.add_argument("--split", default="paper", help="split in the configuration ('paper': the paper's "
+                                                     "parts, whose Table I is shown beside ours; default paper)")
     ap.add_argument("--height", type=int, default=6000, help="height of the screenshot seed_0.png [px] (default 6000)")
     args = ap.parse_args()
     t0 = time.perf_counter()
-    config = {"name": "screenshot", "split": {"name": args.split}, "vo": {"detector": "klt"},
+    split = split_table(PAPER_SPLIT) if args.split == "paper" else {"name": args.split}
+    config = {"name": "screenshot", "split": split, "vo": {"detector": "klt"},
               "scale_source": "ground truth (paper protocol)", "version": "test"}
     runs, links = {}, {}
     for seed in (0, 1, 2):

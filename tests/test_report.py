@@ -9,6 +9,7 @@ from vodrnn.evaluation.report import (PAPER_TABLE_I, PartResult, corrector_label
                                       increment_errors_deg, write_report)
 from vodrnn.evaluation.spread import aggregate_results, format_aggregate, write_aggregate_report
 from vodrnn.geometry import integrate, matrix_to_rotvec, relative_poses
+from vodrnn.splits import PAPER_SPLIT, Part, Split, split_table
 
 
 def drifting(gt, gain, noise=0.0, seed=0):
@@ -34,7 +35,7 @@ def parts(shipped_poses_dir):
     return out
 
 
-CONFIG = {"name": "t", "split": {"name": "paper"}, "vo": {"detector": "klt"},
+CONFIG = {"name": "t", "split": split_table(PAPER_SPLIT), "vo": {"detector": "klt"},
           "scale_source": "camera height above the road", "training": {"epochs": 300},
           "code": "vodrnn 0.1.0 (source 0123456789ab, commit abc1234)"}
 
@@ -94,6 +95,11 @@ def test_report_files_and_verdicts(report):
     assert "Dataset data." in md
     assert "<a href='results.json'>" in html and "<a href='report.md'>" in html and "(index.html)" in md
     assert "class='better'" in html and "class='worse'" in html
+    assert " % (worse) |" in md  # Markdown has no colours
+    # narrow windows and phones: laid out at their width, a wide table scrolls in its own box
+    assert "<meta name='viewport' content='width=device-width, initial-scale=1'>" in html
+    assert html.count("<div class='scroll'><table>") == html.count("<table>") > 0
+    assert "max-width:min(100%,700px)" in html
     assert "<th class='text'>what it is</th>" in html and "<th>rotation RMSE reduction</th>" in html  # text left
 
 
@@ -123,6 +129,16 @@ def test_report_says_what_each_part_and_corrector_is(report):
     assert table_good.count("| **mean** |") == 1
     assert "| 1.83 | 3.77 |" in table_good and "| 7.02 | 29.06 |" in table_good  # the paper's, 07 and 10
     assert "| 4.42 | 16.41 |" in table_good  # and their mean
+    assert "| 1.83 | 3.77 | +51.5 % |" in table_good and "| 7.02 | 29.06 | +75.8 % |" in table_good
+    assert "| 4.42 | 16.41 | +63.7 % |" in table_good  # the mean of the paper's reductions, as ours
+
+
+def test_the_paper_columns_need_the_paper_parts_not_its_name(tmp_path, parts):
+    mine = Split("paper", (Part("00", 0.0, 0.5),), (Part("07", 0.5), Part("10", 0.5)))
+    write_report(tmp_path, parts, training={}, config={**CONFIG, "split": split_table(mine)}, title="t")
+    md = (tmp_path / "report.md").read_text()
+    assert "split 'paper'" in md
+    assert "paper NN" not in md and "paper reduction" not in md
 
 
 def test_gain_from_cancelling_errors_is_stated(report):

@@ -99,6 +99,25 @@ PAPER_SPLIT = Split(
 )
 
 
+def split_table(split: Split) -> dict[str, Any]:
+    """The split as JSON-compatible data: ``{"name", "train": [{"sequence", "start", "stop"}, ...],
+    "test": [...]}`` (as results.json keeps it)."""
+    return {"name": split.name, "train": [vars(p) for p in split.train], "test": [vars(p) for p in split.test]}
+
+
+def is_paper_split(table: Any) -> bool:
+    """Whether ``table`` (:func:`split_table`'s form, e.g. read back from results.json) has the
+    parts of :data:`PAPER_SPLIT`, whatever its name."""
+    def parts(items: Any) -> list[tuple[str, float, float]]:
+        return sorted((str(p["sequence"]), float(p["start"]), float(p["stop"])) for p in items)
+
+    paper = split_table(PAPER_SPLIT)
+    try:
+        return all(parts(table[kind]) == parts(paper[kind]) for kind in ("train", "test"))
+    except (KeyError, TypeError, ValueError):  # not a split table
+        return False
+
+
 def _parts(path: os.PathLike[str] | str, items: Any, key: str) -> tuple[Part, ...]:
     if not isinstance(items, list) or not items:
         raise InputError(f"{path}: split needs a non-empty list of [[{key}]] tables")

@@ -60,13 +60,21 @@ _STYLE = (
     ".better{background:#d9f2d9}.worse{background:#f8d7d7}.paper{color:#555;background:#f6f6fb}"
     ".mean{font-weight:600;border-top:2px solid #888}"
     ".figs{display:flex;flex-wrap:wrap;gap:8px;align-items:flex-start}"
-    ".figs img{max-width:100%;height:auto}.figs img.wide{max-width:700px}.figs img.square{max-width:500px}"
+    ".figs img{height:auto}.figs img.wide{max-width:min(100%,700px)}.figs img.square{max-width:min(100%,500px)}"
+    ".scroll{overflow-x:auto;max-width:100%}"
     "p{line-height:1.4}p.warning{background:#fff5d6;border-left:4px solid #e0a800;padding:.4em .7em}"
 )
 
 
 def _md_links(links: tuple[tuple[str, str], ...]) -> str:
     return " ".join(f"[{label}]({href})" for label, href in links)
+
+
+def _md_cell(cell: Cell) -> str:
+    """A cell in Markdown, which has no colours: a mean row's cell in bold, a worse one marked."""
+    if cell.kind == "mean" and cell.text:
+        return f"**{cell.text}**"
+    return f"{cell.text} (worse)" if cell.kind == "worse" else cell.text
 
 
 def to_markdown(title: str, blocks: list[Block]) -> str:
@@ -80,8 +88,7 @@ def to_markdown(title: str, blocks: list[Block]) -> str:
             lines += [" ".join(t for t in (text, _md_links(b.links)) if t), ""]
         elif isinstance(b, Table):
             lines += ["| " + " | ".join(b.header) + " |", "|" + " --- |" * len(b.header)]
-            lines += ["| " + " | ".join(f"**{c.text}**" if c.kind == "mean" and c.text else c.text for c in row) + " |"
-                      for row in b.rows]
+            lines += ["| " + " | ".join(_md_cell(c) for c in row) + " |" for row in b.rows]
             lines += ([""] + [f"*{b.caption}*"] if b.caption else []) + [""]
         else:
             lines += [f"![{alt}]({src})" for alt, src in b.images]
@@ -113,10 +120,13 @@ def to_html(title: str, blocks: list[Block]) -> str:
             body = "".join("<tr>" + "".join(f"<td class='{c.kind}'>{e(c.text)}</td>" if c.kind else
                                             f"<td>{e(c.text)}</td>" for c in row) + "</tr>" for row in b.rows)
             caption = f"<caption>{e(b.caption)}</caption>" if b.caption else ""
-            out.append(f"<table>{caption}<thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
+            # a wide table scrolls in its own box, not the whole page (narrow windows, phones)
+            out.append(f"<div class='scroll'><table>{caption}<thead><tr>{head}</tr></thead>"
+                       f"<tbody>{body}</tbody></table></div>")
         else:
             out.append("<div class='figs'>" + "".join(image(alt, src) for alt, src in b.images) + "</div>")
             if b.links:
                 out.append(f"<p>{links(b.links)}</p>")
-    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{e(title)}</title>"
+    return (f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
+            f"<meta name='viewport' content='width=device-width, initial-scale=1'><title>{e(title)}</title>"
             f"<style>{_STYLE}</style></head><body>{''.join(out)}</body></html>\n")

@@ -27,6 +27,7 @@ from vodrnn.evaluation.metrics import evaluate, orientation_errors
 from vodrnn.evaluation.pages import Block, Cell, Figures, Heading, Paragraph, Table
 from vodrnn.fileio import write_json_atomic, write_text_atomic
 from vodrnn.geometry import matrix_to_rotvec, relative_poses
+from vodrnn.splits import is_paper_split
 
 PathLike = str | os.PathLike[str]
 
@@ -58,8 +59,6 @@ PAPER_TABLE_I: dict[str, tuple[float, float, float, float, float]] = {
     "07": (1.83, 3.77, 4.08, 5.44, 238), "08": (6.88, 16.8, 35.86, 81.72, 1348),
     "09": (2.08, 7.11, 10.34, 29.66, 706), "10": (7.02, 29.06, 23.85, 160.56, 919),
 }
-#: The split name whose parts are the paper's (its Table I is shown beside ours).
-PAPER_SPLIT_NAME = "paper"
 
 
 def corrector_label(name: str) -> str:
@@ -259,9 +258,9 @@ def verdict(value: float) -> str:
 def _table_i(test_parts: dict[str, dict[str, Any]], corrector: str, paper: bool) -> Table:
     """Table I of one corrector against the VO, a mean row, and the paper's figures if asked."""
     header = ["Seq.", "frames", "Rotation corr. [deg]", "Rotation VO [deg]", "reduction"]
-    header += ["paper NN [deg]", "paper VO [deg]"] if paper else []
+    header += ["paper NN [deg]", "paper VO [deg]", "paper reduction"] if paper else []
     header += ["Translation corr. [m]", "Translation VO [m]", "reduction"]
-    header += ["paper NN [m]", "paper VO [m]"] if paper else []
+    header += ["paper NN [m]", "paper VO [m]", "paper reduction"] if paper else []
     header += ["Distance [m]"] + (["paper distance [m]"] if paper else [])
     rows, columns, reductions = [], [], []
     for name, p in test_parts.items():
@@ -272,12 +271,14 @@ def _table_i(test_parts: dict[str, dict[str, Any]], corrector: str, paper: bool)
         rows.append(_table_row(name, _frames_text(p).removeprefix("frames "), numbers,
                                PAPER_TABLE_I.get(name) if paper else None, paper))
     mean = np.mean(np.array(columns), axis=0)
-    paper_mean = None
+    paper_mean, paper_reductions = None, None
     if paper:
         known = [PAPER_TABLE_I[n] for n in test_parts if n in PAPER_TABLE_I]
-        paper_mean = tuple(np.mean(known, axis=0)) if known else None
+        if known:
+            paper_mean = tuple(np.mean(known, axis=0))
+            paper_reductions = tuple(np.mean([_reductions(list(row[:4])) for row in known], axis=0))
     rows.append(_table_row("mean", "", list(mean), paper_mean, paper, mean_row=True,
-                           reductions=tuple(np.mean(reductions, axis=0))))
+                           reductions=tuple(np.mean(reductions, axis=0)), paper_reductions=paper_reductions))
     return Table(tuple(header), tuple(rows),
                  caption="RMSE of the rotation and of the position over the test part, no alignment; "
                          "Distance: the length of the test part [m]. Reduction: how much lower the "
@@ -286,7 +287,7 @@ def _table_i(test_parts: dict[str, dict[str, Any]], corrector: str, paper: bool)
                          "of the mean RMSEs, which would weigh the parts by their RMSE."
                          + (" paper: Table I of Wagih, Osman et al. (its DRNN and VO on real KITTI): "
                             "another VO, so compare the reductions, not the RMSEs; its mean row is the "
-                            "mean of the paper's rows, computed here." if paper else ""))
+                            "mean of the paper's rows (and of their reductions), computed here." if paper else ""))
 
 
 def _reductions(numbers: list[float]) -> tuple[float, float]:
@@ -296,8 +297,10 @@ def _reductions(numbers: list[float]) -> tuple[float, float]:
 
 
 def _table_row(name: str, frames: str, numbers: list[float], paper_row: tuple | None, paper: bool,
-               mean_row: bool = False, reductions: tuple[float, float] | None = None) -> tuple[Cell, ...]:
-    """One row of Table I; ``reductions`` [%] replace the row's own (the mean row: the parts' mean)."""
+               mean_row: bool = False, reductions: tuple[float, float] | None = None,
+               paper_reductions: tuple[float, float] | None = None) -> tuple[Cell, ...]:
+    """One row of Table I; ``reductions`` and ``paper_reductions`` [%] replace the row's own (the
+    mean row: the parts' mean)."""
     rot_c, rot_v, tra_c, tra_v, dist = numbers
     kind = "mean" if mean_row else ""
     red_r, red_t = reductions if reductions is not None else _reductions(numbers)
@@ -308,10 +311,18 @@ def _table_row(name: str, frames: str, numbers: list[float], paper_row: tuple | 
         return [Cell(f"{paper_row[i]:.2f}" if i < 4 else f"{paper_row[i]:.0f}", "paper") if paper_row
                 else Cell("-", "paper") for i in idx]
 
+    def paper_reduction(nn: int, vo: int) -> list[Cell]:
+        """The paper's own reduction [%] (the figure to compare with ours; its VO is another)."""
+        if not paper:
+            return []
+        if paper_reductions is not None:
+            return [Cell(_pct(paper_reductions[nn // 2]), "paper")]
+        return [Cell(_pct(reduction_percent(paper_row[vo], paper_row[nn])) if paper_row else "-", "paper")]
+
     return tuple([Cell(name, kind), Cell(frames, kind), Cell(f"{rot_c:.2f}", kind), Cell(f"{rot_v:.2f}", kind),
-                  Cell(_pct(red_r), verdict(red_r)), *paper_cells(0, 1),
+                  Cell(_pct(red_r), verdict(red_r)), *paper_cells(0, 1), *paper_reduction(0, 1),
                   Cell(f"{tra_c:.2f}", kind), Cell(f"{tra_v:.2f}", kind), Cell(_pct(red_t), verdict(red_t)),
-                  *paper_cells(2, 3), Cell(f"{dist:.0f}", kind), *paper_cells(4)])
+                  *paper_cells(2, 3), *paper_reduction(2, 3), Cell(f"{dist:.0f}", kind), *paper_cells(4)])
 
 
 def _parts_table(test_parts: dict[str, dict[str, Any]]) -> Table:
@@ -449,8 +460,7 @@ def _header(config: dict[str, Any], correctors: list[str], skipped: Mapping[str,
 def _content(test_parts: dict, summ: dict, figures: dict, correctors: list[str], shown: list[str],
              config: dict[str, Any], skipped: Mapping[str, str], notes: list[str], markdown: bool
              ) -> list[Block]:
-    split = config.get("split")
-    paper = (split.get("name") if isinstance(split, dict) else split) == PAPER_SPLIT_NAME
+    paper = is_paper_split(config.get("split"))  # its parts, not its name, are the paper's
     blocks = _header(config, correctors, skipped, notes, with_index=markdown)
     blocks += [Heading("Test parts"), _parts_table(test_parts)]
     if summ:
@@ -486,8 +496,8 @@ def write_report(folder: PathLike, parts: list[PartResult], training: dict[str, 
     folder : the report folder; every path written in the report is relative to it.
     parts : the test parts, each with the same trajectories (``"vo"`` and the correctors).
     training : per corrector, its training record (stored in results.json).
-    config : the experiment configuration as a dict; used: ``name``, ``split`` (its ``name``:
-        "paper" puts the paper's Table I beside ours), ``vo.detector``, ``scale_source``
+    config : the experiment configuration as a dict; used: ``name``, ``split``
+        (:func:`~vodrnn.splits.split_table`; the parts of the paper's split put its Table I beside ours), ``vo.detector``, ``scale_source``
         (or ``vo.scale_source``: where the VO's translation scale comes from), ``training.epochs``,
         ``code`` (:func:`vodrnn.provenance.describe`) or else ``version``.
     notes : sentences for the header (absolute paths in them are made relative).

@@ -33,7 +33,7 @@ from typing import Any
 
 from vodrnn.errors import InputError
 from vodrnn.frames import FrameRange
-from vodrnn.splits import Split, get_split
+from vodrnn.splits import Split, get_split, split_table
 from vodrnn.tables import check_keys, from_table, to_table, unknown_key_message
 from vodrnn.vo.config import VOConfig
 
@@ -139,9 +139,7 @@ class ExperimentConfig:
         """JSON-compatible description (for results.json)."""
         out = {"name": self.name, "correctors": list(self.correctors), "training": self.training.to_dict(),
                "vo": self.vo.to_dict(),
-               "split": {"name": self.split.name,
-                         "train": [vars(p) for p in self.split.train],
-                         "test": [vars(p) for p in self.split.test]}}
+               "split": split_table(self.split)}
         if self.demo is not None:
             out["demo"] = self.demo.to_dict()
         return out
