@@ -43,7 +43,7 @@ CONFIG = {"name": "t", "split": split_table(PAPER_SPLIT), "vo": {"detector": "kl
 @pytest.fixture(scope="module")
 def report(tmp_path_factory, parts):
     tmp_path = tmp_path_factory.mktemp("report")
-    notes = [f"Dataset {tmp_path / 'data'}."]
+    notes = [f"Dataset {tmp_path / 'data'}.", f"warning: {tmp_path / 'est' / '03.txt'}: its path is 2.00 times"]
     results = write_report(tmp_path, parts, training={"good": {"epochs": 3}}, config=CONFIG, title="t",
                            notes=notes, skipped={"drnn_moments": "needs feature moments",
                                                  "drnn_other": "needs feature moments"})
@@ -93,6 +93,8 @@ def test_report_files_and_verdicts(report):
         assert f"figures/{name}" in md and f"figures/{name}" in html
     assert str(folder) not in md + html + (folder / "results.json").read_text()  # relative paths only
     assert "Dataset data." in md
+    assert "**Note:** est/03.txt: its path is 2.00 times" in md  # a warning stands out, path relative
+    assert "<p class='warning'>est/03.txt: its path is 2.00 times" in html
     assert "<a href='results.json'>" in html and "<a href='report.md'>" in html and "(index.html)" in md
     assert "class='better'" in html and "class='worse'" in html
     assert " % (worse) |" in md  # Markdown has no colours

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import calendar
 import json
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -78,11 +80,28 @@ def test_experiment_on_trajectories_skips_moment_correctors_and_removes_a_plante
     report = (out / "report.md").read_text()
     assert "drnn" in report  # the report lists it as skipped
     assert "VO detector" not in report and "VO scale: the step lengths of the input trajectories" in report  # none of ours ran
+    # provenance: both inputs by path (relative to the report) and digest, the data's licence, the times
+    assert "Source: the trajectories of another VO in ../est against the ground truth in ../gt (" in report
+    inputs = results["config"]["run"]["inputs"]["03"]
+    gt03 = np.ascontiguousarray(read_poses(gt_dir / "03.txt"))
+    import hashlib
+    assert inputs["ground_truth_sha256"] == hashlib.sha256(gt03.tobytes()).hexdigest()
+    assert inputs["input"]["trajectory"] == hashlib.sha256((est_dir / "03.txt").read_bytes()).hexdigest()
+    assert "Data: KITTI odometry ground truth: A. Geiger" in report and "CC BY-NC-SA 3.0" in report
+    run = results["config"]["run"]
+    assert f"run started {run['started']}, reported {run['reported']} (UTC)" in report
+    assert (out / "results.json").stat().st_mtime >= calendar.timegm(time.strptime(run["reported"],
+                                                                                   "%Y-%m-%dT%H:%M:%SZ"))
+    training = report.split("## Training")[1].split("## ")[0]
+    assert "Training parts: 04 0-100 %, 03 0-60 % of each sequence's frames." in training
+    assert "| affine | " in training and "trained (" in training and "reused (" not in training
     # a rerun reuses the logs made from the trajectories
     stamp = (out / "logs" / "03.npz").stat().st_mtime_ns
     assert main(["experiment", "--trajectories", str(est_dir), "--gt", str(gt_dir),
                  "--config", str(tmp / "cfg.toml"), "--out", str(out), "--workers", "1"]) == 0
     assert (out / "logs" / "03.npz").stat().st_mtime_ns == stamp
+    assert "| affine | " in (out / "report.md").read_text().split("## Training")[1].split("## ")[0]
+    assert "reused (trained by an earlier run)" in (out / "report.md").read_text()
     # trajectories corrected by a model (vodrnn correct --runs) go when that model is trained again
     assert main(["correct", "--runs", str(out), "--model", str(out / "models" / "affine.npz")]) == 0
     assert (out / "affine_poses" / "03.txt").is_file()
@@ -113,7 +132,7 @@ def test_a_trajectory_up_to_scale_is_pointed_out(run_inputs):
     poses[:, :3, 3] *= 3.0
     write_poses(est_dir / "03.txt", poses)
     (line,) = TrajectorySource(est_dir, gt_dir).warnings
-    assert line.startswith("warning: est/03.txt: its path is 3.00 times the ground truth's")
+    assert line.startswith(f"warning: {est_dir.resolve() / '03.txt'}: its path is 3.00 times the ground truth's")
 
 
 def test_train_and_correct_one_step_each(run_inputs, capsys):

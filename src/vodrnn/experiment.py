@@ -87,7 +87,8 @@ def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, prog
     from vodrnn.provenance import describe
     from vodrnn.parallel import cluster_session
     from vodrnn.run.evaluate import evaluate_parts, write_run_report
-    from vodrnn.run.sources import require_sequences
+    from vodrnn.datasets.synthetic.trajectories import KITTI_ATTRIBUTION
+    from vodrnn.run.sources import input_digests, require_sequences
     from vodrnn.run.train import train_correctors, training_set
     from vodrnn.run.vo import run_vo
 
@@ -123,13 +124,19 @@ def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, prog
             {**{k: v for k, v in config.to_dict().items() if source.runs_vo or k != "vo"},  # no VO of ours ran
              "version": __version__, "code": describe(),
              "scale_source": _scale_text(config) if source.runs_vo else "the step lengths of the input trajectories (how that VO found them is not recorded)",
-             "run": {"source": source.description, "started": started, "reported": _now(),
-                     "cluster": cluster or "local process pool", "workers": workers}},
+             "run": {"source": source.description, "started": started,
+                     "cluster": cluster or "local process pool", "workers": workers,
+                     "inputs": input_digests(source, sequences)}},
             title=f"vodrnn experiment '{config.name}'",
-            notes=(notes or []) + [f"Source: {source.description}.",
+            notes=(notes or []) + [f"Source: {source.description} (the SHA-256 of each sequence's input and "
+                                   "ground truth: results.json, config.run.inputs).",
                                    ("" if source.runs_vo else
                                     "The rotation increments and steps that the other VO's trajectories give; ")
-                                   + f"{len(data)} training frames."], skipped=skipped)
+                                   + f"{len(data)} training frames. The corrected trajectories of the whole "
+                                   "sequences, from this folder: vodrnn correct --runs . --model "
+                                   "models/NAME.npz (NAME: a corrector below) writes NAME_poses/NN.txt.",
+                                   *([f"Data: {KITTI_ATTRIBUTION}."] if source.follows_kitti() else [])],
+            skipped=skipped)
         if report is not None:
             report("figures", 1, 1)
         return results

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import re
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -380,6 +381,39 @@ def _summary_table(summ: dict[str, dict[str, float]]) -> Table:
                          "orientation error.")
 
 
+def _training_blocks(training: Mapping[str, Any], correctors: list[str], split: Any) -> list[Block]:
+    """The training parts and, per corrector, how it was fitted (or that an earlier run's model was reused)."""
+    blocks: list[Block] = []
+    parts = split.get("train") if isinstance(split, dict) else None
+    if parts:
+        blocks.append(Paragraph("Training parts: " + ", ".join(
+            f"{p['sequence']} {100 * p['start']:g}-{100 * p['stop']:g} %" for p in parts)
+            + " of each sequence's frames."))
+    records = {c: training[c] for c in correctors if isinstance(training.get(c), Mapping)}
+    networks = any(r.get("epochs_asked") for r in records.values())  # else no epochs column
+    rows = []
+    for c, r in records.items():
+        epochs = [Cell(f"{r['epochs']} of {r['epochs_asked']}" if r.get("epochs_asked") else "-")] if networks else []
+        chosen = [f"shrink {r['shrink']:g}" if r.get("validation") or r.get("shrink", 1.0) != 1.0 else "",
+                  f"window weight {r['window_weight']:g}" if r.get("window_weight") else "",
+                  f"context {', '.join(map(str, r['context']))}" if r.get("context") else "",
+                  f"{r['downweighted']} rows down-weighted" if r.get("downweighted") else ""]
+        when = "reused (trained by an earlier run)" if r.get("reused") else f"trained ({r.get('seconds', 0):.0f} s)"
+        rows.append((Cell(c), Cell(str(r.get("samples", "-"))), Cell(when, "text"), *epochs,
+                     Cell(str(r.get("stop", r.get("message", "-"))), "text"),
+                     Cell("; ".join(x for x in chosen if x) or "-", "text")))
+    if rows:
+        blocks.append(Table(("corrector", "training frames", "this run", *(["epochs"] if networks else []),
+                             "stopped", "chosen by validation"), tuple(rows),
+                            caption="How each corrector was fitted (results.json's training records have every "
+                                    "figure, e.g. each shrink's held-out score): "
+                                    + ("the LM-BR epochs a network ran of those asked, " if networks else "")
+                                    + "why it stopped and what leave-one-sequence-out validation chose "
+                                    "(shrink: the fraction of its correction kept, 1 = all of it). A reused "
+                                    "model was trained on the same rows with the same options."))
+    return blocks
+
+
 def _cancelling_note(test_parts: dict[str, dict[str, Any]], corrector: str) -> list[Block]:
     """One paragraph naming every part where the corrector's integrated gain comes from cancelling."""
     items = []
@@ -429,18 +463,24 @@ def _header(config: dict[str, Any], correctors: list[str], skipped: Mapping[str,
     vo = config.get("vo") if isinstance(config.get("vo"), dict) else {}
     scale = config.get("scale_source") or vo.get("scale_source")
     training = config.get("training") if isinstance(config.get("training"), dict) else {}
+    run = config.get("run") if isinstance(config.get("run"), dict) else {}
+    networks = any(_is_network(c) for c in correctors)
     facts = [f"configuration '{config['name']}'" if config.get("name") else "",
              f"split '{split_name}'" if split_name else "",
              f"VO detector {vo['detector']}" if vo.get("detector") else "",
              f"VO scale: {scale}" if scale else "",
              f"networks trained for at most {training['epochs']} epochs"
-             if training.get("epochs") and any(_is_network(c) for c in correctors) else "",
-             config.get("code") or (f"vodrnn {config['version']}" if config.get("version") else "")]
+             + (f" from seed {training['seed']}" if training.get("seed") is not None else "")
+             if training.get("epochs") and networks else "",
+             config.get("code") or (f"vodrnn {config['version']}" if config.get("version") else ""),
+             f"run started {run['started']}, reported {run['reported']} (UTC)"
+             if run.get("started") and run.get("reported") else ""]
     links = [("results.json", "results.json"), ("report.md", "report.md")]
     if with_index:
         links.append(("index.html", "index.html"))
     blocks: list[Block] = [Paragraph("; ".join(f for f in facts if f) + ". Files:", tuple(links))]
-    blocks += [Paragraph(n) for n in notes]
+    blocks += [Paragraph(n.removeprefix("warning: "), kind="warning") if n.startswith("warning: ") else Paragraph(n)
+               for n in notes]
     if correctors:
         blocks.append(Paragraph("Correctors: " + "; ".join(f"{c}: {corrector_label(c)}" for c in correctors)
                                 + ". Every corrector changes the VO's rotation increments only; each "
@@ -457,14 +497,17 @@ def _header(config: dict[str, Any], correctors: list[str], skipped: Mapping[str,
     return blocks
 
 
-def _content(test_parts: dict, summ: dict, figures: dict, correctors: list[str], shown: list[str],
-             config: dict[str, Any], skipped: Mapping[str, str], notes: list[str], markdown: bool
-             ) -> list[Block]:
+def _content(test_parts: dict, summ: dict, training: Mapping[str, Any], figures: dict, correctors: list[str],
+             shown: list[str], config: dict[str, Any], skipped: Mapping[str, str], notes: list[str],
+             markdown: bool) -> list[Block]:
     paper = is_paper_split(config.get("split"))  # its parts, not its name, are the paper's
     blocks = _header(config, correctors, skipped, notes, with_index=markdown)
     blocks += [Heading("Test parts"), _parts_table(test_parts)]
     if summ:
         blocks += [Heading("Summary"), _summary_table(summ)]
+    training_blocks = _training_blocks(training, correctors, config.get("split"))
+    if training_blocks:
+        blocks += [Heading("Training"), *training_blocks]
     for c in correctors:
         blocks += [Heading(f"Table I: {c} against the plain VO"), Paragraph(f"{c}: {corrector_label(c)}."),
                    _table_i(test_parts, c, paper), *_cancelling_note(test_parts, c)]
@@ -499,7 +542,8 @@ def write_report(folder: PathLike, parts: list[PartResult], training: dict[str, 
     config : the experiment configuration as a dict; used: ``name``, ``split``
         (:func:`~vodrnn.splits.split_table`; the parts of the paper's split put its Table I beside ours), ``vo.detector``, ``scale_source``
         (or ``vo.scale_source``: where the VO's translation scale comes from), ``training.epochs``,
-        ``code`` (:func:`vodrnn.provenance.describe`) or else ``version``.
+        ``code`` (:func:`vodrnn.provenance.describe`) or else ``version``, ``training.seed``, ``run``
+        (``started``; ``reported`` is set to the time the files are written).
     notes : sentences for the header (absolute paths in them are made relative).
     skipped : corrector -> why it was not run, listed in the header.
     trajectory_correctors : the correctors drawn in the main figures beside the VO (default:
@@ -528,11 +572,13 @@ def write_report(folder: PathLike, parts: list[PartResult], training: dict[str, 
     for stale in (folder / "figures").glob("*.png"):  # of parts an earlier report had: not this one's
         if stale not in drawn:
             stale.unlink()
+    if isinstance(config.get("run"), dict):  # the figures took their time: the report is of now
+        config["run"]["reported"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     results = {"test_parts": test_parts, "summary": summ, "training": training, "config": config,
                "skipped": skipped}
     write_json_atomic(folder / "results.json", results)
     for name, markdown in (("report.md", True), ("index.html", False)):
-        blocks = _content(test_parts, summ, figures, correctors, shown, config, skipped, notes, markdown)
+        blocks = _content(test_parts, summ, training, figures, correctors, shown, config, skipped, notes, markdown)
         render = pages.to_markdown if markdown else pages.to_html
         write_text_atomic(folder / name, render(title, blocks))
     return results

@@ -22,6 +22,7 @@ Sources here:
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -100,6 +101,10 @@ class Source(GroundTruth, Protocol):
 
     def n_frames(self, seq: str) -> int:
         """Number N of frames of ``seq`` (dataset frames 0..N-1); an unknown ``seq`` is an InputError."""
+
+    def follows_kitti(self) -> bool:
+        """Whether its data are KITTI's or follow KITTI's trajectories (the report then carries
+        :data:`~vodrnn.datasets.synthetic.trajectories.KITTI_ATTRIBUTION`)."""
 
     def identity(self, seq: str, frames: range) -> dict[str, Any]:
         """What the VO log of ``frames`` of ``seq`` depends on, for the cache key: JSON-serialisable
@@ -283,6 +288,14 @@ class KittiSource:
         """See :meth:`GroundTruth.ground_truth`: ``poses/NN.txt``, None where there is none."""
         return self.sequence(seq).poses
 
+    def follows_kitti(self) -> bool:
+        """See :meth:`Source.follows_kitti`: a sequence rendered along a shipped KITTI trajectory, or
+        a ground truth that is KITTI's."""
+        from vodrnn.datasets.synthetic.trajectories import is_kitti_ground_truth
+
+        return any(str(meta.get("source", "")).startswith("KITTI ground truth") for meta in self._synth.values()) \
+            or any(s.poses is not None and is_kitti_ground_truth(name, s.poses) for name, s in self._seqs.items())
+
     def identity(self, seq: str, frames: range) -> dict[str, Any]:
         """Sequence name, frames and digests of calib.txt, the pose file and the images (names and
         contents: an image edited in place, even to the same size, is a new input; a copied
@@ -412,6 +425,10 @@ class SyntheticSource:
         """See :meth:`GroundTruth.ground_truth`: the stretch's measured ground truth, first frame the identity."""
         return _stretch_poses(seq, self._stretch(seq), self.nuisances, self.seed)
 
+    def follows_kitti(self) -> bool:
+        """See :meth:`Source.follows_kitti`: always (it renders along KITTI's trajectories)."""
+        return True
+
     def identity(self, seq: str, frames: range) -> dict[str, Any]:
         """See :meth:`Source.identity`: trajectory, stretch, frames, seed, nuisances and world parameters."""
         from vodrnn.datasets.synthetic.world import world_parameters
@@ -430,6 +447,19 @@ class SyntheticSource:
         """See :meth:`Source.vo_job`."""
         return SyntheticVOJob(seq, frames, config, self._stretch(seq), self.seed, self.nuisances,
                               self.identity(seq, frames))
+
+
+def input_digests(source: Source, names: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """Per sequence, what its VO log was made from (:meth:`Source.identity` of all its frames:
+    digests of the images or the trajectory file, or the synthetic stretch) and the SHA-256 of
+    its ground-truth poses as read (float64 bytes), for the report's provenance."""
+    out = {}
+    for seq in names:
+        gt = source.ground_truth(seq)
+        out[seq] = {"input": source.identity(seq, range(source.n_frames(seq))),
+                    "ground_truth_sha256": None if gt is None else
+                    hashlib.sha256(np.ascontiguousarray(gt, dtype=np.float64).tobytes()).hexdigest()}
+    return out
 
 
 def require_sequences(source: Source, names: Sequence[str]) -> None:

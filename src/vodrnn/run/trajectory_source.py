@@ -106,7 +106,9 @@ class TrajectorySource:
             sequences = sequence_names(self.est)
             if not sequences:
                 raise no_trajectories(self.est)
-        self.description = f"the trajectories of another VO in {self.est.name}/"
+        # absolute: the report makes them relative to its folder
+        self.description = (f"the trajectories of another VO in {self.est.resolve()} against the ground truth "
+                            f"in {self.gt.resolve()}")
         times_dir = None if times is None else Path(times) / "sequences"
         self._poses: dict[str, FloatArray] = {}
         self._gt: dict[str, FloatArray] = {}
@@ -129,7 +131,7 @@ class TrajectorySource:
                                     if (self.est / f"{seq}{ext}").is_file())
             ratio = scale_mismatch(gt_poses[:, :3, 3], self._poses[seq][:, :3, 3])
             if ratio is not None:
-                warnings.append(f"warning: {self.est.name}/{self._files[seq].name}: its path is {ratio:.2f} "
+                warnings.append(f"warning: {self._files[seq].resolve()}: its path is {ratio:.2f} "
                                 "times the ground truth's (a trajectory known only up to scale?): the translation "
                                 "figures take its steps as metres; the rotation figures do not depend on them")
         if problems:  # every file's problem, but one line: the first two and how many more
@@ -158,6 +160,12 @@ class TrajectorySource:
     def ground_truth(self, seq: str) -> FloatArray:
         """See :meth:`~vodrnn.run.sources.GroundTruth.ground_truth`: ``GT/NN.txt``."""
         return self._get(self._gt, seq)
+
+    def follows_kitti(self) -> bool:
+        """See :meth:`~vodrnn.run.sources.Source.follows_kitti`: a ground truth that is KITTI's."""
+        from vodrnn.datasets.synthetic.trajectories import is_kitti_ground_truth
+
+        return any(is_kitti_ground_truth(seq, gt) for seq, gt in self._gt.items())
 
     def identity(self, seq: str, frames: range) -> dict[str, Any]:
         """Sequence, frames and the SHA-256 of the trajectory file (never its path)."""

@@ -49,6 +49,20 @@ def load_kitti_trajectory(name: str) -> NDArray[np.float64]:
     return T
 
 
+#: What KITTI's licence asks for wherever its data is shown or shipped.
+KITTI_ATTRIBUTION = ('KITTI odometry ground truth: A. Geiger, P. Lenz, C. Stiller, R. Urtasun, "Vision meets '
+                     'Robotics: The KITTI Dataset", IJRR 2013; licensed CC BY-NC-SA 3.0')
+
+
+def is_kitti_ground_truth(name: str, poses: NDArray[np.float64]) -> bool:
+    """Whether ``poses`` (N, 4, 4) T_wc [m] are KITTI's ground truth of sequence ``name`` (00-10):
+    the same frames at the same positions, to 1 mm (the shipped copy is float32)."""
+    if name not in KITTI_TRAJECTORIES:
+        return False
+    kitti = load_kitti_trajectory(name)
+    return poses.shape == kitti.shape and bool(np.allclose(poses[:, :3, 3], kitti[:, :3, 3], rtol=0, atol=1e-3))
+
+
 #: Range of the angle [deg] between a KITTI camera's displacement and its x-z plane (positive:
 #: down, camera y): p1-p99 of 00-10 is -3.2..+2.2 (the camera looks ~1 deg down from the
 #: direction of travel); GPS altitude glitches reach 49 deg (08 frames 0-90: +16 m in 90 m).
