@@ -100,6 +100,9 @@ def test_experiment_on_trajectories_skips_moment_correctors_and_removes_a_plante
     assert main(["experiment", "--trajectories", str(est_dir), "--gt", str(gt_dir),
                  "--config", str(tmp / "cfg.toml"), "--out", str(out), "--workers", "1"]) == 0
     assert (out / "logs" / "03.npz").stat().st_mtime_ns == stamp
+    err = capsys.readouterr().err  # the rerun says what it reused
+    assert f"vodrnn experiment: trajectory logs of 03, 04 reused from {out / 'logs'} (the same inputs" in err
+    assert f"vodrnn experiment: model affine reused from {out / 'models'} (trained on the same rows" in err
     assert "| affine | " in (out / "report.md").read_text().split("## Training")[1].split("## ")[0]
     assert "reused (trained by an earlier run)" in (out / "report.md").read_text()
     # trajectories corrected by a model (vodrnn correct --runs) go when that model is trained again

@@ -158,7 +158,8 @@ def test_an_image_edited_to_the_same_size_runs_the_vo_again(small_root, tmp_path
     notices.clear()
     reused = run_stage(KittiSource(copy, ["06"]), {"06": FrameRange(0, 4)}, VOConfig(), RunFolder(out), 1,
                        notice=notices.append)["06"]
-    assert notices == [] and np.array_equal(reused.rotvec, again.rotvec)
+    assert notices == [f"VO log of 06 reused from {out / 'logs'} (the same inputs and options)"]
+    assert np.array_equal(reused.rotvec, again.rotvec)
 
 
 def test_missing_image_after_listing_is_reported(small_root, tmp_path):

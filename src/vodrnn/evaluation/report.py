@@ -398,18 +398,19 @@ def _training_blocks(training: Mapping[str, Any], correctors: list[str], split: 
                   f"window weight {r['window_weight']:g}" if r.get("window_weight") else "",
                   f"context {', '.join(map(str, r['context']))}" if r.get("context") else "",
                   f"{r['downweighted']} rows down-weighted" if r.get("downweighted") else ""]
-        when = "reused (trained by an earlier run)" if r.get("reused") else f"trained ({r.get('seconds', 0):.0f} s)"
+        when = "reused (trained by an earlier run)" if r.get("reused") else f"trained ({r.get('seconds', 0):.2g} s)"
         rows.append((Cell(c), Cell(str(r.get("samples", "-"))), Cell(when, "text"), *epochs,
                      Cell(str(r.get("stop", r.get("message", "-"))), "text"),
                      Cell("; ".join(x for x in chosen if x) or "-", "text")))
     if rows:
         blocks.append(Table(("corrector", "training frames", "this run", *(["epochs"] if networks else []),
-                             "stopped", "chosen by validation"), tuple(rows),
+                             "stopped", "validation, robust weights"), tuple(rows),
                             caption="How each corrector was fitted (results.json's training records have every "
                                     "figure, e.g. each shrink's held-out score): "
                                     + ("the LM-BR epochs a network ran of those asked, " if networks else "")
-                                    + "why it stopped and what leave-one-sequence-out validation chose "
-                                    "(shrink: the fraction of its correction kept, 1 = all of it). A reused "
+                                    + "why it stopped, what leave-one-sequence-out validation chose "
+                                    "(shrink: the fraction of its correction kept, 1 = all of it) and the rows "
+                                    "a Cauchy loss down-weighted below one half. A reused "
                                     "model was trained on the same rows with the same options."))
     return blocks
 

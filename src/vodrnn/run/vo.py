@@ -120,6 +120,11 @@ def run_vo(source: Source, requests: Mapping[str, FrameRange | None], config: VO
     with folder.lock():  # another run writing these logs would mix its files with ours
         logs: dict[str, Any] = {seq: _cached(folder, seq, keys[seq], described[seq], notice, redo[seq])
                                 for seq in spans}
+        reused = [seq for seq, log in logs.items() if log is not None]
+        if reused:
+            what = ("VO log" if source.runs_vo else "trajectory log") + ("s" if len(reused) > 1 else "")
+            tell(notice, f"{what} of {', '.join(reused)} reused from {folder.root / 'logs'} (the same inputs "
+                         "and options)")
         todo = sorted((seq for seq, log in logs.items() if log is None), key=lambda s: -len(spans[s]))
         jobs = {seq: source.vo_job(seq, spans[seq], settings) for seq in todo}  # longest first: load balance
         def keep(seq: str, log: VOLog) -> None:  # on disk as soon as it is done: a stopped run resumes
