@@ -204,6 +204,21 @@ def test_a_wrong_image_is_refused_before_any_state_changes(seq):
         assert got.status == want.status
 
 
+def test_a_reused_image_buffer_gives_the_results_of_fresh_arrays(seq):
+    images = [seq.image(k) for k in range(4)]
+    config = VOConfig(scale="camera-height")  # the road's scale keeps the previous frame too
+    vo = MonocularVO(seq.calibration, config)
+    fresh = [vo.step(im) for im in images]
+    vo, buffer, reused = MonocularVO(seq.calibration, config), np.empty_like(images[0]), []
+    for image in images:  # a capture loop writing each frame into one array
+        buffer[:] = image
+        reused.append(vo.step(buffer))
+    assert reused[0] is None
+    for got, want in zip(reused[1:], fresh[1:]):  # was: DEGENERATE, 0 inliers, 0 m (a still car)
+        np.testing.assert_array_equal(got.rotvec, want.rotvec)
+        assert (got.status, got.n_inliers, got.scale) == (want.status, want.n_inliers, want.scale)
+
+
 def test_a_frame_the_detector_fails_on_does_not_fix_the_sequence_size(seq):
     vo = MonocularVO(seq.calibration, VOConfig(detector="orb"))
     with pytest.raises(cv2.error):

@@ -191,7 +191,8 @@ class MonocularVO:
         ----------
         image : (H, W) uint8 grayscale, or (H, W, 3) uint8 BGR (converted here); every frame of
             a sequence has the first frame's size.  A wrong image raises ValueError before any
-            state changes, so the VO goes on with the next right one.
+            state changes, so the VO goes on with the next right one.  The VO keeps its own copy
+            of what it needs from the frame, so the caller may reuse its buffer for the next one.
 
         Returns
         -------
@@ -204,13 +205,14 @@ class MonocularVO:
         return result
 
     def _checked(self, image: NDArray[np.uint8]) -> NDArray[np.uint8]:
-        """The image as (H, W) uint8, or ValueError naming what is wrong with it."""
+        """The image as a new (H, W) uint8 array (the VO keeps it as the previous frame: the caller's
+        buffer may be reused), or ValueError naming what is wrong with it."""
         if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or not (
                 image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 3)):
             what = (f"{image.dtype} array of shape {image.shape}" if isinstance(image, np.ndarray)
                     else type(image).__name__)
             raise ValueError(f"the VO takes (H, W) uint8 grayscale or (H, W, 3) uint8 BGR images, got a {what}")
-        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
+        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image.copy()
         if self._shape is not None and gray.shape != self._shape:
             raise ValueError(f"image of {gray.shape[1]}x{gray.shape[0]} px, but this sequence's frames are "
                              f"{self._shape[1]}x{self._shape[0]} px (reset() starts a new sequence)")
