@@ -219,12 +219,28 @@ def test_a_reused_image_buffer_gives_the_results_of_fresh_arrays(seq):
         assert (got.status, got.n_inliers, got.scale) == (want.status, want.n_inliers, want.scale)
 
 
+def test_a_first_frame_that_does_not_fit_the_calibration_is_refused(seq):
+    image = seq.image(0)
+    vo = MonocularVO(seq.calibration)
+    for bad, message in [(image[::4, ::4], r"principal point \(601.887, 183.11\) px of the calibration is outside "
+                                           r"the 307x93 px first frame"),
+                         (image.T.copy(), "principal point .* is outside the 370x1226 px first frame"),
+                         (np.zeros((0, 0), np.uint8), "non-empty images, got one of 0x0 px"),
+                         (np.zeros((1, 0), np.uint8), "non-empty images, got one of 0x1 px")]:
+        with pytest.raises(ValueError, match=message):  # was: accepted, and the pairs said OK
+            vo.step(bad)
+    assert vo.n_frames == 0 and vo.step(image) is None  # the right first frame is still the first
+    assert vo.step(seq.image(1)).status == FrameStatus.OK
+
+
 def test_a_frame_the_detector_fails_on_does_not_fix_the_sequence_size(seq):
-    vo = MonocularVO(seq.calibration, VOConfig(detector="orb"))
+    K = seq.calibration.K.copy()
+    K[:2, 2] = 0.5  # inside a 1x1 px image
+    vo = MonocularVO(dataclasses.replace(seq.calibration, K=K), VOConfig(detector="orb"))
     with pytest.raises(cv2.error):
         vo.step(np.zeros((1, 1), np.uint8))  # too small for ORB's pyramid
     assert vo.step(seq.image(0)) is None  # was: refused as not of the 1x1 px of the failed frame
-    assert vo.step(seq.image(1)).status == FrameStatus.OK
+    assert vo.step(seq.image(1)) is not None
 
 
 def test_running_twice_gives_the_same_log(seq):

@@ -76,7 +76,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from vodrnn.cli._progress import progress_bar
-    from vodrnn.datasets.kitti import KITTI_CAMERAS, Calibration, check_sequence_name, kitti_camera, read_poses
+    from vodrnn.datasets.kitti import (KITTI_CAMERAS, Calibration, check_sequence_name, kitti_camera,
+                                       principal_point_inside, read_poses)
     from vodrnn.datasets.synthetic import load_kitti_trajectory, load_nuisances, require_renderer, write_sequence
 
     check_sequence_name(args.seq, "--seq")
@@ -101,9 +102,10 @@ def run(args: argparse.Namespace) -> int:
     if not all(16 <= side <= MAX_IMAGE_SIDE for side in size):
         raise InputError(f"--size {size[0]}x{size[1]}: each side must be 16 to {MAX_IMAGE_SIDE} px")
     given = "--intrinsics" if args.intrinsics else f"KITTI {args.seq}'s calibration"
-    for (cx, cy), which in ((calibration.K[:2, 2], ""),
-                            (nuisances.true_intrinsics(calibration.K)[:2, 2], " with the nuisances' principal_offset_px")):
-        if not (0 < cx < size[0] and 0 < cy < size[1]):
+    for K, which in ((calibration.K, ""),
+                     (nuisances.true_intrinsics(calibration.K), " with the nuisances' principal_offset_px")):
+        if not principal_point_inside(K, *size):
+            cx, cy = K[:2, 2]
             raise InputError(f"the principal point of {given} ({cx:g}, {cy:g}) px{which} is outside the "
                              f"{size[0]}x{size[1]} image" + ("" if args.intrinsics else
                                                              "; give --intrinsics for a camera of that size"))

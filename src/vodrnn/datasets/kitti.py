@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from vodrnn.errors import InputError, located
 from vodrnn.fileio import write_text_atomic
@@ -74,6 +74,13 @@ class Calibration:
         """A calibration with P0 = [K | 0] (the other cameras left out)."""
         K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
         return cls(K=K, projections={"P0": np.hstack([K, np.zeros((3, 1))])})
+
+
+def principal_point_inside(K: ArrayLike, width: float, height: float) -> bool:
+    """Whether the principal point ``(K[0, 2], K[1, 2])`` [px] of intrinsics K (3, 3) lies strictly
+    inside an image of ``width`` x ``height`` px (a calibration outside it is not this camera's)."""
+    cx, cy = np.asarray(K, dtype=np.float64)[:2, 2]
+    return bool(0 < cx < width and 0 < cy < height)
 
 
 #: KITTI odometry calibration of camera 0 per sequence: (fx=fy, cx, cy, width, height).

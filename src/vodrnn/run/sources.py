@@ -32,7 +32,8 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from vodrnn.datasets.kitti import Calibration, Sequence as KittiSequence, read_image, read_poses
+from vodrnn.datasets.kitti import (Calibration, Sequence as KittiSequence, principal_point_inside, read_image,
+                                   read_poses)
 from vodrnn.errors import InputError
 from vodrnn.run.cache import file_digest, fingerprint
 from vodrnn.vo.log import VOLog
@@ -166,8 +167,8 @@ def _check_images(seq: KittiSequence) -> None:
         if size != (w, h):
             raise InputError(f"{path}: image of {size[0]}x{size[1]} px, but {paths[0].name} to {paths[k - 1].name} "
                              f"are {w}x{h} px (all images of a sequence must have one size)")
-    cx, cy = seq.calibration.K[:2, 2]
-    if not (0 < cx < w and 0 < cy < h):
+    if not principal_point_inside(seq.calibration.K, w, h):
+        cx, cy = seq.calibration.K[:2, 2]
         raise InputError(f"{seq.path / 'calib.txt'}: principal point ({cx:g}, {cy:g}) px is outside the "
                          f"{w}x{h} px images of {seq.image_dir}")
 

@@ -81,7 +81,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vodrnn import __version__
-from vodrnn.datasets.kitti import Calibration, Sequence
+from vodrnn.datasets.kitti import Calibration, Sequence, principal_point_inside
 from vodrnn.geometry import matrix_to_rotvec, rotation_angle, rotvec_to_matrix
 from vodrnn.threads import opencv_threads
 from vodrnn.vo.config import VOConfig
@@ -189,8 +189,8 @@ class MonocularVO:
 
         Parameters
         ----------
-        image : (H, W) uint8 grayscale, or (H, W, 3) uint8 BGR (converted here); every frame of
-            a sequence has the first frame's size.  A wrong image raises ValueError before any
+        image : (H, W) uint8 grayscale, or (H, W, 3) uint8 BGR (converted here), not empty; every frame of
+            a sequence has the first frame's size, which holds the calibration's principal point.  A wrong image raises ValueError before any
             state changes, so the VO goes on with the next right one.  The VO keeps its own copy
             of what it needs from the frame, so the caller may reuse its buffer for the next one.
 
@@ -213,8 +213,15 @@ class MonocularVO:
                     else type(image).__name__)
             raise ValueError(f"the VO takes (H, W) uint8 grayscale or (H, W, 3) uint8 BGR images, got a {what}")
         gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image.copy()
+        h, w = gray.shape
+        if gray.size == 0:
+            raise ValueError(f"the VO takes non-empty images, got one of {w}x{h} px")
+        if self._shape is None and not principal_point_inside(self.calibration.K, w, h):
+            cx, cy = self.calibration.K[:2, 2]
+            raise ValueError(f"principal point ({cx:g}, {cy:g}) px of the calibration is outside the {w}x{h} px "
+                             f"first frame (a calibration of another camera, or a cut or turned image)")
         if self._shape is not None and gray.shape != self._shape:
-            raise ValueError(f"image of {gray.shape[1]}x{gray.shape[0]} px, but this sequence's frames are "
+            raise ValueError(f"image of {w}x{h} px, but this sequence's frames are "
                              f"{self._shape[1]}x{self._shape[0]} px (reset() starts a new sequence)")
         return gray
 
