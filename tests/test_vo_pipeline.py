@@ -204,6 +204,28 @@ def test_a_wrong_image_is_refused_before_any_state_changes(seq):
         assert got.status == want.status
 
 
+def _with_K(calibration, K):
+    return dataclasses.replace(calibration, K=np.asarray(K, dtype=np.float64))
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (lambda cal: (None,), "calibration must be a Calibration, got a NoneType"),
+    (lambda cal: (_with_K(cal, np.full((3, 3), np.nan)),), r"calibration.K must be finite .* got \[\[nan"),
+    (lambda cal: (_with_K(cal, np.zeros((3, 3))),), "focal lengths fx, fy > 0 px"),
+    (lambda cal: (_with_K(cal, -cal.K),), "focal lengths fx, fy > 0 px"),
+    (lambda cal: (_with_K(cal, np.eye(2)),), r"calibration.K must be a 3x3 matrix .* shape \(2, 2\)"),
+    (lambda cal: (cal, {"scale": "gt"}), "config must be a VOConfig or None .* got a dict"),
+    (lambda cal: (cal, None, -1), "threads must be a non-negative integer, got -1"),
+    (lambda cal: (cal, None, 1.5), "threads must be a non-negative integer, got 1.5"),
+    (lambda cal: (cal, None, "2"), "threads must be a non-negative integer, got '2'"),
+], ids=["no calibration", "NaN K", "zero K", "negative K", "2x2 K", "dict config", "threads -1", "threads 1.5",
+        "threads str"])
+def test_wrong_constructor_arguments_are_refused_naming_them(seq, arguments, message):
+    # was: accepted, then an AttributeError, LinAlgError or matmul message at the second frame
+    with pytest.raises(ValueError, match=message):
+        MonocularVO(*arguments(seq.calibration))
+
+
 def test_a_reused_image_buffer_gives_the_results_of_fresh_arrays(seq):
     images = [seq.image(k) for k in range(4)]
     config = VOConfig(scale="camera-height")  # the road's scale keeps the previous frame too

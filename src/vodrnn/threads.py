@@ -17,17 +17,28 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from contextlib import contextmanager
+from typing import Any
 
 _defaults = {"blas": 1, "opencv": 1}
+
+
+def thread_count(value: Any, name: str) -> int:
+    """``value`` as a thread count, an integer >= 0 (0 = the library's own setting); ValueError
+    naming ``name`` otherwise."""
+    try:
+        n = int(value)
+    except (TypeError, ValueError, OverflowError):
+        n = -1
+    if isinstance(value, bool) or n != value or n < 0:
+        raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
+    return n
 
 
 def configure(*, blas: int | None = None, opencv: int | None = None) -> None:
     """Set the process-wide default thread counts (None keeps one; 0 = the library's own)."""
     for key, value in (("blas", blas), ("opencv", opencv)):
         if value is not None:
-            if int(value) != value or value < 0:
-                raise ValueError(f"{key} threads must be a non-negative integer, got {value!r}")
-            _defaults[key] = int(value)
+            _defaults[key] = thread_count(value, f"{key} threads")
 
 
 def defaults() -> dict[str, int]:
@@ -36,10 +47,7 @@ def defaults() -> dict[str, int]:
 
 
 def _resolve(kind: str, threads: int | None) -> int:
-    n = _defaults[kind] if threads is None else threads
-    if int(n) != n or n < 0:
-        raise ValueError(f"threads must be a non-negative integer, got {threads!r}")
-    return int(n)
+    return _defaults[kind] if threads is None else thread_count(threads, "threads")
 
 
 @contextmanager

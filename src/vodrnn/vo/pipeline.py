@@ -83,7 +83,7 @@ from numpy.typing import NDArray
 from vodrnn import __version__
 from vodrnn.datasets.kitti import Calibration, Sequence, principal_point_inside
 from vodrnn.geometry import matrix_to_rotvec, rotation_angle, rotvec_to_matrix
-from vodrnn.threads import opencv_threads
+from vodrnn.threads import opencv_threads, thread_count
 from vodrnn.vo.config import VOConfig
 from vodrnn.vo.features import make_tracker
 from vodrnn.vo.log import FrameStatus, VOLog
@@ -107,6 +107,19 @@ THREE_VIEW_RADIUS_PX = 1.0
 def _angle_deg(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
     """Angle between two unit vectors [deg]."""
     return float(np.degrees(np.arccos(np.clip(np.dot(a, b), -1.0, 1.0))))
+
+
+def _check_calibration(calibration: Any) -> None:
+    """ValueError unless ``calibration`` is a Calibration whose K is a finite 3x3 matrix with
+    fx, fy > 0 [px]."""
+    if not isinstance(calibration, Calibration):
+        raise ValueError(f"calibration must be a Calibration, got a {type(calibration).__name__}")
+    K = np.asarray(calibration.K)
+    if K.shape != (3, 3) or K.dtype.kind not in "iuf":
+        raise ValueError(f"calibration.K must be a 3x3 matrix of numbers [px], got a {K.dtype} array of "
+                         f"shape {K.shape}")
+    if not np.all(np.isfinite(K)) or not (K[0, 0] > 0 and K[1, 1] > 0):
+        raise ValueError(f"calibration.K must be finite with focal lengths fx, fy > 0 px, got {K.tolist()}")
 
 
 @dataclass(frozen=True)
@@ -145,18 +158,24 @@ class MonocularVO:
 
     Parameters
     ----------
-    calibration : camera calibration (``K`` is used; images are assumed rectified).
-    config : VO parameters; defaults to ``VOConfig()``.
-    threads : OpenCV threads while a frame is processed; None = the default of
+    calibration : camera calibration (``K`` is used, finite with fx, fy > 0 [px]; images are
+        assumed rectified).
+    config : VO parameters; None = ``VOConfig()``.
+    threads : OpenCV threads while a frame is processed, an integer >= 0; None = the default of
         :mod:`vodrnn.threads` (one), 0 = leave OpenCV's setting.  The results do
         not depend on it.
+
+    A wrong argument raises ValueError naming it.
     """
 
     def __init__(self, calibration: Calibration, config: VOConfig | None = None,
                  threads: int | None = None) -> None:
+        _check_calibration(calibration)
+        if config is not None and not isinstance(config, VOConfig):
+            raise ValueError(f"config must be a VOConfig or None (the default), got a {type(config).__name__}")
         self.calibration = calibration
-        self.config = config or VOConfig()
-        self.threads = threads
+        self.config = VOConfig() if config is None else config
+        self.threads = None if threads is None else thread_count(threads, "threads")
         self.params = usac_params(self.config)
         self.restart_params = [usac_params(dataclasses.replace(self.config, seed=self.config.seed + i))
                                for i in range(1, self.config.prior_free_restarts + 1)]
