@@ -1,5 +1,7 @@
 """Thread settings chosen by the library: limited within a kernel, restored after it."""
 
+import threading
+
 import cv2
 import numpy as np
 import pytest
@@ -23,6 +25,39 @@ def test_blas_and_opencv_limits_apply_inside_and_are_restored():
     assert _blas_threads() == blas_before and cv2.getNumThreads() == cv_before
     with threads.blas_threads(0), threads.opencv_threads(0):  # 0: leave the libraries alone
         assert _blas_threads() == blas_before and cv2.getNumThreads() == cv_before
+
+
+def _overlapping_blocks(block):
+    """``block()`` in two threads, entered A then B and left A then B (the order that leaked)."""
+    a_in, b_in, a_out = threading.Event(), threading.Event(), threading.Event()
+
+    def first():
+        with block():
+            a_in.set()
+            b_in.wait()
+        a_out.set()
+
+    def second():
+        a_in.wait()
+        with block():
+            b_in.set()
+            a_out.wait()
+
+    workers = [threading.Thread(target=first), threading.Thread(target=second)]
+    for t in workers:
+        t.start()
+    for t in workers:
+        t.join()
+
+
+def test_opencv_blocks_overlapping_in_two_threads_restore_the_setting():
+    saved = cv2.getNumThreads()
+    try:
+        cv2.setNumThreads(2)
+        _overlapping_blocks(lambda: threads.opencv_threads(1))
+        assert cv2.getNumThreads() == 2  # was 1: the second block restored the first one's 1
+    finally:
+        cv2.setNumThreads(saved)
 
 
 def test_configure_changes_the_defaults_and_checks_them():

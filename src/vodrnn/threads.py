@@ -15,6 +15,7 @@ thread; :func:`configure` changes them for the process, and the kernels take a
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -54,7 +55,9 @@ def _resolve(kind: str, threads: int | None) -> int:
 def blas_threads(threads: int | None = None) -> Iterator[None]:
     """Limit the BLAS pools (numpy's, scipy's, OpenCV's OpenBLAS) within the block.
 
-    ``threads``: the count; None = the default of :func:`configure`; 0 = no limit.
+    ``threads``: the count; None = the default of :func:`configure`; 0 = no limit.  Blocks in
+    several threads at once leave the pools as they were: threadpoolctl lets one thread at a time
+    control OpenBLAS's process-wide pool (another's limits are ignored meanwhile).
     """
     n = _resolve("blas", threads)
     if n == 0:
@@ -66,18 +69,35 @@ def blas_threads(threads: int | None = None) -> Iterator[None]:
         yield
 
 
+#: opencv_threads blocks running now, in any thread, and OpenCV's setting before the first of them.
+_opencv_users = {"count": 0, "saved": 0}
+_opencv_lock = threading.Lock()
+
+
 @contextmanager
 def opencv_threads(threads: int | None = None) -> Iterator[None]:
-    """Set OpenCV's thread count within the block (as :func:`blas_threads`), then restore it."""
+    """Set OpenCV's thread count within the block (as :func:`blas_threads`), then restore it.
+
+    Safe to use from several threads at once: the first block to enter saves the process-wide
+    setting, each block sets its count (while blocks of different counts overlap, the last to enter
+    has its way) and the last to leave restores it.  (A save and restore per block let two VOs in
+    two threads leave the process at 1 thread: one block restored the count the other had set.)
+    """
     n = _resolve("opencv", threads)
     if n == 0:
         yield
         return
     import cv2
 
-    previous = cv2.getNumThreads()
-    cv2.setNumThreads(n)
+    with _opencv_lock:
+        if _opencv_users["count"] == 0:
+            _opencv_users["saved"] = cv2.getNumThreads()
+        _opencv_users["count"] += 1
+        cv2.setNumThreads(n)
     try:
         yield
     finally:
-        cv2.setNumThreads(previous)
+        with _opencv_lock:
+            _opencv_users["count"] -= 1
+            if _opencv_users["count"] == 0:
+                cv2.setNumThreads(_opencv_users["saved"])
