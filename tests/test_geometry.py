@@ -59,6 +59,20 @@ def test_integrate_checks_shapes():
         g.integrate(np.zeros((3, 3)), np.zeros((2, 3)), np.ones(3))
 
 
+@pytest.mark.parametrize("arguments, message", [
+    ((np.zeros((1, 3)), [[0, 0, 1]], [1.0], np.eye(3)), r"start must be a 4x4 pose, got shape \(3, 3\)"),
+    ((np.zeros((1, 3)), [[0, 0, 1]], [1.0], np.ones((4, 4))), "start: pose 0 has a last row other than"),
+    ((np.zeros((1, 3)), [[0, 0, 1]], [1.0], np.diag([1.0, 2.0, 1.0, 1.0])), "start: pose 0 has a rotation block"),
+    ((np.zeros(3), [[0, 0, 1]], [1.0]), r"rot_increments must be \(N, 3\) rotation vectors .* shape \(3,\)"),
+    ((np.zeros((1, 4)), [[0, 0, 1]], [1.0]), r"rot_increments must be .* shape \(1, 4\)"),
+    ((np.zeros((1, 3)), [0, 0, 1], [1.0]), r"directions of shape \(1, 3\) .* got \(3,\)"),
+])
+def test_integrate_names_the_argument_that_is_wrong(arguments, message):
+    # was: an IndexError, an AxisError, or a non-rigid "pose" returned for start=np.ones((4, 4))
+    with pytest.raises(ValueError, match=message):
+        g.integrate(*arguments)
+
+
 def test_integrate_refuses_a_step_length_that_is_not_a_number():
     # a VO run with scale="gt" reports its step length as None; it used to make every later pose NaN
     for scales in ([None], [np.nan]):

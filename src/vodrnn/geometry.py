@@ -127,7 +127,9 @@ def integrate(
     scales : array (N,)
         Step lengths ``s_k`` [m].
     start : array (4, 4), optional
-        The first pose ``T_0`` (camera to world); identity by default.
+        The first pose ``T_0`` (camera to world), rigid (:func:`check_poses`); identity by default.
+
+    A wrong shape, a non-finite value or a start that is not a rigid pose raises ValueError naming it.
 
     Returns
     -------
@@ -135,18 +137,24 @@ def integrate(
         Poses ``T_wc`` of frames 0..N.
     """
     inc = np.asarray(rot_increments, dtype=np.float64)
-    R_rel = rotvec_to_matrix(inc) if inc.ndim == 2 else inc
+    if inc.shape[1:] not in ((3,), (3, 3)):
+        raise ValueError(f"integrate: rot_increments must be (N, 3) rotation vectors or (N, 3, 3) matrices, "
+                         f"got shape {inc.shape}")
+    n = inc.shape[0]
     d = np.asarray(directions, dtype=np.float64)
-    norm = np.linalg.norm(d, axis=1, keepdims=True)
-    d = np.divide(d, norm, out=np.zeros_like(d), where=norm > 0)
     s = np.asarray(scales, dtype=np.float64).reshape(-1)
-    n = R_rel.shape[0]
     if d.shape != (n, 3) or s.shape != (n,):
-        raise ValueError(f"integrate: {n} rotations, {d.shape} directions, {s.shape} scales")
-    if not (np.all(np.isfinite(s)) and np.all(np.isfinite(d)) and np.all(np.isfinite(R_rel))):
+        raise ValueError(f"integrate: {n} rotations need directions of shape ({n}, 3) and scales of shape ({n},), "
+                         f"got {d.shape} and {s.shape}")
+    if not (np.all(np.isfinite(s)) and np.all(np.isfinite(d)) and np.all(np.isfinite(inc))):
         raise ValueError("integrate: rotations, directions and step lengths must be finite numbers "
                          "(a VO run with scale='gt' leaves the step length, None, to the caller)")
-    T0 = np.eye(4) if start is None else np.asarray(start, dtype=np.float64)
+    if start is not None and np.shape(start) != (4, 4):
+        raise ValueError(f"integrate: start must be a 4x4 pose, got shape {np.shape(start)}")
+    T0 = np.eye(4) if start is None else check_poses(np.asarray(start)[None], "integrate: start")[0]
+    R_rel = rotvec_to_matrix(inc) if inc.ndim == 2 else inc
+    norm = np.linalg.norm(d, axis=1, keepdims=True)
+    d = np.divide(d, norm, out=np.zeros_like(d), where=norm > 0)
     R = np.empty((n + 1, 3, 3))
     R[0] = T0[:3, :3]
     for k in range(n):  # sequential by nature: each rotation depends on the previous
