@@ -1,5 +1,8 @@
 """Every corrector checks the arrays given to fit and predict, with one message for each mistake."""
 
+import copy
+import json
+
 import numpy as np
 import pytest
 
@@ -69,6 +72,19 @@ def test_parameters_follow_the_scikit_learn_protocol(name):
     assert model.set_params(name="renamed") is model and model.get_params()["name"] == "renamed"
     with pytest.raises(ValueError, match="has no parameter"):
         model.set_params(no_such_option=1)
+
+
+@pytest.mark.parametrize("name", sorted(CORRECTORS))
+def test_init_keeps_each_parameter_it_is_given_as_sklearn_clone_requires(name):
+    params = make_corrector(name).get_params(deep=False)
+    # sklearn.base.clone copies each parameter (a tuple entry by entry, into a new tuple), builds
+    # type(c)(**copies) and requires get_params() to return the very objects it passed
+    copies = {k: tuple(list(v)) if isinstance(v, tuple) else copy.deepcopy(v) for k, v in params.items()}
+    got = type(make_corrector(name))(**copies).get_params(deep=False)
+    assert all(got[k] is copies[k] for k in params), [k for k in params if got[k] is not copies[k]]
+    # was: lists for the stored tuples (windows, input_columns, context)
+    # a model file's JSON gives lists: they become the tuples again
+    assert type(make_corrector(name))(**json.loads(json.dumps(params))).get_params() == params
 
 
 def test_set_params_checks_values_as_init_does():

@@ -87,18 +87,33 @@ def non_negative(value: Any, name: str) -> float:
     return float(value)
 
 
+def _as_given(values: Any, out: tuple[Any, ...]) -> tuple[Any, ...]:
+    """``values`` itself where it already is the tuple ``out`` (equal entries of the same types), else
+    ``out``: a corrector's ``__init__`` then stores the very object it was given, as
+    ``sklearn.base.clone`` requires (a model file's JSON lists still become tuples)."""
+    same = type(values) is tuple and values == out and all(type(a) is type(b) for a, b in zip(values, out))
+    return values if same else out
+
+
+def integers(values: Any, name: str, minimum: int) -> tuple[int, ...]:
+    """A sequence of integers, each >= ``minimum``, as a tuple (``values`` itself if it is one);
+    ValueError otherwise."""
+    return _as_given(values, tuple(integer(v, f"{name} entry", minimum) for v in values))
+
+
 def time_constants(values: Any, name: str) -> tuple[float, ...]:
     """Time constants [frames] of a causal exponential mean (``a = 1 / tau`` in (0, 1]) as a tuple
-    of floats, each finite and >= 1; ValueError otherwise."""
+    of floats (``values`` itself if it is one), each finite and >= 1; ValueError otherwise."""
     out = tuple(non_negative(t, f"{name} entry") for t in values)
     if any(t < 1.0 for t in out):  # c_k = (1 - 1/tau) c_{k-1} + xi_{k-1} / tau
         raise ValueError(f"{name} time constants must be >= 1 frame, got {list(out)}")
-    return out
+    return _as_given(values, out)
 
 
 def columns(values: Any, name: str) -> tuple[int, ...]:
-    """Column indices (non-empty, each an integer >= 0) as a tuple; ValueError otherwise."""
-    out = tuple(integer(c, f"{name} entry", 0) for c in values)
+    """Column indices (non-empty, each an integer >= 0) as a tuple (``values`` itself if it is one);
+    ValueError otherwise."""
+    out = integers(values, name, 0)
     if not out:
         raise ValueError(f"{name} must name at least one column")
     return out

@@ -44,7 +44,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vodrnn.drnn import _store, drift
-from vodrnn.drnn.checks import (columns, input_array, integer, non_negative, require_fitted, row_labels,
+from vodrnn.drnn.checks import (columns, input_array, integers, non_negative, require_fitted, row_labels,
                                  time_constants, training_arrays, validation_folds)
 from vodrnn.drnn.estimator import HyperParameters
 from vodrnn.drnn.lmbr import Progress
@@ -135,7 +135,7 @@ class AffineCorrector(HyperParameters):
         self.input_columns = columns(input_columns, "input_columns")
         self.name = str(name)
         self.loss = loss
-        self.windows = tuple(integer(w, "windows entry", 1) for w in windows)
+        self.windows = integers(windows, "windows", 1)
         self.window_weight = non_negative(window_weight, "window_weight")
         self.context = time_constants(context, "context")
         self.validate = bool(validate)
@@ -147,9 +147,9 @@ class AffineCorrector(HyperParameters):
 
     def get_params(self, deep: bool = True) -> dict[str, Any]:
         """Hyper-parameters as given to ``__init__`` (JSON-serialisable; ``deep``: no nested estimators)."""
-        return {"input_columns": list(self.input_columns), "name": self.name, "loss": self.loss,
-                "windows": list(self.windows), "window_weight": self.window_weight,
-                "context": list(self.context), "validate": self.validate}
+        return {"input_columns": self.input_columns, "name": self.name, "loss": self.loss,
+                "windows": self.windows, "window_weight": self.window_weight,
+                "context": self.context, "validate": self.validate}
 
     def _columns(self) -> int:
         """Columns X needs: the chosen ones and the rotation increment (context, shrink)."""

@@ -36,8 +36,8 @@ import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
 from vodrnn.drnn import _store
-from vodrnn.drnn.checks import (columns, input_array, integer, non_negative, require_fitted, row_labels,
-                                 training_arrays, validation_folds)
+from vodrnn.drnn.checks import (columns, input_array, integer, integers, non_negative, require_fitted,
+                                 row_labels, training_arrays, validation_folds)
 from vodrnn.drnn.estimator import HyperParameters
 from vodrnn.drnn.gram import KronGram
 from vodrnn.drnn.lmbr import HISTORY_KEYS, TRAINBR_MU, TRAINLM_MU, LMBRResult, Progress, lmbr
@@ -385,7 +385,7 @@ class DRNN(HyperParameters):
         self.activation = activation
         self.epochs = integer(epochs, "epochs", 1)
         self.normalisation = normalisation
-        self.windows = tuple(integer(w, "windows entry", 1) for w in windows)
+        self.windows = integers(windows, "windows", 1)
         self.window_weight = non_negative(window_weight, "window_weight")
         self.regularise = bool(regularise)
         self.input_columns = None if input_columns is None else columns(input_columns, "input_columns")
@@ -399,9 +399,9 @@ class DRNN(HyperParameters):
     def get_params(self, deep: bool = True) -> dict[str, Any]:
         """Hyper-parameters as given to ``__init__`` (JSON-serialisable; ``deep``: no nested estimators)."""
         return {"hidden": self.hidden, "activation": self.activation, "epochs": self.epochs,
-                "normalisation": self.normalisation, "windows": list(self.windows),
+                "normalisation": self.normalisation, "windows": self.windows,
                 "window_weight": self.window_weight, "regularise": self.regularise,
-                "input_columns": None if self.input_columns is None else list(self.input_columns),
+                "input_columns": self.input_columns,
                 "seed": self.seed, "min_grad": self.min_grad, "name": self.name, "robust": self.robust,
                 "validate": self.validate, "validation_epochs": self.validation_epochs}
 
@@ -528,9 +528,7 @@ class DRNN(HyperParameters):
                     arrays: dict[str, FloatArray]) -> "DRNN":
         """Rebuild a model from :meth:`to_arrays` output; :class:`InputError` if inconsistent."""
         try:
-            params = dict(header["params"])
-            params["windows"] = tuple(params["windows"])
-            model = cls(**params)
+            model = cls(**header["params"])  # __init__ makes the JSON's lists tuples
             net = Network(int(header["n_in"]), model.hidden, int(header["n_out"]), model.activation)
             fit_info = dict(header.get("fit_info", {}))
             shrink = _store.shrink(fit_info.get("shrink", 1.0))
