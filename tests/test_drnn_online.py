@@ -55,6 +55,9 @@ def test_an_online_corrector_needs_a_fitted_one_and_the_increment():
 
     with pytest.raises(NotFittedError, match="affine is not fitted"):  # was: AttributeError 'context_'
         OnlineCorrector(make_corrector("affine"))
+    for missing, got in [(None, "None"), ("affine.npz", "a str")]:  # was: "NoneType is not fitted"
+        with pytest.raises(ValueError, match=f"needs a fitted corrector .*, got {got}$"):
+            OnlineCorrector(missing)
     X = np.random.default_rng(0).normal(0, 1e-2, (60, 11))
     online = OnlineCorrector(make_corrector("affine").fit(X, X[:, :3]))
     with pytest.raises(ValueError, match="the VO's rotation increment first"):

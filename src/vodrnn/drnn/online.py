@@ -26,7 +26,8 @@ class OnlineCorrector:
 
     Parameters
     ----------
-    corrector : a fitted corrector (e.g. from :func:`~vodrnn.drnn.correctors.load_corrector`).
+    corrector : a fitted corrector (e.g. from :func:`~vodrnn.drnn.correctors.load_corrector`); anything
+        else raises ValueError (NotFittedError for an unfitted one).
 
     Examples
     --------
@@ -37,6 +38,9 @@ class OnlineCorrector:
     """
 
     def __init__(self, corrector: Corrector) -> None:
+        if not callable(getattr(corrector, "predict", None)):
+            got = "None" if corrector is None else f"a {type(corrector).__name__}"
+            raise ValueError(f"OnlineCorrector needs a fitted corrector (e.g. from load_corrector), got {got}")
         require_fitted(corrector, "fit_info_")
         self.corrector = corrector
         # the only correctors with a causal context: affine maps fitted with one
