@@ -31,7 +31,7 @@ def test_step_by_step_is_the_batch_correction(stream, name):
     batch = predict_runs(corrector, X, X[:, :3], ok)
     online = OnlineCorrector(corrector)
     steps = np.array([online.step(x, bool(good)) for x, good in zip(X, ok)])
-    np.testing.assert_allclose(steps, batch, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(steps, batch, rtol=0, atol=1e-16)  # equal to rounding, as the README says
     np.testing.assert_array_equal(steps[~ok], X[~ok, :3])  # lost frames keep the VO's increment
 
 

@@ -1,8 +1,8 @@
 """Correction one frame at a time, as the frames arrive (online use, nothing from the future).
 
-:class:`OnlineCorrector` gives, frame by frame, the same increments as the batch correction
-of a whole sequence (:func:`vodrnn.drnn.correct.predict_runs`, used by ``vodrnn correct`` and
-the experiment): a frame the corrector may change (VO status OK, finite inputs) gets the
+:class:`OnlineCorrector` gives, frame by frame, the increments of the batch correction of a
+whole sequence (:func:`vodrnn.drnn.correct.predict_runs`, used by ``vodrnn correct`` and the
+experiment), equal to rounding (one row against M rows in BLAS: below 1e-16 rad as measured): a frame the corrector may change (VO status OK, finite inputs) gets the
 corrector's prediction, any other frame keeps the VO's increment and ends the run, and a
 corrector with a causal context (``AffineCorrector`` with ``context_``: exponentially weighted
 means of the previous increments) starts its context afresh at every run, as in training.
