@@ -204,12 +204,65 @@ def test_a_wrong_image_is_refused_before_any_state_changes(seq):
         assert got.status == want.status
 
 
+def _with_K(calibration, K):
+    return dataclasses.replace(calibration, K=np.asarray(K, dtype=np.float64))
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (lambda cal: (None,), "calibration must be a Calibration, got a NoneType"),
+    (lambda cal: (_with_K(cal, np.full((3, 3), np.nan)),), r"calibration.K must be finite .* got \[\[nan"),
+    (lambda cal: (_with_K(cal, np.zeros((3, 3))),), "focal lengths fx, fy > 0 px"),
+    (lambda cal: (_with_K(cal, -cal.K),), "focal lengths fx, fy > 0 px"),
+    (lambda cal: (_with_K(cal, np.eye(2)),), r"calibration.K must be a 3x3 matrix .* shape \(2, 2\)"),
+    (lambda cal: (cal, {"scale": "gt"}), "config must be a VOConfig or None .* got a dict"),
+    (lambda cal: (cal, None, -1), "threads must be a non-negative integer, got -1"),
+    (lambda cal: (cal, None, 1.5), "threads must be a non-negative integer, got 1.5"),
+    (lambda cal: (cal, None, "2"), "threads must be a non-negative integer, got '2'"),
+], ids=["no calibration", "NaN K", "zero K", "negative K", "2x2 K", "dict config", "threads -1", "threads 1.5",
+        "threads str"])
+def test_wrong_constructor_arguments_are_refused_naming_them(seq, arguments, message):
+    # was: accepted, then an AttributeError, LinAlgError or matmul message at the second frame
+    with pytest.raises(ValueError, match=message):
+        MonocularVO(*arguments(seq.calibration))
+
+
+def test_a_reused_image_buffer_gives_the_results_of_fresh_arrays(seq):
+    images = [seq.image(k) for k in range(4)]
+    config = VOConfig(scale="camera-height")  # the road's scale keeps the previous frame too
+    vo = MonocularVO(seq.calibration, config)
+    fresh = [vo.step(im) for im in images]
+    vo, buffer, reused = MonocularVO(seq.calibration, config), np.empty_like(images[0]), []
+    for image in images:  # a capture loop writing each frame into one array
+        buffer[:] = image
+        reused.append(vo.step(buffer))
+    assert reused[0] is None
+    for got, want in zip(reused[1:], fresh[1:]):  # was: DEGENERATE, 0 inliers, 0 m (a still car)
+        np.testing.assert_array_equal(got.rotvec, want.rotvec)
+        assert (got.status, got.n_inliers, got.scale) == (want.status, want.n_inliers, want.scale)
+
+
+def test_a_first_frame_that_does_not_fit_the_calibration_is_refused(seq):
+    image = seq.image(0)
+    vo = MonocularVO(seq.calibration)
+    for bad, message in [(image[::4, ::4], r"principal point \(601.887, 183.11\) px of the calibration is outside "
+                                           r"the 307x93 px first frame"),
+                         (image.T.copy(), "principal point .* is outside the 370x1226 px first frame"),
+                         (np.zeros((0, 0), np.uint8), "non-empty images, got one of 0x0 px"),
+                         (np.zeros((1, 0), np.uint8), "non-empty images, got one of 0x1 px")]:
+        with pytest.raises(ValueError, match=message):  # was: accepted, and the pairs said OK
+            vo.step(bad)
+    assert vo.n_frames == 0 and vo.step(image) is None  # the right first frame is still the first
+    assert vo.step(seq.image(1)).status == FrameStatus.OK
+
+
 def test_a_frame_the_detector_fails_on_does_not_fix_the_sequence_size(seq):
-    vo = MonocularVO(seq.calibration, VOConfig(detector="orb"))
+    K = seq.calibration.K.copy()
+    K[:2, 2] = 0.5  # inside a 1x1 px image
+    vo = MonocularVO(dataclasses.replace(seq.calibration, K=K), VOConfig(detector="orb"))
     with pytest.raises(cv2.error):
         vo.step(np.zeros((1, 1), np.uint8))  # too small for ORB's pyramid
     assert vo.step(seq.image(0)) is None  # was: refused as not of the 1x1 px of the failed frame
-    assert vo.step(seq.image(1)).status == FrameStatus.OK
+    assert vo.step(seq.image(1)) is not None
 
 
 def test_running_twice_gives_the_same_log(seq):

@@ -15,19 +15,31 @@ thread; :func:`configure` changes them for the process, and the kernels take a
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
+from typing import Any
 
 _defaults = {"blas": 1, "opencv": 1}
+
+
+def thread_count(value: Any, name: str) -> int:
+    """``value`` as a thread count, an integer >= 0 (0 = the library's own setting); ValueError
+    naming ``name`` otherwise."""
+    try:
+        n = int(value)
+    except (TypeError, ValueError, OverflowError):
+        n = -1
+    if isinstance(value, bool) or n != value or n < 0:
+        raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
+    return n
 
 
 def configure(*, blas: int | None = None, opencv: int | None = None) -> None:
     """Set the process-wide default thread counts (None keeps one; 0 = the library's own)."""
     for key, value in (("blas", blas), ("opencv", opencv)):
         if value is not None:
-            if int(value) != value or value < 0:
-                raise ValueError(f"{key} threads must be a non-negative integer, got {value!r}")
-            _defaults[key] = int(value)
+            _defaults[key] = thread_count(value, f"{key} threads")
 
 
 def defaults() -> dict[str, int]:
@@ -36,17 +48,16 @@ def defaults() -> dict[str, int]:
 
 
 def _resolve(kind: str, threads: int | None) -> int:
-    n = _defaults[kind] if threads is None else threads
-    if int(n) != n or n < 0:
-        raise ValueError(f"threads must be a non-negative integer, got {threads!r}")
-    return int(n)
+    return _defaults[kind] if threads is None else thread_count(threads, "threads")
 
 
 @contextmanager
 def blas_threads(threads: int | None = None) -> Iterator[None]:
     """Limit the BLAS pools (numpy's, scipy's, OpenCV's OpenBLAS) within the block.
 
-    ``threads``: the count; None = the default of :func:`configure`; 0 = no limit.
+    ``threads``: the count; None = the default of :func:`configure`; 0 = no limit.  Blocks in
+    several threads at once leave the pools as they were: threadpoolctl lets one thread at a time
+    control OpenBLAS's process-wide pool (another's limits are ignored meanwhile).
     """
     n = _resolve("blas", threads)
     if n == 0:
@@ -58,18 +69,35 @@ def blas_threads(threads: int | None = None) -> Iterator[None]:
         yield
 
 
+#: opencv_threads blocks running now, in any thread, and OpenCV's setting before the first of them.
+_opencv_users = {"count": 0, "saved": 0}
+_opencv_lock = threading.Lock()
+
+
 @contextmanager
 def opencv_threads(threads: int | None = None) -> Iterator[None]:
-    """Set OpenCV's thread count within the block (as :func:`blas_threads`), then restore it."""
+    """Set OpenCV's thread count within the block (as :func:`blas_threads`), then restore it.
+
+    Safe to use from several threads at once: the first block to enter saves the process-wide
+    setting, each block sets its count (while blocks of different counts overlap, the last to enter
+    has its way) and the last to leave restores it.  (A save and restore per block let two VOs in
+    two threads leave the process at 1 thread: one block restored the count the other had set.)
+    """
     n = _resolve("opencv", threads)
     if n == 0:
         yield
         return
     import cv2
 
-    previous = cv2.getNumThreads()
-    cv2.setNumThreads(n)
+    with _opencv_lock:
+        if _opencv_users["count"] == 0:
+            _opencv_users["saved"] = cv2.getNumThreads()
+        _opencv_users["count"] += 1
+        cv2.setNumThreads(n)
     try:
         yield
     finally:
-        cv2.setNumThreads(previous)
+        with _opencv_lock:
+            _opencv_users["count"] -= 1
+            if _opencv_users["count"] == 0:
+                cv2.setNumThreads(_opencv_users["saved"])

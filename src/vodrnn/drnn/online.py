@@ -1,8 +1,8 @@
 """Correction one frame at a time, as the frames arrive (online use, nothing from the future).
 
-:class:`OnlineCorrector` gives, frame by frame, the same increments as the batch correction
-of a whole sequence (:func:`vodrnn.drnn.correct.predict_runs`, used by ``vodrnn correct`` and
-the experiment): a frame the corrector may change (VO status OK, finite inputs) gets the
+:class:`OnlineCorrector` gives, frame by frame, the increments of the batch correction of a
+whole sequence (:func:`vodrnn.drnn.correct.predict_runs`, used by ``vodrnn correct`` and the
+experiment), equal to rounding (one row against M rows in BLAS: below 1e-16 rad as measured): a frame the corrector may change (VO status OK, finite inputs) gets the
 corrector's prediction, any other frame keeps the VO's increment and ends the run, and a
 corrector with a causal context (``AffineCorrector`` with ``context_``: exponentially weighted
 means of the previous increments) starts its context afresh at every run, as in training.
@@ -26,7 +26,8 @@ class OnlineCorrector:
 
     Parameters
     ----------
-    corrector : a fitted corrector (e.g. from :func:`~vodrnn.drnn.correctors.load_corrector`).
+    corrector : a fitted corrector (e.g. from :func:`~vodrnn.drnn.correctors.load_corrector`); anything
+        else raises ValueError (NotFittedError for an unfitted one).
 
     Examples
     --------
@@ -37,6 +38,9 @@ class OnlineCorrector:
     """
 
     def __init__(self, corrector: Corrector) -> None:
+        if not callable(getattr(corrector, "predict", None)):
+            got = "None" if corrector is None else f"a {type(corrector).__name__}"
+            raise ValueError(f"OnlineCorrector needs a fitted corrector (e.g. from load_corrector), got {got}")
         require_fitted(corrector, "fit_info_")
         self.corrector = corrector
         # the only correctors with a causal context: affine maps fitted with one
