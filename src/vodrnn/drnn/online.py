@@ -2,10 +2,11 @@
 
 :class:`OnlineCorrector` gives, frame by frame, the increments of the batch correction of a
 whole sequence (:func:`vodrnn.drnn.correct.predict_runs`, used by ``vodrnn correct`` and the
-experiment), equal to rounding (one row against M rows in BLAS: below 1e-16 rad as measured): a frame the corrector may change (VO status OK, finite inputs) gets the
-corrector's prediction, any other frame keeps the VO's increment and ends the run, and a
-corrector with a causal context (``AffineCorrector`` with ``context_``: exponentially weighted
-means of the previous increments) starts its context afresh at every run, as in training.
+experiment), equal to rounding (one row against M rows in BLAS: below 1e-16 rad as measured):
+a frame the corrector may change (VO status OK, finite inputs) gets the corrector's prediction,
+any other frame keeps the VO's increment and ends the run, and a corrector with a causal context
+(``AffineCorrector`` with ``context_``: exponentially weighted means of the previous increments)
+starts its context afresh at every run, as in training.
 The context is carried as a state from frame to frame, so a step costs the same at frame
 10 as at frame 10,000.
 """

@@ -541,7 +541,8 @@ def write_report(folder: PathLike, parts: list[PartResult], training: dict[str, 
     parts : the test parts, each with the same trajectories (``"vo"`` and the correctors).
     training : per corrector, its training record (stored in results.json).
     config : the experiment configuration as a dict; used: ``name``, ``split``
-        (:func:`~vodrnn.splits.split_table`; the parts of the paper's split put its Table I beside ours), ``vo.detector``, ``scale_source``
+        (:func:`~vodrnn.splits.split_table`; the parts of the paper's split put its Table I beside
+        ours), ``vo.detector``, ``scale_source``
         (or ``vo.scale_source``: where the VO's translation scale comes from), ``training.epochs``,
         ``code`` (:func:`vodrnn.provenance.describe`) or else ``version``, ``training.seed``, ``run``
         (``started``; ``reported`` is set to the time the files are written).
