@@ -269,3 +269,13 @@ def test_a_part_of_100_m_or_more_links_its_devkit_error_plots(tmp_path, shipped_
     write_report(tmp_path, [part], {}, CONFIG)
     assert (tmp_path / "figures" / "10_segments.png").stat().st_size > 1000
     assert "figures/10_segments.png" in (tmp_path / "report.md").read_text()
+
+
+def test_a_near_tie_for_the_drawn_corrector_is_shown_to_two_decimals():
+    from vodrnn.evaluation.report import _why_best
+
+    summ = {"affine": {"mean_rot_reduction_percent": 50.511}, "affine_robust": {"mean_rot_reduction_percent": 50.472},
+            "drnn": {"mean_rot_reduction_percent": 6.1}}  # the demo's: both +50.5 % in the tables
+    assert _why_best(summ, "affine") == ("the largest mean rotation RMSE reduction, +50.51 % against "
+                                         "affine_robust's +50.47 %")
+    assert _why_best({k: summ[k] for k in ("affine", "drnn")}, "affine") == "the largest mean rotation RMSE reduction"

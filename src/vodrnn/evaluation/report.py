@@ -179,6 +179,17 @@ def best_corrector(summ: Mapping[str, Mapping[str, float]]) -> str | None:
                                     summ[c]["mean_trans_reduction_percent"])) if summ else None
 
 
+def _why_best(summ: Mapping[str, Mapping[str, float]], best: str) -> str:
+    """Why ``best`` is drawn: its reduction, to two decimals beside a runner-up that the tables'
+    one decimal shows as equal."""
+    key = "mean_rot_reduction_percent"
+    close = [c for c in summ if c != best and abs(summ[c][key] - summ[best][key]) < 0.1]
+    if not close:
+        return "the largest mean rotation RMSE reduction"
+    return (f"the largest mean rotation RMSE reduction, {summ[best][key]:+.2f} % against "
+            + ", ".join(f"{c}'s {summ[c][key]:+.2f} %" for c in close))
+
+
 # --- figures -------------------------------------------------------------------------------------
 
 _VO_COLOUR = "tab:red"
@@ -516,7 +527,7 @@ def _content(test_parts: dict, summ: dict, training: Mapping[str, Any], figures:
     blocks.append(Heading("Figures"))
     drawn = ", ".join(shown) if shown else "no corrector"
     best = len(shown) == 1 and shown[0] == best_corrector(summ)
-    why = " (the largest mean rotation RMSE reduction)" if best else ""
+    why = f" ({_why_best(summ, shown[0])})" if best else ""
     blocks.append(Paragraph(f"Drawn: the ground truth (grey band), the VO and {drawn}{why}. Linked below each part: "
                             "their KITTI devkit errors against segment length and speed (each part evaluated "
                             "on its own, as in the devkit table; a part shorter than 100 m has none) and, where "
