@@ -118,3 +118,18 @@ def test_demo_end_to_end_and_resume(tmp_path, capsys):
                     assert kept_parts[name][method][key] is None, key
                 else:
                     assert kept_parts[name][method][key] == pytest.approx(value, rel=1e-5, abs=1e-9), key
+
+
+def test_the_demo_renders_into_an_absolute_folder(tmp_path, monkeypatch):
+    """A Ray worker on another node runs in its own working directory: a relative --out sent as it
+    was made it write the dataset there (and the run then missed it)."""
+    from pathlib import Path
+
+    import vodrnn.demo as demo
+
+    pytest.importorskip("moderngl")
+    sent = {}
+    monkeypatch.setattr(demo, "run_jobs", lambda worker, jobs, *args, **kwargs: sent.update(jobs))
+    monkeypatch.chdir(tmp_path)
+    assert demo.render_demo_dataset("kd", load_config("demo")) == tmp_path / "kd"
+    assert sent and all(Path(job[0]) == tmp_path / "kd" for job in sent.values())

@@ -146,6 +146,48 @@ def test_job_error_is_raised_as_the_job_raised_it(local_ray, tmp_path):
     assert kept == [("a", 9)]
 
 
+def key_job(job: int, report) -> int:
+    return {}[job]  # a bug
+
+
+def test_a_bug_in_a_job_keeps_its_remote_traceback(local_ray):
+    """An InputError is one line (above); any other exception names where the job raised it."""
+    with pytest.raises(KeyError) as info:
+        run_jobs(key_job, {"a": 2}, cluster="ray")
+    assert isinstance(info.value.__cause__, ray.exceptions.RayTaskError)  # it was `from None`: no trace
+    assert "in key_job" in str(info.value.__cause__) and "return {}[job]" in str(info.value.__cause__)
+
+
+def test_workers_are_refused_beside_a_cluster_address(local_ray):
+    with pytest.raises(InputError, match="workers=3: a cluster at an address uses the CPUs its nodes offer"):
+        run_jobs(square_job, {"a": 1}, workers=3, cluster=f"ray={local_ray}")
+
+
+def test_a_ray_that_cannot_be_imported_is_one_line(tmp_path):
+    (tmp_path / "ray").mkdir()
+    (tmp_path / "ray" / "__init__.py").write_text('raise ImportError("simulated: a broken dependency")\n')
+    code = (f"import sys; sys.path.insert(0, {str(tmp_path)!r})\n"
+            "from vodrnn.errors import InputError; from vodrnn.parallel import run_jobs\n"
+            "try:\n    run_jobs(abs, {'a': -1}, cluster='ray')\nexcept InputError as exc:\n    print(exc)\n")
+    out = _driver(code, tmp_path)  # a traceback and exit 1 before
+    assert ("cluster 'ray' needs Ray, which is installed but cannot be imported (ImportError: simulated: a "
+            'broken dependency); reinstall it: pip install "vodrnn[ray]"') in out
+
+
+def test_a_sigterm_that_ray_turned_into_an_exit_reaches_the_callers_handler(tmp_path):
+    """During part of ray.init Ray's own SIGTERM handler is in place (sys.exit(15)): the caller's
+    handler (the CLI's: 'terminated', exit 143) gets the signal as at any other time."""
+    code = ("import signal, vodrnn.parallel as par\n"
+            "class Stop(Exception):\n    pass\n"
+            "def handler(n, f):\n    raise Stop()\n"
+            "signal.signal(signal.SIGTERM, handler)\n"
+            "def init(ray, spec, workers):\n    raise SystemExit(signal.SIGTERM)\n"
+            "par._init = init\n"
+            "try:\n    with par.cluster_session('ray'):\n        pass\n"
+            "except Stop:\n    print('the caller stopped')\n")
+    assert _driver(code, tmp_path).strip().splitlines()[-1] == "the caller stopped"
+
+
 def _driver(code: str, cwd: Path) -> str:
     """Run ``code`` in a second Python process (this vodrnn on its path) in ``cwd``; its stdout."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(vodrnn.__file__).parents[1]),
@@ -161,10 +203,11 @@ def test_attach_to_a_running_cluster_leaves_it_running(local_ray, tmp_path):
     (tmp_path / "tiny.py").write_text(inspect.getsource(square_job))  # a module the driver imports
     code = ("import tiny; from vodrnn.parallel import run_jobs; seen = []; "
             f"print(run_jobs(tiny.square_job, {{'b': 3, 'a': 2}}, cluster='ray={local_ray}', "
-            "progress=lambda *a: seen.append(a)), sorted(seen))")
+            "progress=lambda *a: seen.append(a), notice=print), sorted(seen))")
     # Ray puts the driver's working directory on its workers' import path: tiny.py is found there.
     out = _driver(code, tmp_path)
     assert out.strip().splitlines()[-1] == "{'b': 9, 'a': 4} [('a', 1, 1), ('b', 1, 1)]"
+    assert f"connecting to the Ray cluster at {local_ray}\nRay ready in " in out  # the start-up is said
     assert ray.is_initialized() and run_jobs(square_job, {"c": 4}, cluster="ray") == {"c": 16}
 
 
@@ -175,8 +218,9 @@ def test_a_cluster_running_other_code_is_refused(local_ray, tmp_path):
             f"try:\n    run_jobs(abs, {{'a': -1}}, cluster='ray={local_ray}')\n"
             "except InputError as exc:\n    print(exc)\n")
     out = _driver(code, tmp_path)
-    assert f"the Ray workers at {local_ray} run other vodrnn code (source " in out
-    assert "here ffffffffffff); install this version on every node" in out
+    # every node is checked (one pinned task each): a node of other code among others is found too
+    assert f"the Ray workers at {local_ray} run other vodrnn code on 1 of 1 nodes: " in out
+    assert "here ffffffffffff; install this version on every node" in out
 
 
 def test_unreachable_cluster_is_one_line():

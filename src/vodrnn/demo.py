@@ -61,7 +61,7 @@ def render_demo_dataset(root: PathLike, config: ExperimentConfig, workers: int |
 
     demo = _demo_options(config)
     require_renderer()
-    root = Path(root)
+    root = Path(root).absolute()  # a job may run in another working directory (a Ray worker elsewhere)
     jobs = {}
     for stretch in demo.stretches:
         meta_path = root / "sequences" / stretch.trajectory / "synth.json"
@@ -109,7 +109,7 @@ def run_demo(out: PathLike, config: PathLike = "demo", progress: StageProgress |
 
     # the folder first (another run holding it stops this one before Ray starts), then one Ray
     # start-up that rendering and the experiment share
-    with folder.lock(), cluster_session(cluster, workers):
+    with folder.lock(), cluster_session(cluster, workers, notice):
         if keep_dataset:
             from vodrnn.run.sources import KittiSource
 

@@ -109,7 +109,7 @@ def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, prog
         tell(notice, f"corrector {name} {reason}: skipped")
     # held from the first file written to the report; taken before Ray starts, so that a folder
     # another run holds stops this one at once
-    with folder.lock(), cluster_session(cluster, workers):  # one Ray start-up for every stage
+    with folder.lock(), cluster_session(cluster, workers, notice):  # one Ray start-up for every stage
         logs = run_vo(source, {seq: None for seq in sequences}, config.vo, folder, workers,
                       _stage(progress, "vo" if source.runs_vo else "read"), notice, cluster)
         data = training_set(logs, source, config.split)

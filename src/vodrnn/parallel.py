@@ -22,6 +22,7 @@ import os
 import signal
 import socket
 import sys
+import time
 from collections.abc import Callable, Iterator, Mapping
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from contextlib import contextmanager
@@ -131,13 +132,16 @@ def _check_reachable(address: str) -> None:
 
 
 @contextmanager
-def cluster_session(cluster: str | None, workers: int | None = None) -> Iterator[None]:
+def cluster_session(cluster: str | None, workers: int | None = None,
+                    notice: Callable[[str], None] | None = None) -> Iterator[None]:
     """Ray connected for the block, so that several :func:`run_jobs` calls share one start-up.
 
     ``cluster`` None does nothing. ``"ray"`` starts a local Ray with ``workers`` CPUs
     (default: one per core) and shuts it down at the end; ``"ray=ADDRESS"`` attaches to the
-    running cluster and only disconnects from it at the end. A Ray already initialised in
-    this process (by an outer session or the caller) is used as it is and left running.
+    running cluster (``workers`` must be None: it has its own CPUs) and only disconnects from
+    it at the end. A Ray already initialised in this process (by an outer session or the
+    caller) is used as it is and left running.  ``notice(text)`` hears when the start-up begins
+    and how long it took (a local Ray takes seconds).
 
     The caller's SIGTERM handler stays in place (``ray.init`` replaces it with its own, and its
     C++ core worker adds one that prints a crash dump), and a Ctrl-C while a local Ray starts
@@ -149,18 +153,36 @@ def cluster_session(cluster: str | None, workers: int | None = None) -> Iterator
         return
     spec = parse_cluster(cluster)
     if spec.address is not None:
+        if workers is not None:
+            raise InputError(f"workers={workers}: a cluster at an address uses the CPUs its nodes offer; "
+                             "give None (workers set the size of a local Ray)")
         _check_reachable(spec.address)
-    import ray
+    try:
+        import ray
+    except ImportError as exc:  # installed, but broken (a mismatched dependency)
+        raise InputError(f"cluster {cluster!r} needs Ray, which is installed but cannot be imported "
+                         f"({type(exc).__name__}: {exc}); reinstall it: pip install \"vodrnn[ray]\"") from None
 
     if ray.is_initialized():
         yield
         return
+    started = time.perf_counter()
+    if notice is not None:
+        notice("starting a local Ray" + (f" of {workers} CPUs" if workers else "") if spec.address is None
+               else f"connecting to the Ray cluster at {spec.address}")
     try:
         with kept(signal.SIGTERM):
             _init(ray, spec, workers)
+    except SystemExit as exc:  # Ray's own SIGTERM handler, in place during part of ray.init, exits
+        ray.shutdown()
+        if exc.code == signal.SIGTERM:
+            signal.raise_signal(signal.SIGTERM)  # as at any other time: under the caller's handler (kept)
+        raise
     except BaseException:  # a failed start, a Ctrl-C held back until Ray was up: stop what it started
         ray.shutdown()
         raise
+    if notice is not None:
+        notice(f"Ray ready in {time.perf_counter() - started:.1f} s")
     try:
         if spec.address is not None:
             _check_worker_code(ray, spec.address)
@@ -180,7 +202,9 @@ def _init(ray: Any, spec: RayCluster, workers: int | None) -> None:
     if spec.address is None:
         # Workers see this process's import path, as the spawned processes of the local pool do.
         paths = os.pathsep.join(p for p in sys.path if p)
-        with deferred(signal.SIGINT):  # cut in the middle, the start-up left processes or crashed
+        # cut in the middle, the start-up left processes or crashed (a SIGTERM after Ray has set its
+        # own handler reaches that one: see cluster_session)
+        with deferred(signal.SIGINT), deferred(signal.SIGTERM):
             ray.init(address="local", num_cpus=workers or os.cpu_count() or 1, num_gpus=0,
                      object_store_memory=RAY_OBJECT_STORE_BYTES,
                      runtime_env={"env_vars": {"PYTHONPATH": paths}}, **quiet)
@@ -199,18 +223,29 @@ def _worker_code() -> str:
 
 
 def _check_worker_code(ray: Any, address: str) -> None:
-    """InputError unless the cluster's workers run this vodrnn code: their results are cached as
-    this code's (the digest in every fingerprint), so other code there would pass for it."""
+    """InputError unless the workers of every node of the cluster that offers CPUs run this vodrnn
+    code: their results are cached as this code's (the digest in every fingerprint), so other code
+    there would pass for it.  One check task is pinned to each node alive now (a node that joins
+    later is not checked)."""
+    from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
     from vodrnn.provenance import source_digest
 
+    nodes = {n["NodeID"]: n.get("NodeManagerAddress", n["NodeID"]) for n in ray.nodes()
+             if n.get("Alive") and n.get("Resources", {}).get("CPU", 0) > 0}
+    check = ray.remote(num_cpus=0)(_worker_code)
+    refs = {check.options(scheduling_strategy=NodeAffinitySchedulingStrategy(node, soft=False)).remote(): where
+            for node, where in nodes.items()}
     try:
-        theirs = ray.get(ray.remote(num_cpus=0)(_worker_code).remote(), timeout=_WORKER_CHECK_S)
+        theirs = dict(zip(refs.values(), ray.get(list(refs), timeout=_WORKER_CHECK_S)))
     except ray.exceptions.RayError as exc:
         raise InputError(f"the Ray workers at {address} cannot run vodrnn ({_first_line(exc)}); install "
                          "this version on every node") from None
-    if theirs != source_digest():
-        raise InputError(f"the Ray workers at {address} run other vodrnn code (source {theirs[:12]}, here "
-                         f"{source_digest()[:12]}); install this version on every node")
+    other = {where: digest for where, digest in theirs.items() if digest != source_digest()}
+    if other:
+        named = ", ".join(f"{where} (source {digest[:12]})" for where, digest in other.items())
+        raise InputError(f"the Ray workers at {address} run other vodrnn code on {len(other)} of {len(theirs)} "
+                         f"nodes: {named}, here {source_digest()[:12]}; install this version on every node")
 
 
 def _first_line(exc: BaseException) -> str:
@@ -289,8 +324,12 @@ def _run_on_ray(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, An
                     finished(names[ref], results[names[ref]])
     except ray.exceptions.RayTaskError as err:
         _discard(ray, pending)
-        # the job's own exception (e.g. an InputError), as the local pool raises it
-        raise (err.cause if isinstance(err.cause, BaseException) else err) from None
+        # the job's own exception, as the local pool raises it: an InputError alone (its one line),
+        # another with the task's remote traceback as its cause (where the bug is)
+        cause = err.cause if isinstance(err.cause, BaseException) else err
+        if isinstance(cause, InputError) or cause is err:
+            raise cause from None
+        raise cause from err
     except ray.exceptions.RayError as err:  # the cluster, not a job: a worker or actor that died
         _discard(ray, pending)
         raise InputError(f"the Ray cluster failed: {_first_line(err)}") from None
@@ -345,7 +384,8 @@ def _stop_workers(pool: ProcessPoolExecutor) -> None:
 
 def run_jobs(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, Any],
              workers: int | None = None, progress: NamedProgress | None = None,
-             cluster: str | None = None, finished: Callable[[str, R], None] | None = None) -> dict[str, R]:
+             cluster: str | None = None, finished: Callable[[str, R], None] | None = None,
+             notice: Callable[[str], None] | None = None) -> dict[str, R]:
     """Run ``worker(job, report)`` for every named job; returns name -> result, in the order of ``jobs``.
 
     Parameters
@@ -361,6 +401,7 @@ def run_jobs(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, Any],
         before the job's result.
     finished : ``finished(name, result)``, called in this process as each job's result
         arrives (so that a caller can keep it, e.g. on disk, before the other jobs end).
+    notice : told when a Ray these jobs start begins and is ready (:func:`cluster_session`).
 
     Raises
     ------
@@ -371,7 +412,7 @@ def run_jobs(worker: Callable[[Any, Report | None], R], jobs: Mapping[str, Any],
     if not jobs:
         return {}
     if cluster is not None:
-        with cluster_session(cluster, workers):
+        with cluster_session(cluster, workers, notice):
             results = _run_on_ray(worker, jobs, progress, finished)
     else:
         processes = min(len(jobs), workers or os.cpu_count() or 1)

@@ -134,7 +134,7 @@ def run_vo(source: Source, requests: Mapping[str, FrameRange | None], config: VO
             log.save(folder.log(seq))  # which marks the pair as done
             logs[seq] = log
 
-        run_jobs(vo_worker, jobs, workers, progress, cluster=cluster, finished=keep)
+        run_jobs(vo_worker, jobs, workers, progress, cluster=cluster, finished=keep, notice=notice)
         for seq in sorted(logs.keys() - jobs.keys()):
             # a reused log's trajectory is rewritten from it (a few ms): one of an earlier run stopped
             # between the two files, or an edited file, must not stay beside the log
