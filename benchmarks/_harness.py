@@ -44,6 +44,7 @@ from collections.abc import Callable
 
 from vodrnn import threads
 from vodrnn.cli import interrupt_on_sigterm
+from vodrnn.datasets.kitti import Sequence
 from vodrnn.errors import InputError
 from vodrnn.fileio import check_writable, write_json_atomic
 
@@ -68,6 +69,30 @@ def existing(path: Path, what: str) -> Path:
     if not path.exists():
         raise InputError(f"{path}: not found ({what})")
     return path
+
+
+def sequence_with_poses(root: str | Path, seq: str, what: str) -> Sequence:
+    """The KITTI-layout sequence ``root/sequences/seq`` with its ground truth ``root/poses/seq.txt``.
+
+    Parameters
+    ----------
+    root, seq : the dataset root and the sequence name.
+    what : the option it comes from, for the message (e.g. ``"--real"``).
+
+    Returns
+    -------
+    Sequence
+        Its folder, images and poses checked (images are read later, lazily).
+
+    Raises
+    ------
+    InputError
+        One line naming the missing folder or poses file.
+    """
+    sequence = Sequence(root, seq)
+    if sequence.poses is None:
+        raise InputError(f"{Path(root) / 'poses' / f'{seq}.txt'}: not found (the ground truth of {what})")
+    return sequence
 
 
 def run(main: Callable[[], None]) -> None:

@@ -7,7 +7,8 @@ trajectory is the same log integrated with the ground-truth step lengths.  Per s
 
 * ``path_ratio``: VO path length (sum of step lengths) / ground-truth path length;
 * ``step_err_median_pct``, ``step_err_p90_pct``: per-pair |s / s_gt - 1| [%] on pairs
-  where the ground truth moves at least 0.2 m (a standstill has no relative error);
+  where the ground truth moves at least 0.2 m (a standstill has no relative error: NaN where
+  no pair moves);
 * the same with ``_rendered`` and ``t_rel_cam_rendered_pct`` (synthetic): against the camera
   motion the frames were rendered from (:func:`~vodrnn.datasets.synthetic.trajectories.drivable_poses`:
   the ground truth without its GPS altitude glitches, e.g. 08 frames 0-100), which is what
@@ -32,9 +33,9 @@ import os
 from pathlib import Path
 
 import numpy as np
-from _harness import SHARED, Bench, positive_int, run
+from _harness import SHARED, Bench, positive_int, run, sequence_with_poses
 
-from vodrnn.datasets.kitti import Sequence, kitti_camera
+from vodrnn.datasets.kitti import kitti_camera
 from vodrnn.datasets.synthetic import load_kitti_trajectory, load_nuisances, render_sequence
 from vodrnn.datasets.synthetic.trajectories import drivable_poses
 from vodrnn.evaluation.metrics import evaluate
@@ -48,13 +49,26 @@ from vodrnn.vo.scale import ScaleSource
 MIN_STEP_M = 0.2
 
 
+def nan_mean(values: list[float]) -> float:
+    """The mean of the values that are not NaN; NaN (without numpy's warning) where all are."""
+    kept = [v for v in values if not np.isnan(v)]
+    return float(np.mean(kept)) if kept else float("nan")
+
+
 def step_figures(scale: np.ndarray, truth: np.ndarray, suffix: str = "") -> dict[str, float]:
-    """Path ratio and per-pair step error [%] of step lengths ``scale`` against ``truth`` (N-1,) [m]."""
+    """Path ratio and per-pair step error [%] of step lengths ``scale`` against ``truth`` (N-1,) [m].
+
+    The step errors are NaN where no pair moves ``MIN_STEP_M`` (a standstill), the path ratio
+    where the ground truth does not move at all.
+    """
     moving = truth >= MIN_STEP_M
     err = np.abs(scale[moving] / truth[moving] - 1.0)
-    return {f"path_ratio{suffix}": float(scale.sum() / truth.sum()),
-            f"step_err_median{suffix}_pct": 100 * float(np.median(err)),
-            f"step_err_p90{suffix}_pct": 100 * float(np.percentile(err, 90))}
+    if not len(err):
+        median = p90 = float("nan")
+    else:
+        median, p90 = 100 * float(np.median(err)), 100 * float(np.percentile(err, 90))
+    return {f"path_ratio{suffix}": float(scale.sum() / truth.sum()) if truth.sum() > 0 else float("nan"),
+            f"step_err_median{suffix}_pct": median, f"step_err_p90{suffix}_pct": p90}
 
 
 def figures(log: VOLog, gt: np.ndarray, rendered: np.ndarray | None = None) -> dict[str, float]:
@@ -117,6 +131,7 @@ def main() -> None:
             frames = ()
         if len(frames) != 2 or not 0 <= frames[0] < frames[1] - 1:
             p.error(f"--frames {args.frames}: expected A:B with 0 <= A < B - 1")
+    real = None if args.no_real else sequence_with_poses(*args.real, what=f"--real {' '.join(args.real)}")
     vo = VOConfig(scale="camera-height", camera_height=args.height)
     rows = {}
     if not args.no_synthetic:
@@ -132,19 +147,18 @@ def main() -> None:
             rows[seq] = row
             bench.record(f"synthetic {seq} {jobs[seq][1]}:{jobs[seq][2]}", row)
         if rows:
-            mean = {k: float(np.nanmean([r[k] for r in rows.values()]))
+            mean = {k: nan_mean([r[k] for r in rows.values()])
                     for k in ("path_ratio", "step_err_median_pct", "step_err_p90_pct", "predicted_pct",
                               "t_rel_gt_pct", "t_rel_cam_pct", "path_ratio_rendered", "step_err_median_rendered_pct",
                               "t_rel_cam_rendered_pct", "vo_ms", "scale_ms")}
             bench.record("synthetic mean", {"frames": sum(r["frames"] for r in rows.values()), **mean})
-    if not args.no_real:
+    if real is not None:
         root, seq = args.real
-        sequence = Sequence(root, seq)
-        log = MonocularVO(sequence.calibration, vo).run(sequence)
-        bench.record(f"real {seq} ({root})", figures(log, sequence.poses))
-        if len(sequence) > 13:  # KITTI 06's first 12 ground-truth poses are interpolated
-            tail = MonocularVO(sequence.calibration, vo).run(sequence, frames=range(12, len(sequence)))
-            bench.record(f"real {seq} frames 12:{len(sequence)}", figures(tail, sequence.poses[12:]))
+        log = MonocularVO(real.calibration, vo).run(real)
+        bench.record(f"real {seq} ({root})", figures(log, real.poses))
+        if len(real) > 13:  # KITTI 06's first 12 ground-truth poses are interpolated
+            tail = MonocularVO(real.calibration, vo).run(real, frames=range(12, len(real)))
+            bench.record(f"real {seq} frames 12:{len(real)}", figures(tail, real.poses[12:]))
     bench.finish()
 
 

@@ -82,3 +82,50 @@ def test_every_benchmark_option_has_help_stating_its_default(script: Path, tmp_p
                 re.search(rf"(?<![\w.]){re.escape(f)}(?![\w.])", text[text.index("default"):]) for f in forms):
             bad.append(f"{name}: the help does not state the default {opt['default']!r}: {text!r}")
     assert not bad, f"{script.name}:\n" + "\n".join(bad)
+
+
+def run_benchmark(script: str, *args: str, timeout: float = 60) -> subprocess.CompletedProcess:
+    """``python benchmarks/SCRIPT ARGS...`` with this checkout's vodrnn first on the path."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(vodrnn.__file__).parents[1]),
+                                                        os.environ.get("PYTHONPATH", "")])}
+    return subprocess.run([sys.executable, str(BENCHMARKS / script), *args], env=env,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def assert_refused(proc: subprocess.CompletedProcess, *words: str) -> None:
+    """Exit 2 with one error line naming ``words``, no traceback, and no row printed (no work done)."""
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr and "error:" in lines[-1], proc.stderr
+    assert all(w in lines[-1] for w in words), lines[-1]
+    assert ": " not in proc.stdout, proc.stdout  # a row is "section: key value ..."
+
+
+def renderer_or_skip() -> None:
+    """Skip, saying why, where the synthetic frames cannot be rendered (no EGL)."""
+    from vodrnn.datasets.synthetic import RendererUnavailableError, require_renderer
+
+    try:
+        require_renderer()
+    except RendererUnavailableError as exc:
+        pytest.skip(f"needs the synthetic renderer: {exc}")
+
+
+def test_scale_checks_real_folder_before_the_synthetic_part(tmp_path: Path) -> None:
+    proc = run_benchmark("scale.py", "--seqs", "07", "--frames", "0:3", "--real", str(tmp_path / "none"), "06")
+    assert_refused(proc, str(tmp_path / "none"))
+
+
+def test_scale_checks_real_poses_before_the_synthetic_part(tmp_path: Path, kitti_snippet: Path) -> None:
+    (tmp_path / "sequences").mkdir()
+    (tmp_path / "sequences" / "06").symlink_to(kitti_snippet / "sequences" / "06")
+    proc = run_benchmark("scale.py", "--seqs", "07", "--frames", "0:3", "--real", str(tmp_path), "06")
+    assert_refused(proc, str(tmp_path / "poses" / "06.txt"))
+
+
+def test_scale_standstill_gives_nan_step_errors_without_warnings() -> None:
+    renderer_or_skip()
+    proc = run_benchmark("scale.py", "--seqs", "07", "--frames", "0:3", "--no-real")  # 07 starts standing
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr and "Warning" not in proc.stderr, proc.stderr
+    assert "step_err_median_pct nan" in proc.stdout, proc.stdout
