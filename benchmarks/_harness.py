@@ -53,15 +53,33 @@ ROOT = Path(__file__).resolve().parents[1]
 SHARED = next((p / "shared" for p in (ROOT, *ROOT.parents[:2]) if (p / "shared").is_dir()), ROOT.parent / "shared")
 
 
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
+#: The real KITTI snippet of ../shared (sequence 06, frames 0-50).
+SNIPPET = SHARED / "kitti" / "real_snippet"
+#: Its first measured ground-truth pose: the first 12 relative rotations of 06 are identical
+#: (-0.039 deg yaw each: the pose at the start is interpolated, not measured), so the figures
+#: that compare the VO with that ground truth (also) start at this frame.
+SNIPPET_MEASURED_FROM = 12
+
+
+def _int_at_least(text: str, low: int) -> int:
+    """``text`` as an integer >= ``low``, else an :class:`argparse.ArgumentTypeError` saying why."""
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} is not >= 1")
+    if value < low:
+        raise argparse.ArgumentTypeError(f"{value} is not >= {low}")
     return value
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    return _int_at_least(text, 1)
+
+
+def non_negative_int(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    return _int_at_least(text, 0)
 
 
 def existing(path: Path, what: str) -> Path:

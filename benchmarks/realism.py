@@ -55,7 +55,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from _harness import SHARED, Bench, positive_int, run
+from _harness import SNIPPET, SNIPPET_MEASURED_FROM, Bench, positive_int, run
 from numpy.typing import NDArray
 
 from vodrnn.datasets.kitti import Calibration, Sequence, kitti_camera
@@ -66,10 +66,8 @@ from vodrnn.run.sources import SyntheticSource
 from vodrnn.vo.log import VOLog
 from vodrnn.vo.pipeline import MonocularVO
 
-SNIPPET = SHARED / "kitti" / "real_snippet"
-#: In the real ground truth of 06 the first 12 relative rotations are identical (-0.039 deg yaw
-#: each: the pose at the start is interpolated, not measured), so the shared comparison starts at 12.
-DEFAULT_REAL = f"{SNIPPET}:06:12:51"
+#: The shared comparison starts where the snippet's ground truth is measured, not interpolated.
+DEFAULT_REAL = f"{SNIPPET}:06:{SNIPPET_MEASURED_FROM}:51"
 AXES = {"yaw": 1, "pitch": 0, "roll": 2}     # camera axis of each angle
 THRESHOLDS_DEG = (0.1, 0.2, 0.5, 1.0)
 

@@ -33,7 +33,7 @@ import os
 from pathlib import Path
 
 import numpy as np
-from _harness import SHARED, Bench, positive_int, run, sequence_with_poses
+from _harness import SNIPPET, SNIPPET_MEASURED_FROM, Bench, positive_int, run, sequence_with_poses
 
 from vodrnn.datasets.kitti import kitti_camera
 from vodrnn.datasets.synthetic import load_kitti_trajectory, load_nuisances, render_sequence
@@ -116,7 +116,7 @@ def main() -> None:
     p.add_argument("--nuisance", default="default", help="default (the default), none or a TOML file")
     p.add_argument("--height", type=float, default=1.65, help="camera height [m] (default 1.65)")
     p.add_argument("--real", nargs=2, metavar=("ROOT", "SEQ"),
-                   default=[str(SHARED / "kitti" / "real_snippet"), "06"],
+                   default=[str(SNIPPET), "06"],
                    help="real KITTI-layout folder and sequence (default: the shared snippet 06)")
     p.add_argument("--no-real", action="store_true", help="leave out the real sequence")
     p.add_argument("--no-synthetic", action="store_true", help="leave out the synthetic sequences")
@@ -156,9 +156,10 @@ def main() -> None:
         root, seq = args.real
         log = MonocularVO(real.calibration, vo).run(real)
         bench.record(f"real {seq} ({root})", figures(log, real.poses))
-        if len(real) > 13:  # KITTI 06's first 12 ground-truth poses are interpolated
-            tail = MonocularVO(real.calibration, vo).run(real, frames=range(12, len(real)))
-            bench.record(f"real {seq} frames 12:{len(real)}", figures(tail, real.poses[12:]))
+        start = SNIPPET_MEASURED_FROM  # KITTI 06's first ground-truth poses are interpolated
+        if len(real) > start + 1:
+            tail = MonocularVO(real.calibration, vo).run(real, frames=range(start, len(real)))
+            bench.record(f"real {seq} frames {start}:{len(real)}", figures(tail, real.poses[start:]))
     bench.finish()
 
 

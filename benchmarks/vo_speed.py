@@ -18,8 +18,12 @@ threads; ``1000 / cpu_ms_frame`` is the rate one idle core would give, an estima
 that a shared machine does not spoil), the stage columns (means per frame, wall),
 and accuracy (no alignment, both trajectories start at the ground-truth first pose;
 the step lengths from the ground truth, or from the camera height in the
-``PRESET+camera-height`` rows) when the sequence has ground truth.  ``--threads`` sets
-the VO's OpenCV threads (default: the library's choice).  Then: matching of 2000
+``PRESET+camera-height`` rows) when the sequence has ground truth: over all frames
+(``rot_rmse_deg``, ``trans_rmse_m``) and from frame 12 on (``rot_rmse_12_51_deg``,
+``trans_rmse_12_51_m`` on the snippet: the same run, started at the ground-truth pose
+of frame 12; the snippet's ground truth of frames 0-11 is interpolated, see realism.py,
+so only these columns compare the VO with measured poses).  ``--threads`` sets the
+VO's OpenCV threads (default: the library's choice).  Then: matching of 2000
 SIFT descriptors (ours against OpenCV's brute-force cross-check), and the resident
 memory while streaming many frames (it must stay flat).
 """
@@ -33,15 +37,14 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from _harness import SHARED, Bench, positive_int, run
+from _harness import SNIPPET, SNIPPET_MEASURED_FROM, Bench, non_negative_int, positive_int, run
 
 from vodrnn.datasets.kitti import Sequence
-from vodrnn.geometry import rotation_angle
+from vodrnn.geometry import rebase, rotation_angle
 from vodrnn.vo.config import PRESETS, VOConfig
 from vodrnn.vo.matching import mutual_nearest
 from vodrnn.vo.pipeline import STAGES, MonocularVO
 
-SNIPPET = SHARED / "kitti" / "real_snippet"
 
 
 def rss_mb() -> float:
@@ -82,6 +85,13 @@ def config_name(text: str) -> str:
     return text
 
 
+def rmse(est: np.ndarray, gt: np.ndarray) -> tuple[float, float]:
+    """Rotation RMSE [deg] and translation RMSE [m] of poses ``est`` (N, 4, 4) against ``gt`` (no alignment)."""
+    ang = np.degrees(rotation_angle(np.swapaxes(gt[:, :3, :3], 1, 2) @ est[:, :3, :3]))
+    pos = np.linalg.norm(gt[:, :3, 3] - est[:, :3, 3], axis=1)
+    return float(np.sqrt(np.mean(ang ** 2))), float(np.sqrt(np.mean(pos ** 2)))
+
+
 def bench_config(bench: Bench, seq: Sequence, name: str, repeats: int, threads: int | None,
                  decode_ms: float) -> None:
     wall = cpu = np.inf
@@ -95,10 +105,10 @@ def bench_config(bench: Bench, seq: Sequence, name: str, repeats: int, threads: 
            "one_core_frames_s": n / cpu, "ratio_to_decode": 1e3 * wall / n / decode_ms,
            **{f"{s}_ms": float(v) for s, v in zip(STAGES, log.time_ms.mean(axis=0))}}
     if seq.poses is not None:
-        est, gt = log.trajectory(), seq.poses
-        ang = np.degrees(rotation_angle(np.swapaxes(gt[:, :3, :3], 1, 2) @ est[:, :3, :3]))
-        pos = np.linalg.norm(gt[:, :3, 3] - est[:, :3, 3], axis=1)
-        fig.update(rot_rmse_deg=float(np.sqrt(np.mean(ang ** 2))), trans_rmse_m=float(np.sqrt(np.mean(pos ** 2))))
+        est, gt, a = log.trajectory(), seq.poses, SNIPPET_MEASURED_FROM
+        fig.update(zip(("rot_rmse_deg", "trans_rmse_m"), rmse(est, gt)))
+        if n > a + 1:  # the same run from the first measured pose on, started there (gt[a] @ est[a]^-1 est)
+            fig.update(zip((f"rot_rmse_{a}_{n}_deg", f"trans_rmse_{a}_{n}_m"), rmse(gt[a] @ rebase(est[a:]), gt[a:])))
     fig.update(inliers=float(log.n_inliers.mean()), not_ok=int((~log.ok).sum()))
     bench.record(f"vo {name}", fig)
 
@@ -141,7 +151,7 @@ def main() -> None:
                    help="VO presets to time, each optionally PRESET+camera-height (default: every preset)")
     p.add_argument("--repeats", type=positive_int, default=2,
                    help="runs per configuration and of the decoding floor (best is shown; default 2)")
-    p.add_argument("--threads", type=int, default=None, help="OpenCV threads of the VO (default: the library's)")
+    p.add_argument("--threads", type=non_negative_int, default=None, help="OpenCV threads of the VO (default: the library's)")
     p.add_argument("--memory-frames", type=positive_int, default=1000,
                    help="frames streamed into the default VO for the memory row (default 1000)")
     args = bench.parse()

@@ -129,3 +129,31 @@ def test_scale_standstill_gives_nan_step_errors_without_warnings() -> None:
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr and "Warning" not in proc.stderr, proc.stderr
     assert "step_err_median_pct nan" in proc.stdout, proc.stdout
+
+
+def test_vo_speed_refuses_negative_threads_before_any_work(tmp_path: Path) -> None:
+    proc = run_benchmark("vo_speed.py", "--threads", "-3", "--dataset", str(tmp_path / "none"))
+    assert_refused(proc, "--threads", "-3")
+
+
+class Rows:
+    """A stand-in for the harness's Bench that keeps the recorded rows (no probe, no signal handler)."""
+
+    def __init__(self) -> None:
+        self.rows: dict[str, dict] = {}
+
+    def record(self, section: str, figures: dict) -> None:
+        self.rows[section] = figures
+
+
+def test_vo_speed_scores_the_snippet_also_from_its_first_measured_pose(
+        real_snippet: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.syspath_prepend(str(BENCHMARKS))
+    import vo_speed
+    from vodrnn.datasets.kitti import Sequence
+
+    rows = Rows()
+    vo_speed.bench_config(rows, Sequence(real_snippet, "06"), "fast", 1, None, 1.0)
+    fig = rows.rows["vo fast"]
+    assert {"rot_rmse_deg", "trans_rmse_m", "rot_rmse_12_51_deg", "trans_rmse_12_51_m"} <= fig.keys()
+    assert fig["rot_rmse_12_51_deg"] < fig["rot_rmse_deg"]  # frames 0-11: interpolated ground truth
