@@ -31,6 +31,10 @@ from vodrnn.datasets.synthetic.writer import PNG_PARAMS
 from vodrnn.geometry import relative_poses, rotation_angle
 
 
+#: The frame of trajectory 00 that the rendering rows start at.
+FIRST_FRAME = 1000
+
+
 def rss_mb() -> float:
     with open("/proc/self/status") as fh:
         for line in fh:
@@ -109,12 +113,15 @@ def trackability(bench: Bench, nuisances, label: str) -> None:
 def main() -> None:
     bench = Bench("synth_speed", __doc__)
     bench.parser.add_argument("--frames", type=positive_int, default=300,
-                              help="frames of trajectory 00 to render and write, from frame 1000 (default 300)")
+                              help=f"frames of trajectory 00 to render and write, from frame {FIRST_FRAME} (default 300)")
     bench.parser.add_argument("--skip-tracking", action="store_true", help="leave out the ORB trackability rows")
     args = bench.parse()
     T = load_kitti_trajectory("00")
+    if args.frames > len(T) - FIRST_FRAME:
+        bench.parser.error(f"--frames: at most {len(T) - FIRST_FRAME} (trajectory 00 has {len(T)} frames, "
+                           f"rendering starts at {FIRST_FRAME})")
     cal, size = kitti_camera("00")
-    frames = range(1000, 1000 + args.frames)
+    frames = range(FIRST_FRAME, FIRST_FRAME + args.frames)
     for label, nz in (("none", NONE), ("default", DEFAULT)):
         bench.record(f"render only {size[0]}x{size[1]} nuisances {label}", render_rate(T, cal, size, nz, frames))
     with tempfile.TemporaryDirectory() as tmp:

@@ -157,3 +157,8 @@ def test_vo_speed_scores_the_snippet_also_from_its_first_measured_pose(
     fig = rows.rows["vo fast"]
     assert {"rot_rmse_deg", "trans_rmse_m", "rot_rmse_12_51_deg", "trans_rmse_12_51_m"} <= fig.keys()
     assert fig["rot_rmse_12_51_deg"] < fig["rot_rmse_deg"]  # frames 0-11: interpolated ground truth
+
+
+def test_synth_speed_refuses_frames_beyond_trajectory_00_before_any_work() -> None:
+    proc = run_benchmark("synth_speed.py", "--frames", "3542", "--skip-tracking")
+    assert_refused(proc, "--frames", "at most 3541")
