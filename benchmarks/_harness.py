@@ -19,8 +19,10 @@ The JSON file holds ``{"benchmark", "args", "machine", "rows"}``; ``machine`` ha
 average at the start and at the end of the run, the thread settings (the library's defaults,
 :func:`vodrnn.threads.defaults`, which its kernels use; and the process-wide BLAS pools as
 threadpoolctl sees them and OpenCV's thread count at the end), versions and the git commit
-(with ``dirty`` when the tree has uncommitted changes), so that two runs can be compared side by
-side and a figure measured on a busy machine is recognised.
+(with ``dirty`` when the tree has uncommitted changes) and ``measured_is_checkout``: whether
+the vodrnn measured is this checkout's ``src/vodrnn`` (a line says so at the start where it is
+not), so that two runs can be compared side by side and a figure measured on a busy machine
+is recognised.
 It also has a probe of the host's speed at the start and at the end (:func:`host_probe`:
 one-core matrix products and memory copies, a fraction of a second each): on a shared
 virtual machine the host's speed can change with no load of our own, and two runs are
@@ -122,6 +124,15 @@ def run(main: Callable[[], None]) -> None:
         sys.exit(2)
 
 
+def measured_vodrnn() -> tuple[Path, bool]:
+    """Where the vodrnn being measured was imported from, and whether that is this checkout's
+    ``src/vodrnn`` (without ``PYTHONPATH=src`` an editable install elsewhere may be measured)."""
+    import vodrnn
+
+    path = Path(vodrnn.__file__).parent
+    return path, path.resolve() == (ROOT / "src" / "vodrnn").resolve()
+
+
 def _git_commit() -> str | None:
     """The short commit of the checkout, with ``-dirty`` when it has uncommitted changes."""
     try:
@@ -197,13 +208,18 @@ class Bench:
 
     def parse(self, argv: list[str] | None = None) -> argparse.Namespace:
         """Parse the command line (the script's own options plus ``--json``, checked writable now),
-        then take the machine's state at the start (so that ``--help`` costs no probe)."""
+        note where the vodrnn measured is not this checkout's, then take the machine's state at
+        the start (so that ``--help`` costs no probe)."""
         self.args = self.parser.parse_args(argv)
         if self.args.json is not None:
             try:
                 check_writable(self.args.json, label="--json")
             except InputError as exc:
                 self.parser.error(str(exc))
+        path, is_checkout = measured_vodrnn()
+        if not is_checkout:
+            print(f"note: measuring vodrnn at {path}, not this checkout's {ROOT / 'src'}; "
+                  f"run with PYTHONPATH={ROOT / 'src'}", flush=True)
         self._load_start = os.getloadavg()
         self._probe_start = host_probe()
         self._t0 = time.time()
@@ -216,18 +232,21 @@ class Bench:
 
     def machine(self) -> dict[str, Any]:
         """Load average (start, end), cores, thread settings, versions, the scripts' commit and the
-        vodrnn measured (its version, source digest and commit, and where it was imported from:
-        PYTHONPATH may point at another checkout than the scripts')."""
+        vodrnn measured (its version, source digest and commit, where it was imported from and
+        whether that is this checkout's src: PYTHONPATH may point at another checkout than the
+        scripts', or its absence leave an editable install elsewhere)."""
+        import cv2
         import numpy
 
-        import vodrnn
         from vodrnn.provenance import describe
 
-        return {"vodrnn": describe(), "vodrnn_path": str(Path(vodrnn.__file__).parent),
+        path, is_checkout = measured_vodrnn()
+        return {"vodrnn": describe(), "vodrnn_path": str(path), "measured_is_checkout": is_checkout,
                 "load_average_start": list(self._load_start), "load_average_end": list(os.getloadavg()),
                 "host_probe_start": self._probe_start, "host_probe_end": host_probe(),
                 "cpu_count": os.cpu_count(), "threads": _threads(), "python": platform.python_version(),
-                "numpy": numpy.__version__, "platform": platform.platform(), "commit": _git_commit(),
+                "numpy": numpy.__version__, "opencv": cv2.__version__, "platform": platform.platform(),
+                "commit": _git_commit(),
                 "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(self._t0)),
                 "seconds": round(time.time() - self._t0, 2)}
 

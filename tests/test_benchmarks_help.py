@@ -162,3 +162,37 @@ def test_vo_speed_scores_the_snippet_also_from_its_first_measured_pose(
 def test_synth_speed_refuses_frames_beyond_trajectory_00_before_any_work() -> None:
     proc = run_benchmark("synth_speed.py", "--frames", "3542", "--skip-tracking")
     assert_refused(proc, "--frames", "at most 3541")
+
+
+def test_harness_tells_whether_the_vodrnn_measured_is_this_checkouts(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.syspath_prepend(str(BENCHMARKS))
+    import _harness
+
+    checkout = BENCHMARKS.parent / "src" / "vodrnn"
+    monkeypatch.setattr(vodrnn, "__file__", str(checkout / "__init__.py"))
+    assert _harness.measured_vodrnn() == (checkout, True)
+    monkeypatch.setattr(vodrnn, "__file__", "/elsewhere/src/vodrnn/__init__.py")
+    assert _harness.measured_vodrnn() == (Path("/elsewhere/src/vodrnn"), False)
+
+
+NOTE_RUN = """
+import sys
+import vodrnn
+vodrnn.__file__ = "/elsewhere/src/vodrnn/__init__.py"
+sys.path.insert(0, sys.argv[1])
+from _harness import Bench
+bench = Bench("note")
+bench.parse(["--json", sys.argv[2]])
+bench.finish()
+"""
+
+
+def test_harness_notes_a_vodrnn_from_elsewhere_on_stdout_and_in_the_json(tmp_path: Path) -> None:
+    out = tmp_path / "note.json"
+    env = {**os.environ, "PYTHONPATH": str(Path(vodrnn.__file__).parents[1])}
+    proc = subprocess.run([sys.executable, "-c", NOTE_RUN, str(BENCHMARKS), str(out)], env=env,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("note: measuring vodrnn at /elsewhere/src/vodrnn, not this checkout's"), proc.stdout
+    machine = json.loads(out.read_text())["machine"]
+    assert machine["measured_is_checkout"] is False and machine["opencv"]
