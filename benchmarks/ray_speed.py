@@ -12,6 +12,7 @@ the models and the returned results are compared exactly.
 
 from __future__ import annotations
 
+import argparse
 import os
 import shutil
 import tempfile
@@ -86,9 +87,27 @@ def main() -> None:
     bench.parser.add_argument("--workers", type=positive_int, default=2,
                               help="processes of the local pool and CPUs of the local Ray (default 2)")
     args = bench.parse()
+    for seq in args.seqs:  # an unknown name: one line now, not from inside the first job
+        load_kitti_trajectory(seq)
     require_renderer()
-    X, Y = samples(args.samples)
     tmp = Path(tempfile.mkdtemp(prefix="ray_speed_"))
+    try:
+        compare(bench, args, tmp)
+    finally:  # also when a job fails or the run is interrupted
+        shutil.rmtree(tmp, ignore_errors=True)
+    bench.finish()
+
+
+def compare(bench: Bench, args: argparse.Namespace, tmp: Path) -> None:
+    """Run the job set on the local pool, then on a local Ray, in ``tmp``; record the rows.
+
+    Parameters
+    ----------
+    bench : the benchmark's rows.
+    args : its parsed options (``seqs``, ``frames``, ``epochs``, ``samples``, ``workers``).
+    tmp : an empty folder for the logs and models of both runs.
+    """
+    X, Y = samples(args.samples)
     results: dict[str, dict[str, Any]] = {}
 
     def run_set(where: str, cluster: str | None) -> dict[str, float]:
@@ -120,8 +139,6 @@ def main() -> None:
     files = all(same_files(tmp / "pool" / d, tmp / "ray" / d) for d in ("logs", "models"))
     bench.record("identical", {"results": results["pool"] == results["ray"], "logs_and_models": files,
                                "jobs": len(args.seqs) + len(CORRECTORS)})
-    shutil.rmtree(tmp)
-    bench.finish()
 
 
 if __name__ == "__main__":

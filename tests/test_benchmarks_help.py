@@ -196,3 +196,11 @@ def test_harness_notes_a_vodrnn_from_elsewhere_on_stdout_and_in_the_json(tmp_pat
     assert proc.stdout.startswith("note: measuring vodrnn at /elsewhere/src/vodrnn, not this checkout's"), proc.stdout
     machine = json.loads(out.read_text())["machine"]
     assert machine["measured_is_checkout"] is False and machine["opencv"]
+
+
+def test_ray_speed_checks_seqs_before_any_work_and_leaves_no_folder(tmp_path: Path,
+                                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("TMPDIR", str(tmp_path))
+    proc = run_benchmark("ray_speed.py", "--seqs", "07", "99", "--frames", "5", "--workers", "1")
+    assert_refused(proc, "'99'")
+    assert not list(tmp_path.iterdir())
