@@ -204,3 +204,19 @@ def test_ray_speed_checks_seqs_before_any_work_and_leaves_no_folder(tmp_path: Pa
     proc = run_benchmark("ray_speed.py", "--seqs", "07", "99", "--frames", "5", "--workers", "1")
     assert_refused(proc, "'99'")
     assert not list(tmp_path.iterdir())
+
+
+def test_eval_speed_times_the_read_once_beside_its_loadtxt_floor(tmp_path: Path) -> None:
+    from vodrnn.datasets.kitti import write_poses
+    from vodrnn.datasets.synthetic.trajectories import load_kitti_trajectory
+
+    write_poses(tmp_path / "04.txt", load_kitti_trajectory("04"))
+    out = tmp_path / "eval_speed.json"
+    proc = run_benchmark("eval_speed.py", "--gt", str(tmp_path / "04.txt"), "--est", str(tmp_path / "04.txt"),
+                         "--json", str(out))
+    assert proc.returncode == 0, proc.stderr
+    rows = json.loads(out.read_text())["rows"]
+    reads = [r for r in rows if "read_ms" in r]
+    assert [r["section"] for r in reads] == ["read"], rows
+    assert reads[0]["ratio_to_floor"] == pytest.approx(reads[0]["read_ms"] / reads[0]["loadtxt_floor_ms"])
+    assert all(r["total_ms"] == pytest.approx(reads[0]["read_ms"] + r["metrics_ms"]) for r in rows[1:])
