@@ -19,7 +19,8 @@ configuration uses SIFT, about 2x slower than the KLT default). ``--length`` ren
 that fraction of each trajectory (for quick trials). Everything under ``OUT/seed_N`` is
 cached and reused by a rerun; each seed folder holds its own report (``index.html``), and
 ``OUT`` the aggregate over the seeds (:mod:`vodrnn.evaluation.spread`: mean and sample
-standard deviation; ``summary.json``, ``report.md``, ``index.html``).
+standard deviation, null in JSON and printed n=1 for a single seed; ``summary.json``,
+``report.md``, ``index.html``).
 Long: tens of minutes a seed on two cores.
 """
 
@@ -110,7 +111,7 @@ def main() -> None:
                          "trans_reduction_mean_percent": tra["mean"], "trans_reduction_sd_percent": tra["sd"],
                          "parts_rot_improved_per_seed": "/".join(str(r["summary"][c]["parts_rot_improved"])
                                                                  for r in per_seed.values()),
-                         "parts": figures["parts"]["mean"]})
+                         "parts": figures["parts"]["mean"], "seeds": rot["n"]})
     print(f"\nconfig {config.name}, detector {config.vo.detector}, epochs {config.training.epochs}, "
           f"nuisances {args.nuisance}, length {args.length}")
     print(format_aggregate(agg))

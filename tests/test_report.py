@@ -279,3 +279,15 @@ def test_a_near_tie_for_the_drawn_corrector_is_shown_to_two_decimals():
     assert _why_best(summ, "affine") == ("the largest mean rotation RMSE reduction, +50.51 % against "
                                          "affine_robust's +50.47 %")
     assert _why_best({k: summ[k] for k in ("affine", "drnn")}, "affine") == "the largest mean rotation RMSE reduction"
+
+
+def test_aggregate_of_one_run_has_no_standard_deviation(report, tmp_path):
+    _, results = report
+    agg = write_aggregate_report(tmp_path, {"seed 0": results})
+    cell = agg["summary"]["good"]["mean_rot_reduction_percent"]
+    assert cell["n"] == 1 and np.isnan(cell["sd"])
+    saved = json.loads((tmp_path / "summary.json").read_text())["summary"]["good"]["mean_rot_reduction_percent"]
+    assert saved["sd"] is None
+    text, md = format_aggregate(agg), (tmp_path / "report.md").read_text()
+    assert "(n=1)" in text and "sd 0.0" not in text and "(0.00)" not in text
+    assert "(n=1)" in md and "sd 0.0" not in md and "sd nan" not in md

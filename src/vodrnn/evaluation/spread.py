@@ -23,9 +23,22 @@ PathLike = str | os.PathLike[str]
 
 
 def _mean_sd(values: list[float]) -> dict[str, float]:
-    """Mean and sample standard deviation (n - 1; 0 for a single value); None (JSON null) is NaN."""
+    """Mean and sample standard deviation (n - 1; NaN, JSON null, for a single value: it has none);
+    None (JSON null) is NaN."""
     arr = np.asarray([np.nan if v is None else v for v in values], dtype=np.float64)
-    return {"mean": float(arr.mean()), "sd": float(arr.std(ddof=1)) if arr.size > 1 else 0.0, "n": int(arr.size)}
+    return {"mean": float(arr.mean()), "sd": float(arr.std(ddof=1)) if arr.size > 1 else float("nan"),
+            "n": int(arr.size)}
+
+
+def _sd(cell: Mapping[str, float], digits: int, label: str = "sd ") -> str:
+    """A cell's sample standard deviation as ``label`` and the value, or ``n=1`` for a single run."""
+    return "n=1" if cell["n"] < 2 else f"{label}{cell['sd']:.{digits}f}"
+
+
+def _over(n: int) -> str:
+    """What the figures over ``n`` runs are."""
+    return ("one run: its figures, with no standard deviation (n=1)" if n == 1
+            else "mean and sample standard deviation (sd) over them")
 
 
 def aggregate_results(runs: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
@@ -39,7 +52,7 @@ def aggregate_results(runs: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
     -------
     ``{"runs": [labels], "test_parts": {part: {"distance_m": {mean, sd, n}, "<trajectory>":
     {"rmse_rot_deg": {mean, sd, n}, ...}}}, "summary": {corrector: {key: {mean, sd, n}}}}``;
-    sd is the sample standard deviation over the runs.
+    sd is the sample standard deviation over the runs (NaN, JSON null, for a single run).
     """
     if not runs:
         raise InputError("no results to aggregate")
@@ -66,26 +79,26 @@ def format_aggregate(agg: Mapping[str, Any]) -> str:
     """Table I per corrector as ``mean (sd)`` over the runs, units in the headings."""
     heads = ["seq", "rot corr [deg]", "rot VO [deg]", "trans corr [m]", "trans VO [m]", "dist [m]"]
     width = 17
-    lines = [f"runs: {', '.join(map(str, agg['runs']))} (mean and sample standard deviation over them)"]
+    lines = [f"runs: {', '.join(map(str, agg['runs']))} ({_over(len(agg['runs']))})"]
     for c, s in agg["summary"].items():
         rot, tra = s["mean_rot_reduction_percent"], s["mean_trans_reduction_percent"]
         lines += ["", f"{c}: {corrector_label(c)}",
-                  f"  mean reduction of the rotation RMSE {rot['mean']:+.1f} % (sd {rot['sd']:.1f}), of the "
-                  f"translation RMSE {tra['mean']:+.1f} % (sd {tra['sd']:.1f}); parts better in rotation "
+                  f"  mean reduction of the rotation RMSE {rot['mean']:+.1f} % ({_sd(rot, 1)}), of the "
+                  f"translation RMSE {tra['mean']:+.1f} % ({_sd(tra, 1)}); parts better in rotation "
                   f"{s['parts_rot_improved']['mean']:.1f} of {s['parts']['mean']:.0f} on average",
                   "  " + "".join(f"{h:>{width}}" for h in heads)]
         for part, row in agg["test_parts"].items():
             cells = [row[c]["rmse_rot_deg"], row[BASELINE]["rmse_rot_deg"], row[c]["rmse_trans_m"],
                      row[BASELINE]["rmse_trans_m"]]
-            lines.append("  " + f"{part:>{width}}" + "".join(f"{m['mean']:>9.2f} ({m['sd']:4.2f})".rjust(width)
+            lines.append("  " + f"{part:>{width}}" + "".join(f"{m['mean']:>9.2f} ({_sd(m, 2, ''):>4})".rjust(width)
                                                            for m in cells)
                          + f"{row['distance_m']['mean']:>{width}.0f}")
     return "\n".join(lines)
 
 
 def _ms(cell: Mapping[str, float], digits: int = 2, unit: str = "", sign: str = "") -> str:
-    """``mean unit (sd ...)``; ``sign="+"`` shows the sign of the mean (reductions)."""
-    return f"{cell['mean']:{sign}.{digits}f}{unit} (sd {cell['sd']:.{digits}f})"
+    """``mean unit (sd ...)`` (``(n=1)`` for one run); ``sign="+"`` shows the sign of the mean (reductions)."""
+    return f"{cell['mean']:{sign}.{digits}f}{unit} ({_sd(cell, digits)})"
 
 
 def write_aggregate_report(folder: PathLike, runs: Mapping[str, Mapping[str, Any]],
@@ -107,8 +120,9 @@ def write_aggregate_report(folder: PathLike, runs: Mapping[str, Mapping[str, Any
     agg = aggregate_results(runs)
     links = dict(links or {})
     blocks: list[Block] = [
-        Paragraph(f"{len(agg['runs'])} runs ({', '.join(agg['runs'])}): mean and sample standard deviation "
-                  f"(sd) over them." + (" Their reports:" if links else ""),
+        Paragraph(f"{len(agg['runs'])} run{'s' * (len(agg['runs']) > 1)} ({', '.join(agg['runs'])}): "
+                  f"{_over(len(agg['runs']))}."
+                  + (" Their reports:" if links else ""),
                   tuple((label, links[label]) for label in agg["runs"] if label in links)),
         Paragraph("Files:", (("summary.json", "summary.json"), ("report.md", "report.md"))),
         Heading("Summary")]
