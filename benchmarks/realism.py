@@ -278,7 +278,8 @@ def main() -> None:
             synth = synthetic(seq_id, frames, nz, seed)
             bench.record(f"synth {seq_id} {frames.start}:{frames.stop} seed {seed}", synth.figures())
             bench.record(f"compare {seq_id} {frames.start}:{frames.stop} seed {seed}", compare(real_fig, synth.figures()))
-            print(f"  worst: {worst_list(synth, args.worst)}", flush=True)
+            bench.record(f"worst synth {seq_id} {frames.start}:{frames.stop} seed {seed}",
+                         {"frames": worst_list(synth, args.worst)})
     errors: list[tuple[float, str]] = []  # (error [deg], "SEQ/frame") of every long-stretch pair
     for seq_id, frames in stretches[1]:
         label = f"{seq_id} {frames.start}:{frames.stop}"
@@ -286,7 +287,8 @@ def main() -> None:
         fig = synth.figures()
         bench.record(f"long {seq_id} {frames.start}:{frames.stop} seed {args.long_seed}",
                      {**distribution(synth), **{k: fig[k] for k in ("med", "p90", "max", *AXES)}})
-        print(f"  worst: {worst_list(synth, args.worst)}", flush=True)
+        bench.record(f"worst long {seq_id} {frames.start}:{frames.stop} seed {args.long_seed}",
+                     {"frames": worst_list(synth, args.worst)})
         errors += [(float(e), f"{seq_id}/{k}") for e, k in zip(synth.rot_err_deg, synth.frames)]
     for path in logs:
         trajectory = VOLog.load(path).header["source"].get("trajectory", path.stem)
@@ -296,7 +298,8 @@ def main() -> None:
         bench.record(f"long total seed {args.long_seed}",
                      {"frames": len(e), **{f"above_{t:g}": int(np.sum(e > t)) for t in THRESHOLDS_DEG}})
         worst = sorted(errors)[::-1][:args.worst]
-        print("  worst: " + ", ".join(f"{name} ({x:.2f} deg)" for x, name in worst), flush=True)
+        bench.record(f"worst long total seed {args.long_seed}",
+                     {"frames": ", ".join(f"{name} ({x:.2f} deg)" for x, name in worst)})
     bench.record("cpu", {"seconds": time.process_time() - t0})
     bench.finish()
 

@@ -220,3 +220,15 @@ def test_eval_speed_times_the_read_once_beside_its_loadtxt_floor(tmp_path: Path)
     assert [r["section"] for r in reads] == ["read"], rows
     assert reads[0]["ratio_to_floor"] == pytest.approx(reads[0]["read_ms"] / reads[0]["loadtxt_floor_ms"])
     assert all(r["total_ms"] == pytest.approx(reads[0]["read_ms"] + r["metrics_ms"]) for r in rows[1:])
+
+
+def test_realism_keeps_its_worst_frames_in_the_json(tmp_path: Path) -> None:
+    renderer_or_skip()
+    out = tmp_path / "realism.json"
+    proc = run_benchmark("realism.py", "--real", "--seeds", "--long", "07:0:3", "07:100:102", "--worst", "2",
+                         "--json", str(out))
+    assert proc.returncode == 0, proc.stderr
+    rows = {r["section"]: r for r in json.loads(out.read_text())["rows"]}
+    assert rows["worst long total seed 0"]["frames"].startswith("07/"), rows
+    assert "deg" in rows["worst long 07 0:3 seed 0"]["frames"], rows
+    assert f"worst long total seed 0: frames {rows['worst long total seed 0']['frames']}" in proc.stdout
