@@ -37,7 +37,7 @@ def _sd(cell: Mapping[str, float], digits: int, label: str = "sd ") -> str:
 
 def _over(n: int) -> str:
     """What the figures over ``n`` runs are."""
-    return ("one run: its figures, with no standard deviation (n=1)" if n == 1
+    return ("one run: its figures, no standard deviation, n=1" if n == 1
             else "mean and sample standard deviation (sd) over them")
 
 
@@ -90,7 +90,7 @@ def format_aggregate(agg: Mapping[str, Any]) -> str:
         for part, row in agg["test_parts"].items():
             cells = [row[c]["rmse_rot_deg"], row[BASELINE]["rmse_rot_deg"], row[c]["rmse_trans_m"],
                      row[BASELINE]["rmse_trans_m"]]
-            lines.append("  " + f"{part:>{width}}" + "".join(f"{m['mean']:>9.2f} ({_sd(m, 2, ''):>4})".rjust(width)
+            lines.append("  " + f"{part:>{width}}" + "".join(f"{m['mean']:>9.2f} ({_sd(m, 2, '')})".rjust(width)
                                                            for m in cells)
                          + f"{row['distance_m']['mean']:>{width}.0f}")
     return "\n".join(lines)
