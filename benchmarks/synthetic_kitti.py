@@ -32,8 +32,8 @@ import time
 from pathlib import Path
 
 from _harness import Bench, positive_int, run
-from tqdm import tqdm
 
+from vodrnn.cli._stages import stage_bars
 from vodrnn.datasets.synthetic import load_kitti_trajectory, load_nuisances
 from vodrnn.evaluation.report import format_table
 from vodrnn.evaluation.spread import format_aggregate, write_aggregate_report
@@ -48,23 +48,18 @@ def run_seed(seed: int, config: ExperimentConfig, out: Path, nuisance: str, leng
     seqs = split_sequences(config.split)
     stretches = {s: range(int(round(length * len(load_kitti_trajectory(s))))) for s in seqs}
     source = SyntheticSource(stretches, seed, load_nuisances(nuisance))
-    bars: dict[tuple[str, str], tqdm] = {}
     stamps: dict[str, float] = {}
-
-    def progress(stage: str, item: str, done: int, total: int) -> None:
-        stamps.setdefault(stage, time.perf_counter())
-        if (stage, item) not in bars:
-            bars[(stage, item)] = tqdm(desc=f"seed {seed} {stage} {item}", total=total,
-                                       unit="frame" if stage == "vo" else "epoch", leave=False)
-        bars[(stage, item)].update(done - bars[(stage, item)].n)
-
     t0 = time.perf_counter()
-    results = run_experiment(source, config, out / f"seed_{seed}", progress, workers,
-                             notice=lambda text: print(f"seed {seed}: {text}", file=sys.stderr), cluster=cluster,
-                             notes=[f"Synthetic KITTI, world seed {seed}, nuisances '{nuisance}'."])
-    t_end = time.perf_counter()
-    for bar in bars.values():
-        bar.close()
+    with stage_bars() as bars:  # bars on a terminal, plain lines in a log or pipe
+        def progress(stage: str, item: str, done: int, total: int, message: str | None = None) -> None:
+            stamps.setdefault(stage, time.perf_counter())
+            bars(stage, f"{item}, seed {seed}", done, total, message)
+
+        results = run_experiment(source, config, out / f"seed_{seed}", progress, workers,
+                                 notice=lambda text: print(f"seed {seed}: {text}", file=sys.stderr),
+                                 cluster=cluster,
+                                 notes=[f"Synthetic KITTI, world seed {seed}, nuisances '{nuisance}'."])
+        t_end = time.perf_counter()
     t_vo = stamps.get("train", stamps.get("report", t_end))
     frames = sum(len(r) for r in stretches.values()) if "vo" in stamps else 0
     return results, {"frames_rendered": frames, "vo_s": round(t_vo - t0, 1),
