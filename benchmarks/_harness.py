@@ -19,8 +19,10 @@ The JSON file holds ``{"benchmark", "args", "machine", "rows"}``; ``machine`` ha
 average at the start and at the end of the run, the thread settings (the library's defaults,
 :func:`vodrnn.threads.defaults`, which its kernels use; and the process-wide BLAS pools as
 threadpoolctl sees them and OpenCV's thread count at the end), versions and the git commit
-(with ``dirty`` when the tree has uncommitted changes), so that two runs can be compared side by
-side and a figure measured on a busy machine is recognised.
+(with ``dirty`` when the tree has uncommitted changes) and ``measured_is_checkout``: whether
+the vodrnn measured is this checkout's ``src/vodrnn`` (a line says so at the start where it is
+not), so that two runs can be compared side by side and a figure measured on a busy machine
+is recognised.
 It also has a probe of the host's speed at the start and at the end (:func:`host_probe`:
 one-core matrix products and memory copies, a fraction of a second each): on a shared
 virtual machine the host's speed can change with no load of our own, and two runs are
@@ -44,6 +46,7 @@ from collections.abc import Callable
 
 from vodrnn import threads
 from vodrnn.cli import interrupt_on_sigterm
+from vodrnn.datasets.kitti import Sequence
 from vodrnn.errors import InputError
 from vodrnn.fileio import check_writable, write_json_atomic
 
@@ -52,15 +55,33 @@ ROOT = Path(__file__).resolve().parents[1]
 SHARED = next((p / "shared" for p in (ROOT, *ROOT.parents[:2]) if (p / "shared").is_dir()), ROOT.parent / "shared")
 
 
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
+#: The real KITTI snippet of ../shared (sequence 06, frames 0-50).
+SNIPPET = SHARED / "kitti" / "real_snippet"
+#: Its first measured ground-truth pose: the first 12 relative rotations of 06 are identical
+#: (-0.039 deg yaw each: the pose at the start is interpolated, not measured), so the figures
+#: that compare the VO with that ground truth (also) start at this frame.
+SNIPPET_MEASURED_FROM = 12
+
+
+def _int_at_least(text: str, low: int) -> int:
+    """``text`` as an integer >= ``low``, else an :class:`argparse.ArgumentTypeError` saying why."""
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} is not >= 1")
+    if value < low:
+        raise argparse.ArgumentTypeError(f"{value} is not >= {low}")
     return value
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    return _int_at_least(text, 1)
+
+
+def non_negative_int(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    return _int_at_least(text, 0)
 
 
 def existing(path: Path, what: str) -> Path:
@@ -70,6 +91,30 @@ def existing(path: Path, what: str) -> Path:
     return path
 
 
+def sequence_with_poses(root: str | Path, seq: str, what: str) -> Sequence:
+    """The KITTI-layout sequence ``root/sequences/seq`` with its ground truth ``root/poses/seq.txt``.
+
+    Parameters
+    ----------
+    root, seq : the dataset root and the sequence name.
+    what : the option it comes from, for the message (e.g. ``"--real"``).
+
+    Returns
+    -------
+    Sequence
+        Its folder, images and poses checked (images are read later, lazily).
+
+    Raises
+    ------
+    InputError
+        One line naming the missing folder or poses file.
+    """
+    sequence = Sequence(root, seq)
+    if sequence.poses is None:
+        raise InputError(f"{Path(root) / 'poses' / f'{seq}.txt'}: not found (the ground truth of {what})")
+    return sequence
+
+
 def run(main: Callable[[], None]) -> None:
     """Run a benchmark's ``main``; bad input (an :class:`InputError`) ends it with one line, status 2."""
     try:
@@ -77,6 +122,15 @@ def run(main: Callable[[], None]) -> None:
     except InputError as exc:
         print(f"{Path(sys.argv[0]).name}: error: {exc}", file=sys.stderr)
         sys.exit(2)
+
+
+def measured_vodrnn() -> tuple[Path, bool]:
+    """Where the vodrnn being measured was imported from, and whether that is this checkout's
+    ``src/vodrnn`` (without ``PYTHONPATH=src`` an editable install elsewhere may be measured)."""
+    import vodrnn
+
+    path = Path(vodrnn.__file__).parent
+    return path, path.resolve() == (ROOT / "src" / "vodrnn").resolve()
 
 
 def _git_commit() -> str | None:
@@ -154,13 +208,18 @@ class Bench:
 
     def parse(self, argv: list[str] | None = None) -> argparse.Namespace:
         """Parse the command line (the script's own options plus ``--json``, checked writable now),
-        then take the machine's state at the start (so that ``--help`` costs no probe)."""
+        note where the vodrnn measured is not this checkout's, then take the machine's state at
+        the start (so that ``--help`` costs no probe)."""
         self.args = self.parser.parse_args(argv)
         if self.args.json is not None:
             try:
                 check_writable(self.args.json, label="--json")
             except InputError as exc:
                 self.parser.error(str(exc))
+        path, is_checkout = measured_vodrnn()
+        if not is_checkout:
+            print(f"note: measuring vodrnn at {path}, not this checkout's {ROOT / 'src'}; "
+                  f"run with PYTHONPATH={ROOT / 'src'}", flush=True)
         self._load_start = os.getloadavg()
         self._probe_start = host_probe()
         self._t0 = time.time()
@@ -173,18 +232,21 @@ class Bench:
 
     def machine(self) -> dict[str, Any]:
         """Load average (start, end), cores, thread settings, versions, the scripts' commit and the
-        vodrnn measured (its version, source digest and commit, and where it was imported from:
-        PYTHONPATH may point at another checkout than the scripts')."""
+        vodrnn measured (its version, source digest and commit, where it was imported from and
+        whether that is this checkout's src: PYTHONPATH may point at another checkout than the
+        scripts', or its absence leave an editable install elsewhere)."""
+        import cv2
         import numpy
 
-        import vodrnn
         from vodrnn.provenance import describe
 
-        return {"vodrnn": describe(), "vodrnn_path": str(Path(vodrnn.__file__).parent),
+        path, is_checkout = measured_vodrnn()
+        return {"vodrnn": describe(), "vodrnn_path": str(path), "measured_is_checkout": is_checkout,
                 "load_average_start": list(self._load_start), "load_average_end": list(os.getloadavg()),
                 "host_probe_start": self._probe_start, "host_probe_end": host_probe(),
                 "cpu_count": os.cpu_count(), "threads": _threads(), "python": platform.python_version(),
-                "numpy": numpy.__version__, "platform": platform.platform(), "commit": _git_commit(),
+                "numpy": numpy.__version__, "opencv": cv2.__version__, "platform": platform.platform(),
+                "commit": _git_commit(),
                 "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(self._t0)),
                 "seconds": round(time.time() - self._t0, 2)}
 
