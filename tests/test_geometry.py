@@ -59,8 +59,13 @@ def test_integrate_checks_shapes():
         g.integrate(np.zeros((3, 3)), np.zeros((2, 3)), np.ones(3))
 
 
+def test_integrate_takes_a_3x4_start_as_its_4x4_pose():
+    T = g.integrate(np.zeros((2, 3)), [[0, 0, 1]] * 2, [1.0, 1.0], np.eye(4)[:3] + [[0, 0, 0, 5]] * 3)
+    np.testing.assert_allclose(T[-1, :3, 3], [5.0, 5.0, 7.0])  # a KITTI pose-file row, reshaped
+
+
 @pytest.mark.parametrize("arguments, message", [
-    ((np.zeros((1, 3)), [[0, 0, 1]], [1.0], np.eye(3)), r"start must be a 4x4 pose, got shape \(3, 3\)"),
+    ((np.zeros((1, 3)), [[0, 0, 1]], [1.0], np.eye(3)), r"start must be a 4x4 \(or 3x4\) pose, got shape \(3, 3\)"),
     ((np.zeros((1, 3)), [[0, 0, 1]], [1.0], np.ones((4, 4))), "start: pose 0 has a last row other than"),
     ((np.zeros((1, 3)), [[0, 0, 1]], [1.0], np.diag([1.0, 2.0, 1.0, 1.0])), "start: pose 0 has a rotation block"),
     ((np.zeros(3), [[0, 0, 1]], [1.0]), r"rot_increments must be \(N, 3\) rotation vectors .* shape \(3,\)"),

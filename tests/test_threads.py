@@ -60,6 +60,18 @@ def test_opencv_blocks_overlapping_in_two_threads_restore_the_setting():
         cv2.setNumThreads(saved)
 
 
+def test_a_nested_opencv_block_restores_the_outer_blocks_count():
+    saved = cv2.getNumThreads()
+    try:
+        with threads.opencv_threads(2):
+            with threads.opencv_threads(1):  # e.g. MonocularVO.step inside a caller's block
+                assert cv2.getNumThreads() == 1
+            assert cv2.getNumThreads() == 2  # the reference count alone left it at 1
+        assert cv2.getNumThreads() == saved
+    finally:
+        cv2.setNumThreads(saved)
+
+
 def test_configure_changes_the_defaults_and_checks_them():
     saved = threads.defaults()
     try:

@@ -209,7 +209,7 @@ def _with_K(calibration, K):
 
 
 @pytest.mark.parametrize("arguments, message", [
-    (lambda cal: (None,), "calibration must be a Calibration, got a NoneType"),
+    (lambda cal: (None,), r"calibration must be a Calibration \(with its K\), got a NoneType"),
     (lambda cal: (_with_K(cal, np.full((3, 3), np.nan)),), r"calibration.K must be finite .* got \[\[nan"),
     (lambda cal: (_with_K(cal, np.zeros((3, 3))),), "focal lengths fx, fy > 0 px"),
     (lambda cal: (_with_K(cal, -cal.K),), "focal lengths fx, fy > 0 px"),
@@ -224,6 +224,14 @@ def test_wrong_constructor_arguments_are_refused_naming_them(seq, arguments, mes
     # was: accepted, then an AttributeError, LinAlgError or matmul message at the second frame
     with pytest.raises(ValueError, match=message):
         MonocularVO(*arguments(seq.calibration))
+
+
+def test_any_object_with_a_K_is_a_calibration(seq):
+    from types import SimpleNamespace
+
+    images = [seq.image(k) for k in range(2)]
+    duck, plain = MonocularVO(SimpleNamespace(K=seq.calibration.K)), MonocularVO(seq.calibration)  # reads only K
+    np.testing.assert_array_equal([duck.step(im) for im in images][1].rotvec, [plain.step(im) for im in images][1].rotvec)
 
 
 def test_a_reused_image_buffer_gives_the_results_of_fresh_arrays(seq):

@@ -127,7 +127,8 @@ def integrate(
     scales : array (N,)
         Step lengths ``s_k`` [m].
     start : array (4, 4), optional
-        The first pose ``T_0`` (camera to world), rigid (:func:`check_poses`); identity by default.
+        The first pose ``T_0`` (camera to world), rigid (:func:`check_poses`; (3, 4): its top
+        rows); identity by default.
 
     A wrong shape, a non-finite value or a start that is not a rigid pose raises ValueError naming it.
 
@@ -149,9 +150,12 @@ def integrate(
     if not (np.all(np.isfinite(s)) and np.all(np.isfinite(d)) and np.all(np.isfinite(inc))):
         raise ValueError("integrate: rotations, directions and step lengths must be finite numbers "
                          "(a VO run with scale='gt' leaves the step length, None, to the caller)")
-    if start is not None and np.shape(start) != (4, 4):
-        raise ValueError(f"integrate: start must be a 4x4 pose, got shape {np.shape(start)}")
-    T0 = np.eye(4) if start is None else check_poses(np.asarray(start)[None], "integrate: start")[0]
+    if start is not None and np.shape(start) not in ((4, 4), (3, 4)):
+        raise ValueError(f"integrate: start must be a 4x4 (or 3x4) pose, got shape {np.shape(start)}")
+    T0 = np.eye(4)
+    if start is not None:  # a 3x4 one is a KITTI pose-file row, reshaped
+        T0[:len(start)] = np.asarray(start, dtype=np.float64)
+        T0 = check_poses(T0[None], "integrate: start")[0]
     R_rel = rotvec_to_matrix(inc) if inc.ndim == 2 else inc
     norm = np.linalg.norm(d, axis=1, keepdims=True)
     d = np.divide(d, norm, out=np.zeros_like(d), where=norm > 0)

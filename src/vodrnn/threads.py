@@ -79,9 +79,11 @@ def opencv_threads(threads: int | None = None) -> Iterator[None]:
     """Set OpenCV's thread count within the block (as :func:`blas_threads`), then restore it.
 
     Safe to use from several threads at once: the first block to enter saves the process-wide
-    setting, each block sets its count (while blocks of different counts overlap, the last to enter
-    has its way) and the last to leave restores it.  (A save and restore per block let two VOs in
-    two threads leave the process at 1 thread: one block restored the count the other had set.)
+    setting and the last to leave restores it; a block that leaves while others run puts back the
+    count it found (so a nested block in one thread restores the outer block's; while blocks of
+    different counts overlap in several threads, the count is one of theirs).  (A save and restore
+    per block let two VOs in two threads leave the process at 1 thread: one block restored the
+    count the other had set.)
     """
     n = _resolve("opencv", threads)
     if n == 0:
@@ -90,8 +92,9 @@ def opencv_threads(threads: int | None = None) -> Iterator[None]:
     import cv2
 
     with _opencv_lock:
+        found = cv2.getNumThreads()
         if _opencv_users["count"] == 0:
-            _opencv_users["saved"] = cv2.getNumThreads()
+            _opencv_users["saved"] = found
         _opencv_users["count"] += 1
         cv2.setNumThreads(n)
     try:
@@ -99,5 +102,4 @@ def opencv_threads(threads: int | None = None) -> Iterator[None]:
     finally:
         with _opencv_lock:
             _opencv_users["count"] -= 1
-            if _opencv_users["count"] == 0:
-                cv2.setNumThreads(_opencv_users["saved"])
+            cv2.setNumThreads(_opencv_users["saved"] if _opencv_users["count"] == 0 else found)

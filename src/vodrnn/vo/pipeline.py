@@ -110,10 +110,10 @@ def _angle_deg(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
 
 
 def _check_calibration(calibration: Any) -> None:
-    """ValueError unless ``calibration`` is a Calibration whose K is a finite 3x3 matrix with
-    fx, fy > 0 [px]."""
-    if not isinstance(calibration, Calibration):
-        raise ValueError(f"calibration must be a Calibration, got a {type(calibration).__name__}")
+    """ValueError unless ``calibration`` has a ``K`` (a :class:`Calibration`, or any object with
+    one: the VO reads only K) that is a finite 3x3 matrix with fx, fy > 0 [px]."""
+    if not hasattr(calibration, "K"):
+        raise ValueError(f"calibration must be a Calibration (with its K), got a {type(calibration).__name__}")
     K = np.asarray(calibration.K)
     if K.shape != (3, 3) or K.dtype.kind not in "iuf":
         raise ValueError(f"calibration.K must be a 3x3 matrix of numbers [px], got a {K.dtype} array of "
