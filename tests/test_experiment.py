@@ -133,3 +133,26 @@ def test_the_demo_renders_into_an_absolute_folder(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert demo.render_demo_dataset("kd", load_config("demo")) == tmp_path / "kd"
     assert sent and all(Path(job[0]) == tmp_path / "kd" for job in sent.values())
+
+
+def test_a_source_without_follows_kitti_is_not_known_to_be_kittis():
+    """A source written before follows_kitti joined the protocol: the run still reports (it crashed
+    after all its work), without KITTI's attribution."""
+    from types import SimpleNamespace
+
+    from vodrnn.run.sources import follows_kitti
+
+    assert follows_kitti(SimpleNamespace()) is False
+    assert follows_kitti(SimpleNamespace(follows_kitti=lambda: True)) is True
+
+
+def test_a_stretch_of_kittis_ground_truth_is_known_as_kittis():
+    """The real snippet's poses are KITTI 06's first 51 frames: its report owes KITTI's attribution."""
+    from vodrnn.datasets.synthetic.trajectories import is_kitti_ground_truth, load_kitti_trajectory
+
+    T = load_kitti_trajectory("07")
+    assert is_kitti_ground_truth("07", T) and is_kitti_ground_truth("07", T[:51])
+    assert is_kitti_ground_truth("07", T[100:300])  # was: the whole sequence only
+    moved = T[100:300].copy()
+    moved[:, 0, 3] += 0.01
+    assert not is_kitti_ground_truth("07", moved) and not is_kitti_ground_truth("06", T[:51])

@@ -223,6 +223,35 @@ def test_a_cluster_running_other_code_is_refused(local_ray, tmp_path):
     assert "here ffffffffffff; install this version on every node" in out
 
 
+def test_every_node_is_checked_even_two_on_one_address():
+    """Raylets of one host, or containers, share an address: each node is checked by its ID."""
+    import types
+
+    from vodrnn import parallel
+    from vodrnn.provenance import source_digest
+
+    other, this = "a" * 56, "b" * 56  # node IDs; the first runs other vodrnn code
+    digest = {other: "0" * 64, this: source_digest()}
+
+    class Task:  # a remote function pinned by options(scheduling_strategy=...)
+        def __init__(self, node=None):
+            self.node = node
+
+        def options(self, scheduling_strategy):
+            return Task(scheduling_strategy.node_id)
+
+        def remote(self):
+            return self.node
+
+    fake = types.SimpleNamespace(
+        nodes=lambda: [{"NodeID": n, "Alive": True, "Resources": {"CPU": 2}, "NodeManagerAddress": "10.0.0.5"}
+                       for n in (other, this)],
+        remote=lambda **options: (lambda function: Task()), get=lambda refs, timeout=None: [digest[r] for r in refs],
+        exceptions=types.SimpleNamespace(RayError=Exception))
+    with pytest.raises(InputError, match=r"other vodrnn code on 1 of 2 nodes: 10.0.0.5 \(node aaaaaaaa, source 0000"):
+        parallel._check_worker_code(fake, "10.0.0.5:6379")  # keyed by address, the other node's answer hid it
+
+
 def test_unreachable_cluster_is_one_line():
     with pytest.raises(InputError, match="cannot reach the Ray cluster at 127.0.0.1:1"):
         run_jobs(square_job, {"a": 1}, cluster="ray=127.0.0.1:1")

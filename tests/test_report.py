@@ -291,3 +291,22 @@ def test_aggregate_of_one_run_has_no_standard_deviation(report, tmp_path):
     text, md = format_aggregate(agg), (tmp_path / "report.md").read_text()
     assert "(n=1)" in text and "sd 0.0" not in text and "(0.00)" not in text
     assert "(n=1)" in md and "sd 0.0" not in md and "sd nan" not in md
+
+
+@pytest.mark.parametrize("training", [None, {"good": {"epochs_asked": 300}}, {"good": {"validation": {}}},
+                                      {"good": {"seconds": None}}, {"good": "reused"}])
+def test_training_records_of_any_shape_are_reported(tmp_path, parts, training):
+    """write_report took any training dict before it had a Training section: a figure missing is "-"."""
+    write_report(tmp_path, parts, training=training,
+                 config={**CONFIG, "split": {"name": "s", "train": [["00", 0.0, 0.6]], "test": []}}, title="t")
+    assert "(0 s)" not in (tmp_path / "report.md").read_text()  # no time that was not measured
+
+
+def test_fit_times_and_the_paper_split_given_by_name(tmp_path, parts):
+    record = {"samples": 1000, "epochs": 40, "epochs_asked": 300, "stop": "converged"}
+    write_report(tmp_path, parts, training={"good": {**record, "seconds": 125.4}, "bad": {**record, "seconds": 2.34}},
+                 config={**CONFIG, "split": "paper"}, title="t")  # the name alone, as older callers give it
+    md = (tmp_path / "report.md").read_text()
+    assert "| good | 1000 | trained (125 s) | 40 of 300 | converged |" in md  # was 1.2e+02 s
+    assert "| bad | 1000 | trained (2.3 s) |" in md
+    assert "paper NN" in md

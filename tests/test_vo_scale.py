@@ -119,6 +119,10 @@ def test_scale_option_parsing_and_stable_default_dict():
     for bad in ("lidar", "gt=2", "camera-height=abc", "camera-height=0"):
         with pytest.raises(ValueError):
             VOConfig(scale=bad)
+    # replacing the scale with a height replaces the height (it was refused as two heights)
+    assert VOConfig(camera_height=1.5).replace(scale="camera-height=1.7").camera_height == 1.7
+    with pytest.raises(ValueError, match="camera_height 'x' must be a number"):  # not "two camera heights"
+        VOConfig(scale="camera-height=1.5", camera_height="x")
 
 
 def test_toml_scale_and_bad_value_names_the_file(tmp_path):

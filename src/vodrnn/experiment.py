@@ -10,10 +10,10 @@ experiment resumes and a copied run folder does not redo the VO.
 from __future__ import annotations
 
 import os
-import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Protocol
 
+from vodrnn.fileio import utc_timestamp
 from vodrnn.run.cache import Notice, takes_message, tell
 from vodrnn.run.config import ExperimentConfig, load_config
 from vodrnn.run.layout import RunFolder
@@ -50,11 +50,6 @@ def _stage(progress: StageProgress | None, stage: str) -> Callable[..., None] | 
     return lambda item, done, total, message=None: progress(stage, item, done, total, message)
 
 
-def _now() -> str:
-    """The UTC time, ISO 8601 to the second."""
-    return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-
-
 def _scale_text(config: ExperimentConfig) -> str:
     """How the VO's step lengths were found, for the report."""
     if config.vo.scale == "camera-height":
@@ -88,11 +83,11 @@ def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, prog
     from vodrnn.parallel import cluster_session
     from vodrnn.run.evaluate import evaluate_parts, write_run_report
     from vodrnn.datasets.synthetic.trajectories import KITTI_ATTRIBUTION
-    from vodrnn.run.sources import input_digests, require_sequences
+    from vodrnn.run.sources import follows_kitti, input_digests, require_sequences
     from vodrnn.run.train import train_correctors, training_set
     from vodrnn.run.vo import run_vo
 
-    started = _now()
+    started = utc_timestamp()
     folder = RunFolder(out)
     sequences = split_sequences(config.split)
     require_sequences(source, sequences)
@@ -135,7 +130,7 @@ def run_experiment(source: Source, config: ExperimentConfig, out: PathLike, prog
                                    + f"{len(data)} training frames. The corrected trajectories of the whole "
                                    "sequences, from this folder: vodrnn correct --runs . --model "
                                    "models/NAME.npz (NAME: a corrector below) writes NAME_poses/NN.txt.",
-                                   *([f"Data: {KITTI_ATTRIBUTION}."] if source.follows_kitti() else [])],
+                                   *([f"Data: {KITTI_ATTRIBUTION}."] if follows_kitti(source) else [])],
             skipped=skipped)
         if report is not None:
             report("figures", 1, 1)

@@ -24,6 +24,11 @@ LOCK_NAME = ".vodrnn.lock"
 _HELD: dict[Path, int] = {}  # folders this process holds, and how deeply nested
 
 
+def utc_timestamp() -> str:
+    """The UTC time now, ISO 8601 to the second (``2026-12-22T15:04:24Z``)."""
+    return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+
+
 def _create_temporary(target: Path) -> Path:
     """Create an empty, uniquely named file next to ``target`` with the mode the umask gives.
 
@@ -229,7 +234,7 @@ def _acquire(path: Path, where: str) -> int:
         except FileNotFoundError:
             in_place = False
         if in_place:
-            since = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+            since = utc_timestamp()
             text = f"pid {os.getpid()} on {socket.gethostname()}, since {since}\n".encode()
             with contextlib.suppress(OSError):  # a read-only descriptor records nothing
                 os.pwrite(fd, text, 0)  # before the truncation: a reader never sees an empty file

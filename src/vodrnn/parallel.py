@@ -231,19 +231,20 @@ def _check_worker_code(ray: Any, address: str) -> None:
 
     from vodrnn.provenance import source_digest
 
+    # by node ID: several nodes may share an address (raylets of one host, containers)
     nodes = {n["NodeID"]: n.get("NodeManagerAddress", n["NodeID"]) for n in ray.nodes()
              if n.get("Alive") and n.get("Resources", {}).get("CPU", 0) > 0}
     check = ray.remote(num_cpus=0)(_worker_code)
-    refs = {check.options(scheduling_strategy=NodeAffinitySchedulingStrategy(node, soft=False)).remote(): where
-            for node, where in nodes.items()}
+    refs = [check.options(scheduling_strategy=NodeAffinitySchedulingStrategy(node, soft=False)).remote()
+            for node in nodes]
     try:
-        theirs = dict(zip(refs.values(), ray.get(list(refs), timeout=_WORKER_CHECK_S)))
+        theirs = dict(zip(nodes, ray.get(refs, timeout=_WORKER_CHECK_S)))
     except ray.exceptions.RayError as exc:
         raise InputError(f"the Ray workers at {address} cannot run vodrnn ({_first_line(exc)}); install "
                          "this version on every node") from None
-    other = {where: digest for where, digest in theirs.items() if digest != source_digest()}
+    other = {node: digest for node, digest in theirs.items() if digest != source_digest()}
     if other:
-        named = ", ".join(f"{where} (source {digest[:12]})" for where, digest in other.items())
+        named = ", ".join(f"{nodes[node]} (node {node[:8]}, source {digest[:12]})" for node, digest in other.items())
         raise InputError(f"the Ray workers at {address} run other vodrnn code on {len(other)} of {len(theirs)} "
                          f"nodes: {named}, here {source_digest()[:12]}; install this version on every node")
 

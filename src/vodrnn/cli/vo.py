@@ -40,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
     from vodrnn.run.sources import KittiSource
     from vodrnn.frames import FrameRange
     from vodrnn.run.vo import run_vo
-    from vodrnn.vo.config import KITTI_CAMERA_HEIGHT, VOConfig, detector_preset
+    from vodrnn.vo.config import VOConfig, detector_preset
 
     for seq in args.seq:  # here for the option's name (the source checks them too)
         check_sequence_name(seq, "--seq")
@@ -54,9 +54,7 @@ def run(args: argparse.Namespace) -> int:
         config = detector_preset(args.detector or "klt")
     if args.scale:
         try:
-            # a height in --scale replaces the --config file's camera_height
-            height = {"camera_height": KITTI_CAMERA_HEIGHT} if "=" in args.scale else {}
-            config = config.replace(scale=args.scale, **height)
+            config = config.replace(scale=args.scale)  # a height in it replaces the --config file's
         except ValueError as exc:
             raise InputError(f"--scale: {exc}") from None
     source = KittiSource(args.dataset, args.seq, need_poses=config.scale == "gt")  # camera-height needs none

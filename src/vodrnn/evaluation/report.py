@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import os
 import re
-import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,7 +25,7 @@ from vodrnn.errors import InputError
 from vodrnn.evaluation import pages
 from vodrnn.evaluation.metrics import evaluate, orientation_errors
 from vodrnn.evaluation.pages import Block, Cell, Figures, Heading, Paragraph, Table
-from vodrnn.fileio import write_json_atomic, write_text_atomic
+from vodrnn.fileio import utc_timestamp, write_json_atomic, write_text_atomic
 from vodrnn.geometry import matrix_to_rotvec, relative_poses
 from vodrnn.splits import is_paper_split
 
@@ -392,24 +391,42 @@ def _summary_table(summ: dict[str, dict[str, float]]) -> Table:
                          "orientation error.")
 
 
-def _training_blocks(training: Mapping[str, Any], correctors: list[str], split: Any) -> list[Block]:
-    """The training parts and, per corrector, how it was fitted (or that an earlier run's model was reused)."""
+def _seconds(value: Any) -> str:
+    """A fit's time: ``trained (8.3 s)``, ``trained (125 s)``; ``trained`` where none was recorded."""
+    if not isinstance(value, int | float) or isinstance(value, bool) or not np.isfinite(value):
+        return "trained"
+    return f"trained ({value:.0f} s)" if value >= 10 else f"trained ({value:.2g} s)"
+
+
+def _training_parts(split: Any) -> str:
+    """``00 0-60 %, 04 0-100 %`` of a split table's training parts; "" where it holds none."""
+    parts = split.get("train") if isinstance(split, Mapping) else None
+    try:
+        return ", ".join(f"{p['sequence']} {100 * p['start']:g}-{100 * p['stop']:g} %" for p in parts or [])
+    except (KeyError, TypeError, ValueError):  # not a split table's parts: nothing said about them
+        return ""
+
+
+def _training_blocks(training: Mapping[str, Any] | None, correctors: list[str], split: Any) -> list[Block]:
+    """The training parts and, per corrector, how it was fitted (or that an earlier run's model was
+    reused); a figure a record lacks is "-"."""
     blocks: list[Block] = []
-    parts = split.get("train") if isinstance(split, dict) else None
+    parts = _training_parts(split)
     if parts:
-        blocks.append(Paragraph("Training parts: " + ", ".join(
-            f"{p['sequence']} {100 * p['start']:g}-{100 * p['stop']:g} %" for p in parts)
-            + " of each sequence's frames."))
-    records = {c: training[c] for c in correctors if isinstance(training.get(c), Mapping)}
+        blocks.append(Paragraph(f"Training parts: {parts} of each sequence's frames."))
+    records = {c: (training or {})[c] for c in correctors if isinstance((training or {}).get(c), Mapping)}
     networks = any(r.get("epochs_asked") for r in records.values())  # else no epochs column
     rows = []
     for c, r in records.items():
-        epochs = [Cell(f"{r['epochs']} of {r['epochs_asked']}" if r.get("epochs_asked") else "-")] if networks else []
-        chosen = [f"shrink {r['shrink']:g}" if r.get("validation") or r.get("shrink", 1.0) != 1.0 else "",
+        epochs = [Cell(f"{r.get('epochs', '-')} of {r['epochs_asked']}" if r.get("epochs_asked") else "-")
+                  ] if networks else []
+        shrink = r.get("shrink")
+        chosen = [f"shrink {shrink:g}" if isinstance(shrink, int | float) and (r.get("validation") or shrink != 1)
+                  else "",
                   f"window weight {r['window_weight']:g}" if r.get("window_weight") else "",
                   f"context {', '.join(map(str, r['context']))}" if r.get("context") else "",
                   f"{r['downweighted']} rows down-weighted" if r.get("downweighted") else ""]
-        when = "reused (trained by an earlier run)" if r.get("reused") else f"trained ({r.get('seconds', 0):.2g} s)"
+        when = "reused (trained by an earlier run)" if r.get("reused") else _seconds(r.get("seconds"))
         rows.append((Cell(c), Cell(str(r.get("samples", "-"))), Cell(when, "text"), *epochs,
                      Cell(str(r.get("stop", r.get("message", "-"))), "text"),
                      Cell("; ".join(x for x in chosen if x) or "-", "text")))
@@ -509,10 +526,25 @@ def _header(config: dict[str, Any], correctors: list[str], skipped: Mapping[str,
     return blocks
 
 
+#: The shipped paper split's name: a configuration that gives its split by this name alone
+#: (``split = "paper"``, or a table without parts, as older callers pass it) has the paper's parts.
+PAPER_SPLIT_NAME = "paper"
+
+
+def _is_paper(split: Any) -> bool:
+    """Whether the configuration's ``split`` has the paper's parts (its Table I is shown beside
+    ours): by its parts where it gives them (:func:`~vodrnn.splits.is_paper_split`), else by name."""
+    if isinstance(split, str):
+        return split == PAPER_SPLIT_NAME
+    if isinstance(split, Mapping) and "train" not in split and "test" not in split:
+        return split.get("name") == PAPER_SPLIT_NAME
+    return is_paper_split(split)
+
+
 def _content(test_parts: dict, summ: dict, training: Mapping[str, Any], figures: dict, correctors: list[str],
              shown: list[str], config: dict[str, Any], skipped: Mapping[str, str], notes: list[str],
              markdown: bool) -> list[Block]:
-    paper = is_paper_split(config.get("split"))  # its parts, not its name, are the paper's
+    paper = _is_paper(config.get("split"))
     blocks = _header(config, correctors, skipped, notes, with_index=markdown)
     blocks += [Heading("Test parts"), _parts_table(test_parts)]
     if summ:
@@ -552,8 +584,8 @@ def write_report(folder: PathLike, parts: list[PartResult], training: dict[str, 
     parts : the test parts, each with the same trajectories (``"vo"`` and the correctors).
     training : per corrector, its training record (stored in results.json).
     config : the experiment configuration as a dict; used: ``name``, ``split``
-        (:func:`~vodrnn.splits.split_table`; the parts of the paper's split put its Table I beside
-        ours), ``vo.detector``, ``scale_source``
+        (:func:`~vodrnn.splits.split_table`, or the name "paper" alone; the parts of the paper's
+        split put its Table I beside ours), ``vo.detector``, ``scale_source``
         (or ``vo.scale_source``: where the VO's translation scale comes from), ``training.epochs``,
         ``code`` (:func:`vodrnn.provenance.describe`) or else ``version``, ``training.seed``, ``run``
         (``started``; ``reported`` is set to the time the files are written).
@@ -586,7 +618,7 @@ def write_report(folder: PathLike, parts: list[PartResult], training: dict[str, 
         if stale not in drawn:
             stale.unlink()
     if isinstance(config.get("run"), dict):  # the figures took their time: the report is of now
-        config["run"]["reported"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+        config["run"]["reported"] = utc_timestamp()
     results = {"test_parts": test_parts, "summary": summ, "training": training, "config": config,
                "skipped": skipped}
     write_json_atomic(folder / "results.json", results)

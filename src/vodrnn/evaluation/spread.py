@@ -145,8 +145,8 @@ def write_aggregate_report(folder: PathLike, runs: Mapping[str, Mapping[str, Any
         blocks += [Heading(f"Table I: {c} against the plain VO"), Paragraph(f"{c}: {corrector_label(c)}."),
                    Table(("Seq.", "frames", "Rotation corr. [deg]", "Rotation VO [deg]", "Translation corr. [m]",
                           "Translation VO [m]", "Distance [m]"), part_rows,
-                         caption="RMSE over the test part: mean (sd) over the runs; Distance: the length of the "
-                                 "test part [m].")]
+                         caption=f"RMSE over the test part: {_over(len(agg['runs']))}; Distance: the length "
+                                 "of the test part [m].")]
     write_json_atomic(folder / "summary.json", agg)
     write_text_atomic(folder / "report.md", pages.to_markdown(title, blocks))
     write_text_atomic(folder / "index.html", pages.to_html(title, blocks))

@@ -105,7 +105,8 @@ class Source(GroundTruth, Protocol):
 
     def follows_kitti(self) -> bool:
         """Whether its data are KITTI's or follow KITTI's trajectories (the report then carries
-        :data:`~vodrnn.datasets.synthetic.trajectories.KITTI_ATTRIBUTION`)."""
+        :data:`~vodrnn.datasets.synthetic.trajectories.KITTI_ATTRIBUTION`); optional (see
+        :func:`follows_kitti`)."""
 
     def identity(self, seq: str, frames: range) -> dict[str, Any]:
         """What the VO log of ``frames`` of ``seq`` depends on, for the cache key: JSON-serialisable
@@ -448,6 +449,13 @@ class SyntheticSource:
         """See :meth:`Source.vo_job`."""
         return SyntheticVOJob(seq, frames, config, self._stretch(seq), self.seed, self.nuisances,
                               self.identity(seq, frames))
+
+
+def follows_kitti(source: Source) -> bool:
+    """``source.follows_kitti()``; False for a source written before the method was part of the
+    protocol (not known to hold KITTI's data)."""
+    method = getattr(source, "follows_kitti", None)
+    return bool(method()) if callable(method) else False
 
 
 def input_digests(source: Source, names: Sequence[str]) -> dict[str, dict[str, Any]]:

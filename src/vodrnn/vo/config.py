@@ -119,19 +119,23 @@ class VOConfig:
         scale, _, height = str(self.scale).partition("=")
         if scale not in SCALES or (height and scale != "camera-height"):
             raise ValueError(f"scale {self.scale!r} is not one of 'gt', 'camera-height', 'camera-height=H'")
+        def check_height(value: Any, name: str) -> float:
+            if isinstance(value, bool) or not (isinstance(value, (int, float)) and 0.1 <= value <= 10.0):
+                raise ValueError(f"{name} {value!r} must be a number in [0.1, 10] m")
+            return float(value)
+
+        given = check_height(self.camera_height, "camera_height")
         if height:
             try:
                 value = float(height)
             except ValueError:
                 raise ValueError(f"scale {self.scale!r}: camera height {height!r} is not a number") from None
-            if self.camera_height not in (KITTI_CAMERA_HEIGHT, value):  # not left at its default
-                raise ValueError(f"scale {self.scale!r} and camera_height {self.camera_height!r} give two camera "
-                                 "heights; give one of them")
-            object.__setattr__(self, "camera_height", value)
+            if given not in (KITTI_CAMERA_HEIGHT, value):  # not left at its default
+                raise ValueError(f"scale {self.scale!r} and camera_height {given:g} give two camera heights; "
+                                 "give one of them")
+            given = check_height(value, f"scale {self.scale!r}: camera height")
         object.__setattr__(self, "scale", scale)
-        if isinstance(self.camera_height, bool) or not (isinstance(self.camera_height, (int, float)) and 0.1 <= self.camera_height <= 10.0):
-            raise ValueError(f"camera_height {self.camera_height!r} must be a number in [0.1, 10] m")
-        object.__setattr__(self, "camera_height", float(self.camera_height))
+        object.__setattr__(self, "camera_height", given)
         if self.detector not in DETECTORS:
             raise ValueError(f"detector {self.detector!r} is not one of {', '.join(DETECTORS)}")
         if self.corner not in ("fast", "shi-tomasi"):
@@ -173,7 +177,10 @@ class VOConfig:
         return from_table(cls, data, where, section)
 
     def replace(self, **changes: Any) -> "VOConfig":
-        """A copy with some fields changed."""
+        """A copy with some fields changed; a ``scale = "camera-height=H"`` among them replaces the
+        camera height too (unless ``camera_height`` is given beside it)."""
+        if "=" in str(changes.get("scale", "")) and "camera_height" not in changes:
+            changes["camera_height"] = KITTI_CAMERA_HEIGHT  # the default: the scale's H then sets it
         return dataclasses.replace(self, **changes)
 
     def to_toml(self) -> str:

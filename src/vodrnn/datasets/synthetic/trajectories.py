@@ -55,12 +55,15 @@ KITTI_ATTRIBUTION = ('KITTI odometry ground truth: A. Geiger, P. Lenz, C. Stille
 
 
 def is_kitti_ground_truth(name: str, poses: NDArray[np.float64]) -> bool:
-    """Whether ``poses`` (N, 4, 4) T_wc [m] are KITTI's ground truth of sequence ``name`` (00-10):
-    the same frames at the same positions, to 1 mm (the shipped copy is float32)."""
-    if name not in KITTI_TRAJECTORIES:
+    """Whether ``poses`` (N, 4, 4) T_wc [m] are (a stretch of) KITTI's ground truth of sequence
+    ``name`` (00-10): consecutive frames of it at the same positions, to 1 mm (the shipped copy is
+    float32), e.g. the first 51 frames of 06."""
+    if name not in KITTI_TRAJECTORIES or len(poses) == 0:
         return False
-    kitti = load_kitti_trajectory(name)
-    return poses.shape == kitti.shape and bool(np.allclose(poses[:, :3, 3], kitti[:, :3, 3], rtol=0, atol=1e-3))
+    kitti = load_kitti_trajectory(name)[:, :3, 3]
+    here = poses[:, :3, 3]
+    starts = np.flatnonzero(np.all(np.abs(kitti[:len(kitti) - len(here) + 1] - here[0]) <= 1e-3, axis=1))
+    return any(np.allclose(kitti[k:k + len(here)], here, rtol=0, atol=1e-3) for k in starts)
 
 
 #: Range of the angle [deg] between a KITTI camera's displacement and its x-z plane (positive:
