@@ -125,12 +125,14 @@ def run(main: Callable[[], None]) -> None:
 
 
 def measured_vodrnn() -> tuple[Path, bool]:
-    """Where the vodrnn being measured was imported from, and whether that is this checkout's
-    ``src/vodrnn`` (without ``PYTHONPATH=src`` an editable install elsewhere may be measured)."""
+    """Where the vodrnn being measured was imported from, and whether it is this checkout's code:
+    its ``src/vodrnn``, or a copy of the same files (an install of it); without ``PYTHONPATH=src``
+    an editable install of another checkout may be measured."""
     import vodrnn
+    from vodrnn.provenance import source_digest
 
-    path = Path(vodrnn.__file__).parent
-    return path, path.resolve() == (ROOT / "src" / "vodrnn").resolve()
+    path, own = Path(vodrnn.__file__).parent, ROOT / "src" / "vodrnn"
+    return path, path.resolve() == own.resolve() or (own.is_dir() and source_digest() == source_digest(own))
 
 
 def _git_commit() -> str | None:

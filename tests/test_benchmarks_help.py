@@ -172,13 +172,20 @@ def test_harness_tells_whether_the_vodrnn_measured_is_this_checkouts(monkeypatch
     monkeypatch.setattr(vodrnn, "__file__", str(checkout / "__init__.py"))
     assert _harness.measured_vodrnn() == (checkout, True)
     monkeypatch.setattr(vodrnn, "__file__", "/elsewhere/src/vodrnn/__init__.py")
-    assert _harness.measured_vodrnn() == (Path("/elsewhere/src/vodrnn"), False)
+    # an install of the checkout's files elsewhere (CI's venv) is its code
+    assert _harness.measured_vodrnn() == (Path("/elsewhere/src/vodrnn"), True)
+    from vodrnn import provenance
+
+    monkeypatch.setattr(provenance, "source_digest", lambda package=None: "mine" if package else "other")
+    assert _harness.measured_vodrnn() == (Path("/elsewhere/src/vodrnn"), False)  # other code
 
 
 NOTE_RUN = """
 import sys
 import vodrnn
+import vodrnn.provenance
 vodrnn.__file__ = "/elsewhere/src/vodrnn/__init__.py"
+vodrnn.provenance.source_digest = lambda package=None: "mine" if package else "other"  # other code there
 sys.path.insert(0, sys.argv[1])
 from _harness import Bench
 bench = Bench("note")

@@ -19,20 +19,21 @@ from vodrnn import __version__
 PACKAGE = Path(__file__).resolve().parent
 
 
-def _source_files() -> list[Path]:
+def _source_files(package: Path = PACKAGE) -> list[Path]:
     """The package's Python files and the files of its ``data/`` folder (the shipped trajectories
     decide what a synthetic source renders), in sorted order."""
-    data = [p for p in (PACKAGE / "data").rglob("*") if p.is_file() and "__pycache__" not in p.parts]
-    return sorted({*PACKAGE.rglob("*.py"), *data})
+    data = [p for p in (package / "data").rglob("*") if p.is_file() and "__pycache__" not in p.parts]
+    return sorted({*package.rglob("*.py"), *data})
 
 
 @lru_cache(maxsize=1)
-def source_digest() -> str:
+def source_digest(package: Path = PACKAGE) -> str:
     """SHA-256 (hex) of the package's code and data (:func:`_source_files`): their paths (relative)
-    and bytes, in sorted order."""
+    and bytes, in sorted order; ``package``: another copy's folder (e.g. a checkout's
+    ``src/vodrnn``), by default the imported one."""
     h = hashlib.sha256()
-    for path in _source_files():
-        h.update(path.relative_to(PACKAGE).as_posix().encode() + b"\0")
+    for path in _source_files(package):
+        h.update(path.relative_to(package).as_posix().encode() + b"\0")
         h.update(path.read_bytes() + b"\0")
     return h.hexdigest()
 
