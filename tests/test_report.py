@@ -310,3 +310,17 @@ def test_fit_times_and_the_paper_split_given_by_name(tmp_path, parts):
     assert "| good | 1000 | trained (125 s) | 40 of 300 | converged |" in md  # was 1.2e+02 s
     assert "| bad | 1000 | trained (2.3 s) |" in md
     assert "paper NN" in md
+
+
+def test_a_vo_that_is_the_ground_truth_is_said_to_measure_rounding(tmp_path, parts):
+    """experiment --trajectories GT --gt GT (trying the tools) reported reductions of rounding noise."""
+    part = parts[0]
+    rounded = np.round(part.gt, 9)  # the ground truth through a 9-digit pose file
+    wobbly = rounded.copy()
+    wobbly[:, :3, 3] += 1e-9
+    write_report(tmp_path, [PartResult(part.name, part.frames, part.gt, {"vo": rounded, "c": wobbly})], {},
+                 {"split": {"name": "demo"}})
+    md = (tmp_path / "report.md").read_text()
+    assert "**Note:** The VO's rotation RMSE is at the level of the files' rounding on 07 (" in md
+    write_report(tmp_path, parts, training={}, config=CONFIG, title="t")
+    assert "files' rounding" not in (tmp_path / "report.md").read_text()  # a VO's real error: no note

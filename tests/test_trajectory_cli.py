@@ -136,6 +136,12 @@ def test_a_trajectory_up_to_scale_is_pointed_out(run_inputs):
     write_poses(est_dir / "03.txt", poses)
     (line,) = TrajectorySource(est_dir, gt_dir).warnings
     assert line.startswith(f"warning: {est_dir.resolve() / '03.txt'}: its path is 3.00 times the ground truth's")
+    poses = read_poses(est_dir / "04.txt")
+    poses[:, :3, 3] *= 0.25
+    write_poses(est_dir / "04.txt", poses)
+    (line,) = TrajectorySource(est_dir, gt_dir).warnings  # one line for all of them (nine were nine)
+    assert line.startswith(f"warning: {est_dir.resolve() / '03.txt'} (3.00), {est_dir.resolve() / '04.txt'} (0.25): "
+                           "their paths are these times the ground truth's")
 
 
 def test_train_and_correct_one_step_each(run_inputs, capsys):

@@ -443,6 +443,23 @@ def _training_blocks(training: Mapping[str, Any] | None, correctors: list[str], 
     return blocks
 
 
+#: A VO rotation RMSE [deg] below this over a test part is the pose files' rounding (their 9
+#: digits give about 1e-7 deg), not a VO's error: its reductions measure rounding noise.
+NEGLIGIBLE_ROT_DEG = 1e-4
+
+
+def _negligible_note(test_parts: dict[str, dict[str, Any]]) -> list[Block]:
+    """A warning naming the parts whose VO is the ground truth to rounding (e.g. the ground truth
+    given as the estimate, to try the tools)."""
+    tiny = [f"{name} ({p[BASELINE]['rmse_rot_deg']:.1g} deg)" for name, p in test_parts.items()
+            if p[BASELINE]["rmse_rot_deg"] < NEGLIGIBLE_ROT_DEG]
+    if not tiny:
+        return []
+    return [Paragraph(f"The VO's rotation RMSE is at the level of the files' rounding on {', '.join(tiny)}: "
+                      "the estimate there is the ground truth, and the reductions of those parts measure "
+                      "rounding noise, not a corrector.", kind="warning")]
+
+
 def _cancelling_note(test_parts: dict[str, dict[str, Any]], corrector: str) -> list[Block]:
     """One paragraph naming every part where the corrector's integrated gain comes from cancelling."""
     items = []
@@ -546,7 +563,7 @@ def _content(test_parts: dict, summ: dict, training: Mapping[str, Any], figures:
              markdown: bool) -> list[Block]:
     paper = _is_paper(config.get("split"))
     blocks = _header(config, correctors, skipped, notes, with_index=markdown)
-    blocks += [Heading("Test parts"), _parts_table(test_parts)]
+    blocks += [Heading("Test parts"), _parts_table(test_parts), *_negligible_note(test_parts)]
     if summ:
         blocks += [Heading("Summary"), _summary_table(summ)]
     training_blocks = _training_blocks(training, correctors, config.get("split"))

@@ -131,16 +131,14 @@ class TrajectorySource:
                                     if (self.est / f"{seq}{ext}").is_file())
             ratio = scale_mismatch(gt_poses[:, :3, 3], self._poses[seq][:, :3, 3])
             if ratio is not None:
-                warnings.append(f"warning: {self._files[seq].resolve()}: its path is {ratio:.2f} "
-                                "times the ground truth's (a trajectory known only up to scale?): the translation "
-                                "figures take its steps as metres; the rotation figures do not depend on them")
+                warnings.append((self._files[seq].resolve(), ratio))
         if problems:  # every file's problem, but one line: the first two and how many more
             more = f"; and {len(problems) - 2} more trajectories" if len(problems) > 3 else ""
             raise InputError("; ".join(problems if not more else problems[:2]) + more)
         if filled:
             self.description += f" (frames between their poses interpolated: {', '.join(filled.values())})"
-        #: One line for every trajectory whose path length is far from its ground truth's.
-        self.warnings = tuple(warnings)
+        #: One line naming every trajectory whose path length is far from its ground truth's (none: empty).
+        self.warnings = (_scale_warning(warnings),) if warnings else ()
 
     def sequences(self) -> tuple[str, ...]:
         """See :meth:`~vodrnn.run.sources.Source.sequences`: the opened trajectories."""
@@ -181,6 +179,18 @@ class TrajectorySource:
         """See :meth:`~vodrnn.run.sources.Source.vo_job`: the trajectory's poses of ``frames``, for the log."""
         poses = self._get(self._poses, seq)[frames.start:frames.stop]
         return TrajectoryJob(seq, frames, config, poses, self.identity(seq, frames))
+
+
+def _scale_warning(mismatches: list[tuple[Path, float]]) -> str:
+    """One warning for the trajectories (file, path length over the ground truth's) whose scale is off."""
+    if len(mismatches) == 1:
+        (path, ratio), = mismatches
+        what = f"{path}: its path is {ratio:.2f} times the ground truth's (a trajectory known only up to scale?)"
+    else:
+        what = (", ".join(f"{path} ({ratio:.2f})" for path, ratio in mismatches)
+                + ": their paths are these times the ground truth's (trajectories known only up to scale?)")
+    return (f"warning: {what}: the translation figures take the steps as metres; the rotation figures do not "
+            "depend on them")
 
 
 def trajectory_logs(source: TrajectorySource) -> dict[str, VOLog]:
