@@ -324,3 +324,14 @@ def test_a_vo_that_is_the_ground_truth_is_said_to_measure_rounding(tmp_path, par
     assert "**Note:** The VO's rotation RMSE is at the level of the files' rounding on 07 (" in md
     write_report(tmp_path, parts, training={}, config=CONFIG, title="t")
     assert "files' rounding" not in (tmp_path / "report.md").read_text()  # a VO's real error: no note
+
+
+def test_each_trajectory_is_evaluated_once(tmp_path, parts, monkeypatch):
+    """The drawn ones were evaluated a second time for their devkit figures (0.3 s each on 00's test part)."""
+    import vodrnn.evaluation.report as report
+
+    calls = []
+    evaluate = report.evaluate
+    monkeypatch.setattr(report, "evaluate", lambda gt, est: calls.append(1) or evaluate(gt, est))
+    write_report(tmp_path, parts, training={}, config=CONFIG, title="t")
+    assert len(calls) == sum(len(p.trajectories) for p in parts)

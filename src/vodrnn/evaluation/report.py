@@ -102,8 +102,9 @@ def translation_errors_m(gt: NDArray[np.float64], est: NDArray[np.float64]) -> N
     return np.linalg.norm(gt[:, :3, 3] - est[:, :3, 3], axis=1)
 
 
-def part_metrics(part: PartResult) -> dict[str, Any]:
-    """The figures of one part.
+def part_metrics(part: PartResult, evaluations: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The figures of one part; ``evaluations``: :func:`~vodrnn.evaluation.metrics.evaluate` of each
+    of its trajectories, if already made (else they are made here).
 
     ``{"vo": {PART_KEYS..., INCREMENT_KEY}, "<corrector>": {...}, "distance_m": length of
     the part [m], "frames": count, "first_frame"/"last_frame": dataset frame numbers,
@@ -117,7 +118,7 @@ def part_metrics(part: PartResult) -> dict[str, Any]:
         raise ValueError(f"test part {part.name} has no trajectory")
     out: dict[str, Any] = {}
     for name, traj in part.trajectories.items():
-        ev = evaluate(part.gt, traj)
+        ev = evaluations[name] if evaluations is not None else evaluate(part.gt, traj)
         out[name] = {key: ev.metrics[key] for key in PART_KEYS}
         out[name][INCREMENT_KEY] = float(np.mean(increment_errors_deg(part.gt, traj)))
     out.update(distance_m=ev.metrics["distance_m"], frames=int(ev.metrics["frames"]),
@@ -208,9 +209,10 @@ def _frames_text(p: Mapping[str, Any]) -> str:
     return f"frames {p['first_frame']}-{p['last_frame']}"
 
 
-def _figures(folder: Path, part: PartResult, shown: list[str], colours: dict[str, str]
-             ) -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
-    """Draw a part's figures; returns (images shown, figures linked), as (label, relative path)."""
+def _figures(folder: Path, part: PartResult, shown: list[str], colours: dict[str, str],
+             evaluations: Mapping[str, Any]) -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
+    """Draw a part's figures (``evaluations``: those of its trajectories, for the devkit segments);
+    returns (images shown, figures linked), as (label, relative path)."""
     from vodrnn.evaluation import plots  # matplotlib is slow to import: only when drawing
 
     where = f"sequence {part.name}, test part {part.frames[0]}-{part.frames[-1]}"
@@ -233,7 +235,7 @@ def _figures(folder: Path, part: PartResult, shown: list[str], colours: dict[str
     images = [("trajectory (top view and height)", rel["trajectory"]),
               ("position, orientation and incremental orientation errors", rel["errors"])]
     linked = []
-    segments = {n: evaluate(part.gt, T).segments for n, T in selected.items()}
+    segments = {n: evaluations[n].segments for n in selected}
     if len(segments[BASELINE].t_err):  # a part shorter than the devkit's 100 m has none
         rel_segments = f"figures/{part.name}_segments.png"
         plots.plot_segment_errors(folder / rel_segments, segments, title=f"{where}: KITTI devkit errors",
@@ -616,7 +618,8 @@ def write_report(folder: PathLike, parts: list[PartResult], training: dict[str, 
     config = _relative_paths(config, folder.resolve())
     notes = _relative_paths(list(notes or []), folder.resolve())
     skipped = dict(skipped or {})
-    test_parts = {p.name: part_metrics(p) for p in parts}
+    evaluations = {p.name: {n: evaluate(p.gt, T) for n, T in p.trajectories.items()} for p in parts}  # once
+    test_parts = {p.name: part_metrics(p, evaluations[p.name]) for p in parts}
     correctors = [n for n in parts[0].trajectories if n != BASELINE] if parts else []
     summ = summary(test_parts, correctors)
     if trajectory_correctors is None:
@@ -629,7 +632,7 @@ def write_report(folder: PathLike, parts: list[PartResult], training: dict[str, 
             raise InputError(f"trajectory_correctors {unknown}: not among the correctors {correctors}")
     # the correctors drawn beside the VO take the first (clearest) colours
     colours = _colours([BASELINE, *shown, *(c for c in correctors if c not in shown)])
-    figures = {p.name: _figures(folder, p, shown, colours) for p in parts}
+    figures = {p.name: _figures(folder, p, shown, colours, evaluations[p.name]) for p in parts}
     drawn = {folder / rel for images, linked in figures.values() for _, rel in (*images, *linked)}
     for stale in (folder / "figures").glob("*.png"):  # of parts an earlier report had: not this one's
         if stale not in drawn:
