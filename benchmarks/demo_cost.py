@@ -1,6 +1,6 @@
 """Where the time of ``vodrnn demo`` goes: CPU seconds of rendering, VO and training, and the 2-core floor.
 
-    python benchmarks/demo_cost.py [--frames 60] [--epochs 300] [--samples 807] [--json FILE]
+    PYTHONPATH=src python benchmarks/demo_cost.py [--frames 60] [--epochs 300] [--samples 807] [--json FILE]
 
 Streams ``--frames`` frames of the demo's first stretch from a renderer child process into
 the demo's VO, as a demo job does (``SyntheticVOJob``), and fits every corrector of the demo

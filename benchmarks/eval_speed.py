@@ -1,6 +1,6 @@
 """Time `vodrnn eval` work on one long sequence: reading files and every metric.
 
-Usage: python benchmarks/eval_speed.py [--gt GT_FILE --est EST_FILE] [--json FILE]
+Usage: PYTHONPATH=src python benchmarks/eval_speed.py [--gt GT_FILE --est EST_FILE] [--json FILE]
 Default: KITTI 00 ground truth against the published ORB-SLAM2 result in ../shared.
 Each figure is the best of 5 repetitions.  Reading both files (``read_poses`` and
 ``read_pose_file``, which check every pose) is timed once, beside its floor in the same run:

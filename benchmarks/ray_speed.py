@@ -1,6 +1,6 @@
 """The same small job set on the local process pool and on a local Ray: wall times, start-up, identical results.
 
-Usage: python benchmarks/ray_speed.py [--seqs 07 05 06 04] [--frames 40] [--epochs 100]
+Usage: PYTHONPATH=src python benchmarks/ray_speed.py [--seqs 07 05 06 04] [--frames 40] [--epochs 100]
            [--samples 3000] [--workers 2] [--json FILE]
 
 Jobs, as an experiment has them: one job a sequence renders ``--frames`` frames of its KITTI

@@ -5,7 +5,7 @@ along its real KITTI ground-truth trajectory and streamed straight into the VO (
 disk), for several world seeds; every corrector of the configuration is trained on the
 training parts; Table I is printed per corrector with the mean and spread over the seeds.
 
-    python benchmarks/synthetic_kitti.py --out runs/bench [--seeds 0 1 2] [--config paper]
+    PYTHONPATH=src python benchmarks/synthetic_kitti.py --out runs/bench [--seeds 0 1 2] [--config paper]
         [--detector klt] [--nuisance default] [--epochs N] [--length 1.0] [--workers N]
         [--cluster ray[=ADDRESS]] [--json FILE]
 
