@@ -26,7 +26,7 @@ def _source_files(package: Path = PACKAGE) -> list[Path]:
     return sorted({*package.rglob("*.py"), *data})
 
 
-@lru_cache(maxsize=1)
+@lru_cache(maxsize=2)  # the imported package's, and a checkout's that a benchmark compares it with
 def source_digest(package: Path = PACKAGE) -> str:
     """SHA-256 (hex) of the package's code and data (:func:`_source_files`): their paths (relative)
     and bytes, in sorted order; ``package``: another copy's folder (e.g. a checkout's

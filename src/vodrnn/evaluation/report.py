@@ -324,18 +324,17 @@ def _table_row(name: str, frames: str, numbers: list[float], paper_row: tuple | 
         return [Cell(f"{paper_row[i]:.2f}" if i < 4 else f"{paper_row[i]:.0f}", "paper") if paper_row
                 else Cell("-", "paper") for i in idx]
 
-    def paper_reduction(nn: int, vo: int) -> list[Cell]:
-        """The paper's own reduction [%] (the figure to compare with ours; its VO is another)."""
-        if not paper:
-            return []
-        if paper_reductions is not None:
-            return [Cell(_pct(paper_reductions[nn // 2]), "paper")]
-        return [Cell(_pct(reduction_percent(paper_row[vo], paper_row[nn])) if paper_row else "-", "paper")]
+    # the paper's own reductions [%] (the figures to compare with ours; its VO is another)
+    paper_red = paper_reductions if paper_reductions is not None else \
+        _reductions(list(paper_row[:4])) if paper_row else None
+
+    def paper_reduction(i: int) -> list[Cell]:
+        return [Cell(_pct(paper_red[i]) if paper_red else "-", "paper")] if paper else []
 
     return tuple([Cell(name, kind), Cell(frames, kind), Cell(f"{rot_c:.2f}", kind), Cell(f"{rot_v:.2f}", kind),
-                  Cell(_pct(red_r), verdict(red_r)), *paper_cells(0, 1), *paper_reduction(0, 1),
+                  Cell(_pct(red_r), verdict(red_r)), *paper_cells(0, 1), *paper_reduction(0),
                   Cell(f"{tra_c:.2f}", kind), Cell(f"{tra_v:.2f}", kind), Cell(_pct(red_t), verdict(red_t)),
-                  *paper_cells(2, 3), *paper_reduction(2, 3), Cell(f"{dist:.0f}", kind), *paper_cells(4)])
+                  *paper_cells(2, 3), *paper_reduction(1), Cell(f"{dist:.0f}", kind), *paper_cells(4)])
 
 
 def _parts_table(test_parts: dict[str, dict[str, Any]]) -> Table:
@@ -416,7 +415,8 @@ def _training_blocks(training: Mapping[str, Any] | None, correctors: list[str], 
     parts = _training_parts(split)
     if parts:
         blocks.append(Paragraph(f"Training parts: {parts} of each sequence's frames."))
-    records = {c: (training or {})[c] for c in correctors if isinstance((training or {}).get(c), Mapping)}
+    training = training or {}
+    records = {c: training[c] for c in correctors if isinstance(training.get(c), Mapping)}
     networks = any(r.get("epochs_asked") for r in records.values())  # else no epochs column
     rows = []
     for c, r in records.items():

@@ -155,8 +155,8 @@ def train_correctors(folder: RunFolder, names: tuple[str, ...], options: dict[st
         done = {name: _cached(folder, name, keys[name], params[name], notice) for name in names}
         reused = [name for name in names if done[name] is not None]
         if reused:
-            tell(notice, f"{'model' if len(reused) == 1 else 'models'} {', '.join(reused)} reused from {folder.root / 'models'} (trained on the same "
-                         "rows with the same options)")
+            tell(notice, f"{'model' if len(reused) == 1 else 'models'} {', '.join(reused)} reused from "
+                         f"{folder.root / 'models'} (trained on the same rows with the same options)")
         jobs = {name: (name, options, data.X, data.Y, data.groups, data.folds) for name in names if done[name] is None}
         labels = {name: progress_label(name, params[name], data.folds) for name in names}
         last: dict[str, tuple[int, int]] = {}  # the last (done, total) each training reported
